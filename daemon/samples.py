@@ -1,0 +1,69 @@
+"""Typed samples that cross the boundary between drivers and the core.
+
+Drivers turn frames and messages into these, in SI units, with the time of validity on the
+process's one monotonic clock (seconds). The core never sees a frame or a message.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class Pose:
+    """Planar pose of the vehicle centre in the ground frame Σ_U (x east, y north, θ CCW)."""
+
+    x_m: float
+    y_m: float
+    theta_rad: float
+
+
+@dataclass(frozen=True, slots=True)
+class BodyVelocity:
+    """Body-frame velocity of the vehicle centre O: (v_ox, v_oy, ω) in Σ_R."""
+
+    vx_mps: float
+    vy_mps: float
+    omega_radps: float
+
+
+@dataclass(frozen=True, slots=True)
+class TrackSample:
+    """Belt (peripheral) speeds and travelled belt distance of both tracks, from the encoders."""
+
+    t_s: float
+    left_speed_mps: float
+    right_speed_mps: float
+    left_position_m: float = 0.0
+    right_position_m: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class ImuSample:
+    """Body-frame IMU reading: yaw rate and planar specific force."""
+
+    t_s: float
+    gyro_z_radps: float
+    accel_x_mps2: float
+    accel_y_mps2: float
+
+
+@dataclass(frozen=True, slots=True)
+class GnssFix:
+    """A GNSS fix in the local ENU frame, stamped with its time of validity (not arrival)."""
+
+    t_s: float
+    east_m: float
+    north_m: float
+    vel_east_mps: float
+    vel_north_mps: float
+    sigma_m: float
+    sigma_vel_mps: float = 0.1
+
+
+@dataclass(frozen=True, slots=True)
+class CrawlerSetpoint:
+    """Belt speed setpoints for the right and left tracks."""
+
+    right_mps: float
+    left_mps: float
