@@ -1,0 +1,136 @@
+"""The simulated vehicle: parameters and the track–soil plant that moves it."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from daemon.kinematics import VirtualModel, virtual_model_from_motion
+from daemon.samples import BodyVelocity, CrawlerSetpoint, Pose
+from sim import terramechanics as tm
+from sim.soil import Soil
+
+GRAVITY_MPS2 = 9.80665
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleParams:
+    """Geometry, mass and drives; defaults are the paper's Table 1 vehicle."""
+
+    mass_kg: float = 40.0
+    yaw_inertia_kgm2: float = 0.55
+    tread_m: float = 0.34
+    track_length_m: float = 0.55
+    track_width_m: float = 0.08
+    drive_time_constant_s: float = 0.02
+    drive_force_max_n: float = 300.0
+    belt_mass_kg: float = 5.0
+
+    @property
+    def ground_pressure_pa(self) -> float:
+        """Uniform contact pressure p = m g / (2 L b)."""
+        return self.mass_kg * GRAVITY_MPS2 / (2.0 * self.track_length_m * self.track_width_m)
+
+
+@dataclass(frozen=True, slots=True)
+class ContactGrid:
+    """Elements per track along its length and across its width."""
+
+    along: int = 40
+    across: int = 3
+    min_belt_speed_mps: float = 0.05
+    slip_velocity_epsilon_mps: float = 1e-4
+
+
+class TrackedVehicle:
+    """Planar rigid body on two tracks, moved by the soil's shear forces (never by eq. 5)."""
+
+    def __init__(self, vehicle: VehicleParams, soil: Soil, grid: ContactGrid | None = None,
+                 pose: Pose | None = None) -> None:
+        self.vehicle = vehicle
+        self.soil = soil
+        grid = grid or ContactGrid()
+        self._elements(vehicle, grid)
+        self.params = self._pack(vehicle, soil, grid)
+        self.state = np.zeros(tm.STATE_SIZE)
+        self.accel = np.zeros(2)
+        if pose is not None:
+            self.state[[tm.X, tm.Y, tm.THETA]] = pose.x_m, pose.y_m, pose.theta_rad
+
+    def _elements(self, vehicle: VehicleParams, grid: ContactGrid) -> None:
+        dx = vehicle.track_length_m / grid.along
+        dy = vehicle.track_width_m / grid.across
+        xs = -vehicle.track_length_m / 2 + dx * (np.arange(grid.along) + 0.5)
+        ys = -vehicle.track_width_m / 2 + dy * (np.arange(grid.across) + 0.5)
+        ex, ey, left = [], [], []
+        for side in (1.0, -1.0):
+            for y in ys:
+                ex.extend(xs)
+                ey.extend(np.full(grid.along, side * vehicle.tread_m / 2 + y))
+                left.extend([side > 0] * grid.along)
+        self.ex = np.asarray(ex)
+        self.ey = np.asarray(ey)
+        self.left = np.asarray(left, dtype=np.bool_)
+        self.half_c2 = (vehicle.track_length_m ** 2 / 4 - self.ex ** 2) / 2
+        self.element_area_m2 = dx * dy
+
+    def _pack(self, vehicle: VehicleParams, soil: Soil, grid: ContactGrid) -> np.ndarray:
+        p = np.zeros(tm.PARAM_SIZE)
+        pressure = vehicle.ground_pressure_pa
+        p[tm.P_MASS] = vehicle.mass_kg
+        p[tm.P_INERTIA] = vehicle.yaw_inertia_kgm2
+        p[tm.P_TAU_MAX] = soil.shear_strength_pa(pressure)
+        p[tm.P_K] = soil.shear_modulus_m
+        p[tm.P_AREA] = self.element_area_m2
+        p[tm.P_VMIN] = grid.min_belt_speed_mps
+        p[tm.P_EPS] = grid.slip_velocity_epsilon_mps
+        p[tm.P_ROLL] = 2.0 * soil.compaction_resistance_n(pressure, vehicle.track_width_m)
+        p[tm.P_ROLL_V] = 0.02
+        p[tm.P_DRIVE_TAU] = vehicle.drive_time_constant_s
+        p[tm.P_FORCE_MAX] = vehicle.drive_force_max_n
+        p[tm.P_BELT_MASS] = vehicle.belt_mass_kg
+        p[tm.P_HALF_L] = vehicle.track_length_m / 2
+        return p
+
+    def step(self, dt: float, setpoint: CrawlerSetpoint) -> None:
+        """Advance by dt [s] with the drives following these belt speed setpoints."""
+        tm.step(self.state, setpoint.left_mps, setpoint.right_mps, dt, self.ex, self.ey,
+                self.half_c2, self.left, self.params, self.accel)
+
+    @property
+    def pose(self) -> Pose:
+        s = self.state
+        return Pose(float(s[tm.X]), float(s[tm.Y]), float(s[tm.THETA]))
+
+    @property
+    def body_velocity(self) -> BodyVelocity:
+        s = self.state
+        return BodyVelocity(float(s[tm.U]), float(s[tm.V]), float(s[tm.W]))
+
+    @property
+    def track_speeds(self) -> tuple[float, float]:
+        """(right, left) belt speeds [m/s]."""
+        return float(self.state[tm.VR]), float(self.state[tm.VL])
+
+    @property
+    def track_positions(self) -> tuple[float, float]:
+        """(right, left) belt travel [m]."""
+        return float(self.state[tm.SR]), float(self.state[tm.SL])
+
+    @property
+    def specific_force(self) -> tuple[float, float]:
+        """Body-frame specific force (x, y) [m/s²] an accelerometer at O would read."""
+        return float(self.accel[0]), float(self.accel[1])
+
+    def true_virtual_model(self) -> VirtualModel | None:
+        """Eq. 6 on the true motion; None while the vehicle is not turning."""
+        body = self.body_velocity
+        if abs(body.omega_radps) < 1e-3:
+            return None
+        right, left = self.track_speeds
+        return virtual_model_from_motion(body, right, left)
+
+    def is_finite(self) -> bool:
+        return bool(np.all(np.isfinite(self.state))) and math.isfinite(self.accel[0])
