@@ -55,7 +55,8 @@ def posture_alteration(model: VirtualModel, desired: DesiredState) -> float:
     return math.asin(min(1.0, max(-1.0, arg)))
 
 
-def virtual_desired(model: VirtualModel, desired: DesiredState) -> tuple[float, float, float, float]:
+def virtual_desired(model: VirtualModel,
+                    desired: DesiredState) -> tuple[float, float, float, float]:
     """Eq. 11: p_ōd = p_od + R(θ_od + α)[x_ō, y_ō]ᵀ, θ_ōd = θ_od + α, V_ōd = V_od − y_ō ω_d."""
     theta = desired.theta_rad + posture_alteration(model, desired)
     x, y = virtual_centre(desired.x_m, desired.y_m, theta, model)

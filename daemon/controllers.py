@@ -1,4 +1,6 @@
-"""The controllers crawlerd can run, all on one interface: pose + virtual model → setpoints.
+"""The controllers crawlerd can run, all on one interface:
+`command(t, desired, pose, model) → setpoint`, where desired = trajectory.at(t), evaluated
+once per cycle by the caller (which also needs it for errors and telemetry).
 
 - `proposed`: the virtual-robot law with the observed (or estimated) virtual model.
 - `conventional`: the same law on the vehicle centre with the ideal model (the paper's baseline).
@@ -15,7 +17,7 @@ from dataclasses import dataclass
 from daemon.control import Gains, TrackingErrors, VirtualRobotLaw
 from daemon.kinematics import VirtualModel, crawler_speeds
 from daemon.samples import CrawlerSetpoint, Pose
-from daemon.trajectory import SplineTrajectory
+from daemon.trajectory import DesiredState, SplineTrajectory
 
 CONTROLLER_NAMES = ("proposed", "conventional", "fixed-icr", "pure-pursuit")
 
@@ -23,15 +25,13 @@ CONTROLLER_NAMES = ("proposed", "conventional", "fixed-icr", "pure-pursuit")
 class VirtualRobotController:
     """Eqs. 10–15 each cycle; `fixed_model` replaces the observed model when given."""
 
-    def __init__(self, trajectory: SplineTrajectory, gains: Gains,
-                 fixed_model: VirtualModel | None = None) -> None:
-        self.trajectory = trajectory
+    def __init__(self, gains: Gains, fixed_model: VirtualModel | None = None) -> None:
         self.law = VirtualRobotLaw(gains)
         self.fixed_model = fixed_model
         self.errors: TrackingErrors | None = None
 
-    def command(self, t: float, pose: Pose, model: VirtualModel) -> CrawlerSetpoint:
-        desired = self.trajectory.at(t)
+    def command(self, t: float, desired: DesiredState, pose: Pose,
+                model: VirtualModel) -> CrawlerSetpoint:
         setpoint, self.errors = self.law.command(pose, self.fixed_model or model, desired)
         return setpoint
 
@@ -52,13 +52,13 @@ class PurePursuitController:
     def __init__(self, trajectory: SplineTrajectory, tread_m: float,
                  settings: PurePursuitSettings | None = None) -> None:
         self.trajectory = trajectory
-        self.model = VirtualModel.ideal(tread_m)
+        self.fixed_model = VirtualModel.ideal(tread_m)
         self.settings = settings or PurePursuitSettings()
         self.errors: TrackingErrors | None = None
 
-    def command(self, t: float, pose: Pose, model: VirtualModel) -> CrawlerSetpoint:
+    def command(self, t: float, now: DesiredState, pose: Pose,
+                model: VirtualModel) -> CrawlerSetpoint:
         s = self.settings
-        now = self.trajectory.at(t)
         lookahead = min(max(now.speed_mps * s.lookahead_time_s, s.min_lookahead_m),
                         s.max_lookahead_m)
         t_carrot = min(t + lookahead / now.speed_mps, self.trajectory.end_s)
@@ -72,4 +72,4 @@ class PurePursuitController:
         y_e = -sn * (now.x_m - pose.x_m) + c * (now.y_m - pose.y_m)
         theta_e = math.remainder(now.theta_rad - pose.theta_rad, math.tau)
         self.errors = TrackingErrors(x_e, y_e, theta_e, speed, speed * curvature)
-        return crawler_speeds(speed, speed * curvature, self.model)
+        return crawler_speeds(speed, speed * curvature, self.fixed_model)

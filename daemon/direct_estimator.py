@@ -16,9 +16,12 @@ class DirectModelEstimator:
     """LPF on (v_ox, v_oy, ω, v_r, v_l), then eq. 6 with hold and the §4.3 limits."""
 
     def __init__(self, limits: ModelLimits, cutoff_hz: float, period_s: float,
+                 min_omega_radps: float, min_curvature_per_m: float,
                  initial: VirtualModel | None = None) -> None:
         self.filter = LowPass(cutoff_hz, period_s)
-        self.observer = VirtualModelObserver(limits, initial or VirtualModel.ideal(limits.tread_m))
+        self.observer = VirtualModelObserver(
+            limits, initial or VirtualModel.ideal(limits.tread_m), min_omega_radps,
+            min_curvature_per_m)
 
     def update(self, body: BodyVelocity, right_mps: float, left_mps: float) -> VirtualModel:
         vx, vy, w, vr, vl = self.filter.update(

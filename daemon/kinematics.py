@@ -76,7 +76,8 @@ def crawler_speeds(v_ref: float, omega_ref: float, model: VirtualModel) -> Crawl
     return CrawlerSetpoint(v_ref + half, v_ref - half)
 
 
-def virtual_centre(x_m: float, y_m: float, theta: float, model: VirtualModel) -> tuple[float, float]:
+def virtual_centre(x_m: float, y_m: float, theta: float,
+                   model: VirtualModel) -> tuple[float, float]:
     """Eq. 13: p_ō = p_o + R(θ) [x_ō, y_ō]ᵀ."""
     c, s = math.cos(theta), math.sin(theta)
     return x_m + c * model.x_m - s * model.y_m, y_m + s * model.x_m + c * model.y_m
@@ -91,7 +92,7 @@ class VirtualModelObserver:
     """
 
     def __init__(self, limits: ModelLimits, initial: VirtualModel,
-                 min_omega_radps: float = 0.01, min_curvature_per_m: float = 0.02) -> None:
+                 min_omega_radps: float, min_curvature_per_m: float) -> None:
         self.limits = limits
         self.model = limits.apply(initial)
         self.min_omega_radps = min_omega_radps

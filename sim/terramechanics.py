@@ -1,4 +1,4 @@
-"""Track–soil contact forces and one semi-implicit step of the vehicle (reference/terramechanics.md).
+"""Track–soil contact forces and one semi-implicit vehicle step (reference/terramechanics.md).
 
 Each track's contact patch is a grid of elements. An element's shear displacement j is the
 integral of its slip velocity since it entered the contact (quasi-steady closed form); its

@@ -1,0 +1,68 @@
+"""`crawlerd` command line. Exit codes: 0 ok, 1 the job ran and failed, 2 bad usage,
+78 (EX_CONFIG) a configuration or scenario file was refused."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from daemon.controllers import CONTROLLER_NAMES
+from daemon.yamlconf import ConfigError
+
+EXIT_FAILED = 1
+EXIT_CONFIG = 78
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from daemon.config import load_config
+    from daemon.evaluate import DEFAULT_CONTROLLERS, evaluate, table
+    from sim.scenario import load_scenario, load_soils, shipped_scenarios
+
+    config = load_config(args.config)
+    soils = load_soils()
+    paths = args.scenario or shipped_scenarios()
+    scenarios = [load_scenario(Path(p), soils) for p in paths]
+    controllers = args.controller or list(DEFAULT_CONTROLLERS)
+    results = evaluate(scenarios, controllers, config, args.out, show_progress=not args.quiet)
+    print(table(results))
+    print(f"wrote {args.out / 'metrics.json'} and {len(scenarios)} plot(s) in {args.out}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="crawlerd",
+        description="Tracking controller for tracked vehicles: a Kanayama law on a virtual "
+                    "wheeled robot whose centre and tread follow the measured slip.",
+        epilog="Exit codes: 0 ok, 1 failed, 2 bad usage, 78 configuration refused.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    ev = sub.add_parser(
+        "evaluate", help="run scenarios offline against the track-soil simulator",
+        description="Run each scenario with each controller in lockstep with the simulated "
+                    "vehicle (state from the simulator's truth through the low-pass filter, as "
+                    "in the paper) and write DIR/metrics.json and one Figure-6 style PNG per "
+                    "scenario.")
+    ev.add_argument("--scenario", action="append", type=Path, metavar="FILE",
+                    help="scenario YAML (repeatable; default: every config/scenarios/*.yaml)")
+    ev.add_argument("--controller", action="append", choices=CONTROLLER_NAMES,
+                    help="controller to run (repeatable; default: proposed and conventional)")
+    ev.add_argument("--config", type=Path, metavar="FILE",
+                    help="daemon config: gains, filter, limits (default: config/default.yaml)")
+    ev.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    ev.add_argument("--quiet", action="store_true", help="no progress bar")
+    ev.set_defaults(func=_evaluate)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except ConfigError as exc:
+        print(f"crawlerd: configuration refused:\n{exc}", file=sys.stderr)
+        return EXIT_CONFIG
+
+
+if __name__ == "__main__":
+    sys.exit(main())

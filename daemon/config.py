@@ -1,0 +1,105 @@
+"""The daemon's configuration schema (one YAML file per vehicle); defaults are the paper's.
+
+Sections: vehicle geometry the controller knows, loop rate, controller (gains given
+directly or as dynamics at a nominal speed), setpoint limits.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import Field
+
+from daemon.control import Gains
+from daemon.controllers import PurePursuitSettings
+from daemon.limits import SetpointLimits
+from daemon.paths import config_dir
+from daemon.yamlconf import Strict, load
+
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+
+
+class VehicleSection(Strict):
+    tread_m: Positive = 0.34
+    track_length_m: Positive = 0.55
+    track_width_m: Positive = 0.08
+
+
+class LoopSection(Strict):
+    rate_hz: Annotated[float, Field(ge=10, le=5000, allow_inf_nan=False)] = 1000.0
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+class DirectGains(Strict):
+    """K_x [1/s], K_y [1/m²], K_θ [1/m] of eq. 15 (paper: 1, 1, 0.81)."""
+
+    kx: Positive = 1.0
+    ky: Positive = 1.0
+    ktheta: Positive = 0.81
+
+    def resolve(self) -> Gains:
+        return Gains(self.kx, self.ky, self.ktheta)
+
+
+class DynamicsGains(Strict):
+    """The same law given as along-track time constant, damping and natural frequency."""
+
+    time_constant_s: Positive
+    damping: Annotated[float, Field(gt=0, le=5, allow_inf_nan=False)]
+    natural_frequency_radps: Positive
+    nominal_speed_mps: Positive
+
+    def resolve(self) -> Gains:
+        return Gains.from_dynamics(self.time_constant_s, self.damping,
+                                   self.natural_frequency_radps, self.nominal_speed_mps)
+
+
+class FixedIcrSection(Strict):
+    """The `fixed-icr` baseline's constant model, identified offline on this soil."""
+
+    identified_on: str = "loose_sand"
+
+
+class PurePursuitSection(Strict):
+    lookahead_time_s: Positive = 1.5
+    min_lookahead_m: Positive = 0.3
+    max_lookahead_m: Positive = 0.9
+    along_track_gain_per_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 1.0
+
+    def resolve(self) -> PurePursuitSettings:
+        return PurePursuitSettings(**self.model_dump())
+
+
+class ControllerSection(Strict):
+    kind: Literal["proposed", "conventional", "fixed-icr", "pure-pursuit"] = "proposed"
+    gains: DirectGains | DynamicsGains = DirectGains()
+    filter_cutoff_hz: Positive = 10.0
+    hold_min_omega_radps: Positive = 0.01
+    hold_min_curvature_per_m: Positive = 0.02
+    fixed_icr: FixedIcrSection = FixedIcrSection()
+    pure_pursuit: PurePursuitSection = PurePursuitSection()
+
+
+class LimitsSection(Strict):
+    max_speed_mps: Positive = 1.5
+    max_accel_mps2: Positive = 3.0
+
+    def resolve(self) -> SetpointLimits:
+        return SetpointLimits(self.max_speed_mps, self.max_accel_mps2)
+
+
+class CrawlerdConfig(Strict):
+    vehicle: VehicleSection = VehicleSection()
+    loop: LoopSection = LoopSection()
+    controller: ControllerSection = ControllerSection()
+    limits: LimitsSection = LimitsSection()
+
+
+
+def load_config(path: Path | None = None) -> CrawlerdConfig:
+    """Load and validate a config file (config/default.yaml when none is given)."""
+    return load(CrawlerdConfig, path or config_dir() / "default.yaml")

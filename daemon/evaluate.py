@@ -1,0 +1,56 @@
+"""`crawlerd evaluate`: scenarios × controllers in lockstep, metrics.json and Figure 6 PNGs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from tqdm import tqdm
+
+from daemon.config import CrawlerdConfig
+from sim.lockstep import RunResult, run
+from sim.plots import plot_scenario
+from sim.scenario import Scenario
+
+DEFAULT_CONTROLLERS = ("proposed", "conventional")
+
+
+def evaluate(scenarios: list[Scenario], controllers: list[str], config: CrawlerdConfig,
+             out: Path, show_progress: bool = True) -> list[RunResult]:
+    """Run every pair, write DIR/metrics.json and DIR/<scenario>.png, return the results."""
+    out.mkdir(parents=True, exist_ok=True)
+    total = sum(s.duration_s for s in scenarios) * len(controllers)
+    results: list[RunResult] = []
+    with tqdm(total=round(total), unit="sim-s", disable=not show_progress,
+              bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} sim-s [{elapsed}<{remaining}]") as bar:
+        for scenario in scenarios:
+            per_scenario = []
+            for name in controllers:
+                bar.set_description(f"{scenario.name}/{name}")
+                done = [0.0]
+
+                def progress(t: float, done: list[float] = done) -> None:
+                    bar.update(round(t) - round(done[0]))
+                    done[0] = t
+
+                result = run(scenario, name, config, progress)
+                bar.update(round(scenario.duration_s) - round(done[0]))
+                per_scenario.append(result)
+            plot_scenario(per_scenario, out / f"{scenario.name}.png")
+            results.extend(per_scenario)
+    records = [r.metrics() for r in results]
+    (out / "metrics.json").write_text(json.dumps(records, indent=2) + "\n")
+    return results
+
+
+def table(results: list[RunResult]) -> str:
+    """Plain-text summary, one line per run."""
+    head = f"{'scenario':<16}{'controller':<14}{'rms cm':>8}{'max cm':>8}{'final cm':>9}" \
+           f"{'rms hdg °':>10}{'rt factor':>10}"
+    lines = [head, "-" * len(head)]
+    for r in results:
+        lines.append(
+            f"{r.scenario:<16}{r.controller:<14}{r.rms_position_error_m * 100:>8.2f}"
+            f"{r.max_position_error_m * 100:>8.2f}{r.final_position_error_m * 100:>9.2f}"
+            f"{r.rms_heading_error_rad * 57.29578:>10.2f}{r.realtime_factor:>10.1f}")
+    return "\n".join(lines)

@@ -1,0 +1,104 @@
+"""Strict YAML loading: every error names the file, the line, the key, the value and what was
+expected.
+
+Files are parsed to a node tree first so each value keeps its line; pydantic models (with
+unknown keys forbidden) do the checking, and their errors are mapped back onto lines.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+Loc = tuple[str | int, ...]
+M = TypeVar("M", bound=BaseModel)
+
+
+class ConfigError(ValueError):
+    """A configuration the daemon refuses; str() is the full, user-facing explanation."""
+
+
+class Strict(BaseModel):
+    """Base of every config section: unknown keys are errors, values are not coerced silently."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def _construct(node: yaml.Node, loc: Loc, lines: dict[Loc, int]) -> Any:
+    lines[loc] = node.start_mark.line + 1
+    if isinstance(node, yaml.MappingNode):
+        out: dict[Any, Any] = {}
+        for key_node, value_node in node.value:
+            key = yaml.safe_load(yaml.serialize(key_node))
+            if key in out:
+                raise ConfigError(
+                    f"line {key_node.start_mark.line + 1}: key '{key}' appears twice")
+            lines[(*loc, key)] = key_node.start_mark.line + 1
+            out[key] = _construct(value_node, (*loc, key), lines)
+        return out
+    if isinstance(node, yaml.SequenceNode):
+        return [_construct(item, (*loc, i), lines) for i, item in enumerate(node.value)]
+    return yaml.safe_load(yaml.serialize(node))
+
+
+def parse_yaml(text: str, source: str) -> tuple[Any, dict[Loc, int]]:
+    """Parse YAML text into plain data plus a map from key path to line number."""
+    try:
+        node = yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{source}: not valid YAML: {exc}") from exc
+    lines: dict[Loc, int] = {}
+    if node is None:
+        return {}, lines
+    try:
+        return _construct(node, (), lines), lines
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from exc
+
+
+def _line_of(loc: Loc, lines: dict[Loc, int]) -> int | None:
+    for n in range(len(loc), -1, -1):
+        if loc[:n] in lines:
+            return lines[loc[:n]]
+    return None
+
+
+def explain(exc: ValidationError, source: str, lines: dict[Loc, int],
+            prefix: Loc = ()) -> ConfigError:
+    """One line per problem: `file:line: key.path = value: what was expected`."""
+    msgs = []
+    for err in exc.errors(include_url=False):
+        loc = (*prefix, *(p for p in err["loc"] if not str(p).startswith("function-")))
+        key = ".".join(str(p) for p in loc) or "(top level)"
+        line = _line_of(loc, lines)
+        where = f"{source}:{line}" if line else source
+        if err["type"] == "extra_forbidden":
+            msgs.append(f"{where}: unknown key '{key}'")
+        elif err["type"] == "missing":
+            msgs.append(f"{where}: missing key '{key}'")
+        else:
+            value = err.get("input")
+            msgs.append(f"{where}: {key} = {value!r}: {err['msg']}")
+    return ConfigError("\n".join(msgs))
+
+
+def validate(model: type[M], data: Any, source: str, lines: dict[Loc, int],
+             prefix: Loc = ()) -> M:
+    """Validate plain data against a model; raise ConfigError naming file, line and key."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as exc:
+        raise explain(exc, source, lines, prefix) from None
+
+
+def load(model: type[M], path: Path) -> M:
+    """Read, parse and validate one YAML file."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from exc
+    data, lines = parse_yaml(text, str(path))
+    return validate(model, data, str(path), lines)

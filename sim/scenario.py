@@ -1,0 +1,131 @@
+"""Scenario files (config/scenarios/*.yaml): soil, vehicle, trajectory, duration.
+
+The format is shared with other tools, so it is strict: unknown keys and bad values are
+errors that name the key and its line.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+from typing import Annotated
+
+from pydantic import Field, field_validator
+
+from daemon.paths import config_dir
+from daemon.trajectory import SplineTrajectory, TrajectoryError
+from daemon.yamlconf import ConfigError, Strict, load, parse_yaml, validate
+from sim.soil import Soil
+from sim.vehicle import VehicleParams
+
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+
+
+class SoilSpec(Strict):
+    """A soil in the units of Wong's table; sinkage parameters are optional."""
+
+    description: str = ""
+    cohesion_kpa: Annotated[float, Field(ge=0, le=500, allow_inf_nan=False)]
+    friction_angle_deg: Annotated[float, Field(ge=0, le=60, allow_inf_nan=False)]
+    shear_modulus_m: Annotated[float, Field(gt=0, le=0.5, allow_inf_nan=False)]
+    sinkage_exponent: Annotated[float, Field(gt=0, le=3, allow_inf_nan=False)] | None = None
+    k_c_kn_per_m_n1: Annotated[float, Field(ge=0, allow_inf_nan=False)] | None = None
+    k_phi_kn_per_m_n2: Annotated[float, Field(ge=0, allow_inf_nan=False)] | None = None
+
+    def to_soil(self, name: str) -> Soil:
+        kc = None if self.k_c_kn_per_m_n1 is None else self.k_c_kn_per_m_n1 * 1e3
+        kphi = None if self.k_phi_kn_per_m_n2 is None else self.k_phi_kn_per_m_n2 * 1e3
+        return Soil(name, self.cohesion_kpa * 1e3, math.radians(self.friction_angle_deg),
+                    self.shear_modulus_m, self.sinkage_exponent, kc, kphi)
+
+
+class SoilCatalogue(Strict):
+    soils: dict[str, SoilSpec]
+
+
+class VehicleOverrides(Strict):
+    mass_kg: Positive | None = None
+    yaw_inertia_kgm2: Positive | None = None
+    tread_m: Positive | None = None
+    track_length_m: Positive | None = None
+    track_width_m: Positive | None = None
+
+
+class TrajectorySpec(Strict):
+    waypoints: list[tuple[float, float, float]]
+
+    @field_validator("waypoints")
+    @classmethod
+    def _finite(cls, v: list[tuple[float, float, float]]) -> list[tuple[float, float, float]]:
+        if not all(math.isfinite(c) for p in v for c in p):
+            raise ValueError("every waypoint [t_s, x_m, y_m] must be finite")
+        return v
+
+
+class ScenarioSpec(Strict):
+    name: str
+    soil: str | SoilSpec
+    vehicle: VehicleOverrides = VehicleOverrides()
+    trajectory: TrajectorySpec
+    duration_s: Positive | None = None
+
+
+class Scenario:
+    """A validated scenario, resolved: soil, vehicle parameters, trajectory, duration."""
+
+    def __init__(self, name: str, soil: Soil, vehicle: VehicleParams,
+                 trajectory: SplineTrajectory, duration_s: float, path: Path | None) -> None:
+        self.name = name
+        self.soil = soil
+        self.vehicle = vehicle
+        self.trajectory = trajectory
+        self.duration_s = duration_s
+        self.path = path
+
+
+def load_soils(path: Path | None = None) -> dict[str, Soil]:
+    """The soil catalogue (config/soils.yaml by default)."""
+    path = path or config_dir() / "soils.yaml"
+    catalogue = load(SoilCatalogue, path)
+    return {name: spec.to_soil(name) for name, spec in catalogue.soils.items()}
+
+
+def load_scenario(path: Path, soils: dict[str, Soil] | None = None) -> Scenario:
+    """Read and resolve a scenario file; every error names the file, line and key."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from exc
+    data, lines = parse_yaml(text, str(path))
+    spec = validate(ScenarioSpec, data, str(path), lines)
+    return resolve(spec, soils or load_soils(), str(path), lines, path)
+
+
+def resolve(spec: ScenarioSpec, soils: dict[str, Soil], source: str,
+            lines: dict, path: Path | None = None) -> Scenario:
+    where = f"{source}:{lines.get(('soil',), '?')}"
+    if isinstance(spec.soil, str):
+        if spec.soil not in soils:
+            raise ConfigError(f"{where}: soil = {spec.soil!r}: not in the soil catalogue; "
+                              f"known soils: {', '.join(sorted(soils))}")
+        soil = soils[spec.soil]
+    else:
+        soil = spec.soil.to_soil(f"{spec.name}-inline")
+    vehicle = replace(VehicleParams(), **spec.vehicle.model_dump(exclude_none=True))
+    where = f"{source}:{lines.get(('trajectory', 'waypoints'), '?')}"
+    try:
+        trajectory = SplineTrajectory(spec.trajectory.waypoints)
+    except TrajectoryError as exc:
+        raise ConfigError(f"{where}: trajectory.waypoints: {exc}") from None
+    span = trajectory.end_s - trajectory.start_s
+    duration = spec.duration_s if spec.duration_s is not None else span
+    if duration > span + 1e-9:
+        raise ConfigError(
+            f"{source}:{lines.get(('duration_s',), '?')}: duration_s = {duration}: "
+            f"longer than the trajectory ({span} s from the first to the last waypoint)")
+    return Scenario(spec.name, soil, vehicle, trajectory, duration, path)
+
+
+def shipped_scenarios() -> list[Path]:
+    return sorted((config_dir() / "scenarios").glob("*.yaml"))
