@@ -23,9 +23,16 @@ import math
 import numpy as np
 from numba import njit
 
-# Indices into the state vector.
-X, Y, THETA, U, V, W, VL, VR, SL, SR = range(10)
-STATE_SIZE = 10
+# Indices into the state vector: pose, velocities q = (u, v, Ω, V_l, V_r), belt travel, the
+# body-frame specific force; then the contact forces and Jacobian at q (cached for the next
+# step), whether that cache is valid, and a count of contact evaluations.
+X, Y, THETA, U, V, W, VL, VR, SL, SR, AX, AY = range(12)
+F0, J0, CACHE_OK, EVALS = 12, 17, 42, 43
+STATE_SIZE = 44
+NEWTON_TOL = 1e-5  # m/s, rad/s: backward-Euler residual accepted
+NEWTON_MAX_ITER = 12
+# Rows of the element geometry array: x, y, (L²/4 − x²)/2, 1.0 for the left track.
+G_X, G_Y, G_HALF_C2, G_LEFT = range(4)
 # Indices into the parameter vector built by `pack_params`.
 (P_MASS, P_INERTIA, P_TAU_MAX, P_K, P_AREA, P_VMIN, P_EPS, P_ROLL, P_ROLL_V,
  P_DRIVE_TAU, P_FORCE_MAX, P_BELT_MASS, P_HALF_L) = range(13)
@@ -33,7 +40,7 @@ PARAM_SIZE = 13
 
 
 @njit(cache=True)
-def _contact(q, ex, ey, half_c2, left, prm, f, jac):
+def _contact(q, geom, prm, f, jac):
     """Sum of element forces F = (F_x, F_y, M_z, F_x,l, F_x,r) and ∂F/∂q into f, jac."""
     u, v, w = q[0], q[1], q[2]
     tau_max, kmod, area, vmin, eps = prm[P_TAU_MAX], prm[P_K], prm[P_AREA], prm[P_VMIN], prm[P_EPS]
@@ -45,8 +52,9 @@ def _contact(q, ex, ey, half_c2, left, prm, f, jac):
     gvy = np.zeros(5)
     gjx = np.zeros(5)
     gjy = np.zeros(5)
+    ex, ey, half_c2, left = geom[G_X], geom[G_Y], geom[G_HALF_C2], geom[G_LEFT]
     for i in range(ex.shape[0]):
-        col = 3 if left[i] else 4
+        col = 3 if left[i] > 0.5 else 4
         vt = q[col]
         sgn = 1.0 if vt >= 0.0 else -1.0
         vte = abs(vt)
@@ -125,37 +133,32 @@ def _solve(a, b):
 
 
 @njit(cache=True)
-def step(state, set_left, set_right, dt, ex, ey, half_c2, left, prm, accel):
-    """Advance `state` by dt in place; the body-frame specific force goes into `accel`.
+def _dynamics(q, f, jac, set_left, set_right, prm, rhs, a):
+    """q̇ and ∂q̇/∂q from the contact forces f and their Jacobian at q.
 
     Rigid body: m(u̇ − Ωv) = ΣF_x − R, m(v̇ + Ωu) = ΣF_y, I Ω̇ = ΣM_z. Drives: velocity loops
     with disturbance feed-forward, m_b V̇_t = F_m − F_x,track, |F_m| ≤ F_max.
     """
-    q = state[U:SR]
-    f = np.zeros(5)
-    jac = np.zeros((5, 5))
-    _contact(q, ex, ey, half_c2, left, prm, f, jac)
     m, inertia = prm[P_MASS], prm[P_INERTIA]
     u, v, w = q[0], q[1], q[2]
     th = math.tanh(u / prm[P_ROLL_V])
-    roll = prm[P_ROLL] * th
-    droll = prm[P_ROLL] * (1.0 - th * th) / prm[P_ROLL_V]
-    rhs = np.zeros(5)
-    a = np.zeros((5, 5))
-    rhs[0] = (f[0] - roll) / m + w * v
+    rhs[0] = (f[0] - prm[P_ROLL] * th) / m + w * v
     rhs[1] = f[1] / m - w * u
     rhs[2] = f[2] / inertia
     for c in range(5):
         a[0, c] = jac[0, c] / m
         a[1, c] = jac[1, c] / m
         a[2, c] = jac[2, c] / inertia
-    a[0, 0] -= droll / m
+        a[3, c] = 0.0
+        a[4, c] = 0.0
+    a[0, 0] -= prm[P_ROLL] * (1.0 - th * th) / prm[P_ROLL_V] / m
     a[0, 1] += w
     a[0, 2] += v
     a[1, 0] -= w
     a[1, 2] -= u
     tau_d, fmax, mb = prm[P_DRIVE_TAU], prm[P_FORCE_MAX], prm[P_BELT_MASS]
-    for k, target in ((3, set_left), (4, set_right)):
+    for k in (3, 4):
+        target = set_left if k == 3 else set_right
         force = mb * (target - q[k]) / tau_d + f[k]
         if abs(force) <= fmax:
             rhs[k] = (target - q[k]) / tau_d
@@ -164,21 +167,79 @@ def step(state, set_left, set_right, dt, ex, ey, half_c2, left, prm, accel):
             rhs[k] = (math.copysign(fmax, force) - f[k]) / mb
             for c in range(5):
                 a[k, c] = -jac[k, c] / mb
-    for r in range(5):
-        for c in range(5):
-            a[r, c] = -dt * a[r, c]
-        a[r, r] += 1.0
-        rhs[r] *= dt
-    dq = _solve(a, rhs)
+
+
+@njit(cache=True)
+def _residual(q, q0, rhs, dt, g):
+    """Backward Euler residual g = q − q0 − h q̇(q); returns max |g|."""
+    worst = 0.0
     for k in range(5):
-        state[U + k] += dq[k]
-    u, v, w = state[U], state[V], state[W]
+        g[k] = q[k] - q0[k] - dt * rhs[k]
+        worst = max(worst, abs(g[k]))
+    return worst
+
+
+@njit(cache=True)
+def step(state, set_left, set_right, dt, geom, prm):
+    """Advance `state` by dt in place (backward Euler on the velocities, Newton iterations).
+
+    The first iteration is the linearly implicit Euler step; further ones run only while the
+    residual exceeds NEWTON_TOL, with step halving when an iteration does not reduce it (the
+    contact saturates: on high-cohesion clay a plain linearised step chatters). The forces at
+    the accepted state are kept in `state` and reused by the next step, so a step that
+    converges at once costs one contact evaluation. Few arguments on purpose: numba's
+    dispatcher costs about 0.3 µs per argument.
+    """
+    q0 = state[U:SL].copy()
+    f = state[F0:F0 + 5]
+    jac = state[J0:J0 + 25].reshape((5, 5))
+    if state[CACHE_OK] == 0.0:
+        _contact(q0, geom, prm, f, jac)
+        state[EVALS] += 1.0
+        state[CACHE_OK] = 1.0
+    rhs = np.zeros(5)
+    a = np.zeros((5, 5))
+    g = np.zeros(5)
+    dq = np.zeros(5)
+    m_sys = np.zeros((5, 5))
+    q = q0.copy()
+    qn = np.zeros(5)
+    fn = np.zeros(5)
+    jn = np.zeros((5, 5))
+    _dynamics(q, f, jac, set_left, set_right, prm, rhs, a)
+    worst = _residual(q, q0, rhs, dt, g)
+    for _ in range(NEWTON_MAX_ITER):
+        for r in range(5):
+            for c in range(5):
+                m_sys[r, c] = -dt * a[r, c]
+            m_sys[r, r] += 1.0
+            dq[r] = -g[r]
+        _solve(m_sys, dq)
+        lam = 1.0
+        for _ in range(6):
+            for k in range(5):
+                qn[k] = q[k] + lam * dq[k]
+            _contact(qn, geom, prm, fn, jn)
+            state[EVALS] += 1.0
+            _dynamics(qn, fn, jn, set_left, set_right, prm, rhs, a)
+            trial = _residual(qn, q0, rhs, dt, g)
+            if trial < worst:
+                break
+            lam *= 0.5
+        q[:] = qn
+        f[:] = fn
+        jac[:, :] = jn
+        worst = trial
+        if worst < NEWTON_TOL:
+            break
+    state[U:SL] = q
+    u, v, w = q[0], q[1], q[2]
     th_mid = state[THETA] + 0.5 * w * dt
     c, s = math.cos(th_mid), math.sin(th_mid)
     state[X] += (u * c - v * s) * dt
     state[Y] += (u * s + v * c) * dt
     state[THETA] += w * dt
-    state[SL] += state[VL] * dt
-    state[SR] += state[VR] * dt
-    accel[0] = (f[0] - roll) / m
-    accel[1] = f[1] / m
+    state[SL] += q[3] * dt
+    state[SR] += q[4] * dt
+    state[AX] = (f[0] - prm[P_ROLL] * math.tanh(u / prm[P_ROLL_V])) / prm[P_MASS]
+    state[AY] = f[1] / prm[P_MASS]

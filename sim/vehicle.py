@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,7 +54,6 @@ class TrackedVehicle:
         self._elements(vehicle, grid)
         self.params = self._pack(vehicle, soil, grid)
         self.state = np.zeros(tm.STATE_SIZE)
-        self.accel = np.zeros(2)
         if pose is not None:
             self.state[[tm.X, tm.Y, tm.THETA]] = pose.x_m, pose.y_m, pose.theta_rad
 
@@ -70,10 +68,10 @@ class TrackedVehicle:
                 ex.extend(xs)
                 ey.extend(np.full(grid.along, side * vehicle.tread_m / 2 + y))
                 left.extend([side > 0] * grid.along)
-        self.ex = np.asarray(ex)
-        self.ey = np.asarray(ey)
-        self.left = np.asarray(left, dtype=np.bool_)
-        self.half_c2 = (vehicle.track_length_m ** 2 / 4 - self.ex ** 2) / 2
+        ex = np.asarray(ex)
+        half_c2 = (vehicle.track_length_m ** 2 / 4 - ex ** 2) / 2
+        self.geometry = np.ascontiguousarray(
+            np.vstack([ex, ey, half_c2, np.asarray(left, dtype=float)]))
         self.element_area_m2 = dx * dy
 
     def _pack(self, vehicle: VehicleParams, soil: Soil, grid: ContactGrid) -> np.ndarray:
@@ -96,8 +94,8 @@ class TrackedVehicle:
 
     def step(self, dt: float, setpoint: CrawlerSetpoint) -> None:
         """Advance by dt [s] with the drives following these belt speed setpoints."""
-        tm.step(self.state, setpoint.left_mps, setpoint.right_mps, dt, self.ex, self.ey,
-                self.half_c2, self.left, self.params, self.accel)
+        tm.step(self.state, setpoint.left_mps, setpoint.right_mps, dt, self.geometry,
+                self.params)
 
     @property
     def pose(self) -> Pose:
@@ -122,7 +120,7 @@ class TrackedVehicle:
     @property
     def specific_force(self) -> tuple[float, float]:
         """Body-frame specific force (x, y) [m/s²] an accelerometer at O would read."""
-        return float(self.accel[0]), float(self.accel[1])
+        return float(self.state[tm.AX]), float(self.state[tm.AY])
 
     def true_virtual_model(self) -> VirtualModel | None:
         """Eq. 6 on the true motion; None while the vehicle is not turning."""
@@ -132,5 +130,10 @@ class TrackedVehicle:
         right, left = self.track_speeds
         return virtual_model_from_motion(body, right, left)
 
+    @property
+    def contact_evaluations(self) -> int:
+        """How many times the contact forces were evaluated (Newton iterations included)."""
+        return int(self.state[tm.EVALS])
+
     def is_finite(self) -> bool:
-        return bool(np.all(np.isfinite(self.state))) and math.isfinite(self.accel[0])
+        return bool(np.all(np.isfinite(self.state[: tm.AY + 1])))

@@ -1,0 +1,98 @@
+"""The track–soil plant: the slip the reference predicts, and stability on every soil."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from daemon.samples import CrawlerSetpoint
+from sim import terramechanics as tm
+from sim.scenario import load_soils
+from sim.vehicle import TrackedVehicle, VehicleParams
+
+SOILS = load_soils()
+PAPER = VehicleParams()
+T = PAPER.tread_m
+
+
+def steady_turn(soil, speed=0.4, omega=0.4, seconds=6.0, dt=0.001):
+    plant = TrackedVehicle(PAPER, soil)
+    half = T * omega / 2
+    for _ in range(int(seconds / dt)):
+        plant.step(dt, CrawlerSetpoint(speed + half, speed - half))
+    return plant
+
+
+@pytest.mark.parametrize(("speed", "omega"), [(0.3, 0.3), (0.4, 0.4), (0.5, 0.6)])
+def test_turning_on_dry_clay_slips_as_the_reference_says(speed, omega):
+    plant = steady_turn(SOILS["dry_clay"], speed, omega)
+    model = plant.true_virtual_model()
+    x_icr, y_left, y_right = model.track_icrs()
+    # track ICRs outside the tracks: effective tread 1.5–1.6 T (reference: ±0.25…0.28 m)
+    assert 0.24 < y_left < 0.29
+    assert -0.29 < y_right < -0.24
+    # yaw rate about 0.63 of the ideal model's
+    assert 0.55 < plant.body_velocity.omega_radps / omega < 0.72
+    # the centre of rotation a few cm behind the centre
+    assert -0.06 < x_icr < 0.0
+
+
+def test_icr_moves_back_as_the_shear_modulus_grows():
+    base = SOILS["dry_clay"]
+    xs = [steady_turn(replace(base, shear_modulus_m=k)).true_virtual_model().x_m
+          for k in (0.003, 0.006, 0.02)]
+    assert xs[0] > xs[1] > xs[2]
+
+
+def test_straight_driving_barely_slips_and_does_not_turn():
+    plant = TrackedVehicle(PAPER, SOILS["dry_clay"])
+    for _ in range(3000):
+        plant.step(0.001, CrawlerSetpoint(0.5, 0.5))
+    body = plant.body_velocity
+    assert body.vx_mps == pytest.approx(0.5, abs=0.01)
+    assert abs(body.vy_mps) < 1e-9 and abs(body.omega_radps) < 1e-9
+
+
+def test_at_rest_with_zero_command_nothing_moves():
+    plant = TrackedVehicle(PAPER, SOILS["dry_clay"])
+    for _ in range(1000):
+        plant.step(0.001, CrawlerSetpoint(0.0, 0.0))
+    assert np.all(plant.state[:tm.AY + 1] == 0.0)
+
+
+def test_left_and_right_turns_mirror():
+    a = steady_turn(SOILS["dry_clay"], 0.4, 0.4, seconds=2)
+    b = steady_turn(SOILS["dry_clay"], 0.4, -0.4, seconds=2)
+    assert b.pose.x_m == pytest.approx(a.pose.x_m, abs=1e-9)
+    assert b.pose.y_m == pytest.approx(-a.pose.y_m, abs=1e-9)
+    assert b.body_velocity.omega_radps == pytest.approx(-a.body_velocity.omega_radps, abs=1e-9)
+
+
+def manoeuvre(plant, dt):
+    """Start from rest, accelerate, turn both ways, reverse, stop: 6 s."""
+    phases = [(1.0, (0.6, 0.6)), (1.5, (0.6, 0.2)), (1.5, (0.1, 0.7)), (1.0, (-0.4, -0.3)),
+              (1.0, (0.0, 0.0))]
+    speeds = []
+    for seconds, (right, left) in phases:
+        for _ in range(round(seconds / dt)):
+            plant.step(dt, CrawlerSetpoint(right, left))
+            speeds.append(plant.state[tm.U:tm.VL].copy())
+    return np.asarray(speeds)
+
+
+@pytest.mark.parametrize("name", sorted(SOILS))
+def test_one_millisecond_step_is_stable_and_accurate_on_every_soil(name):
+    """The contact is stiff: the 1 ms step must neither blow up nor chatter, and must agree
+    with a 4× finer step."""
+    coarse = TrackedVehicle(PAPER, SOILS[name])
+    fine = TrackedVehicle(PAPER, SOILS[name])
+    v = manoeuvre(coarse, 0.001)
+    v_fine = manoeuvre(fine, 0.00025)[3::4]
+    assert coarse.is_finite()
+    assert np.max(np.abs(v[:, 0])) < 0.7  # never faster than the fastest belt
+    # no chatter: the body velocities follow the fine solution at every millisecond
+    assert np.max(np.abs(v - v_fine)) < 0.03
+    drift = math.hypot(coarse.pose.x_m - fine.pose.x_m, coarse.pose.y_m - fine.pose.y_m)
+    assert drift < 0.01
+    assert abs(coarse.pose.theta_rad - fine.pose.theta_rad) < 0.01
