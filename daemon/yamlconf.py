@@ -27,20 +27,20 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-def _construct(node: yaml.Node, loc: Loc, lines: dict[Loc, int]) -> Any:
-    lines[loc] = node.start_mark.line + 1
+def _construct(node: yaml.Node, loc: Loc, lines: dict[Loc, int], source: str) -> Any:
+    lines.setdefault(loc, node.start_mark.line + 1)  # a key's own line wins over its value's
     if isinstance(node, yaml.MappingNode):
         out: dict[Any, Any] = {}
         for key_node, value_node in node.value:
             key = yaml.safe_load(yaml.serialize(key_node))
             if key in out:
                 raise ConfigError(
-                    f"line {key_node.start_mark.line + 1}: key '{key}' appears twice")
+                    f"{source}:{key_node.start_mark.line + 1}: key '{key}' appears twice")
             lines[(*loc, key)] = key_node.start_mark.line + 1
-            out[key] = _construct(value_node, (*loc, key), lines)
+            out[key] = _construct(value_node, (*loc, key), lines, source)
         return out
     if isinstance(node, yaml.SequenceNode):
-        return [_construct(item, (*loc, i), lines) for i, item in enumerate(node.value)]
+        return [_construct(item, (*loc, i), lines, source) for i, item in enumerate(node.value)]
     return yaml.safe_load(yaml.serialize(node))
 
 
@@ -53,10 +53,7 @@ def parse_yaml(text: str, source: str) -> tuple[Any, dict[Loc, int]]:
     lines: dict[Loc, int] = {}
     if node is None:
         return {}, lines
-    try:
-        return _construct(node, (), lines), lines
-    except ConfigError as exc:
-        raise ConfigError(f"{source}: {exc}") from exc
+    return _construct(node, (), lines, source), lines
 
 
 def _line_of(loc: Loc, lines: dict[Loc, int]) -> int | None:

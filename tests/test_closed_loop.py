@@ -1,0 +1,63 @@
+"""The paper's simulation in lockstep: the proposed controller compensates slip."""
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from daemon.cli import main
+from daemon.config import load_config
+from daemon.paths import config_dir
+from sim.lockstep import run
+from sim.scenario import load_scenario
+
+CONFIG = load_config()
+TIGHT = load_scenario(config_dir() / "scenarios" / "tight_turn.yaml")
+
+
+@pytest.fixture(scope="module")
+def tight_turn_results():
+    return {name: run(TIGHT, name, CONFIG)
+            for name in ("proposed", "conventional", "fixed-icr", "pure-pursuit")}
+
+
+def test_proposed_tracks_within_3cm_and_a_fifth_of_conventional(tight_turn_results):
+    proposed = tight_turn_results["proposed"].rms_position_error_m
+    conventional = tight_turn_results["conventional"].rms_position_error_m
+    assert proposed <= 0.03
+    assert proposed <= conventional / 5
+
+
+@pytest.mark.parametrize("baseline", ["fixed-icr", "pure-pursuit"])
+def test_proposed_beats_the_other_baselines(tight_turn_results, baseline):
+    assert tight_turn_results["proposed"].rms_position_error_m < \
+        tight_turn_results[baseline].rms_position_error_m
+
+
+def test_conventional_drifts_outside_the_turn(tight_turn_results):
+    """Slip makes the ideal model under-steer: the conventional path runs wide."""
+    trace = tight_turn_results["conventional"].trace.array()
+    col = tight_turn_results["conventional"].trace.columns.index
+    worst = trace[:, col("error_m")].argmax()
+    # the turn's centre is at (1.5, 0.8): the vehicle is farther from it than the path
+    r_vehicle = math.hypot(trace[worst, col("x")] - 1.5, trace[worst, col("y")] - 0.8)
+    r_path = math.hypot(trace[worst, col("x_d")] - 1.5, trace[worst, col("y_d")] - 0.8)
+    assert r_vehicle > r_path
+
+
+def test_evaluate_writes_metrics_and_a_figure(tmp_path: Path, capsys):
+    text = (config_dir() / "scenarios" / "s_curve.yaml").read_text() + "duration_s: 6\n"
+    scenario = tmp_path / "short.yaml"
+    scenario.write_text(text)
+    out = tmp_path / "out"
+    assert main(["evaluate", "--scenario", str(scenario), "--out", str(out), "--quiet"]) == 0
+    records = json.loads((out / "metrics.json").read_text())
+    assert [r["controller"] for r in records] == ["proposed", "conventional"]
+    for r in records:
+        assert set(r) == {"scenario", "controller", "rms_position_error_m",
+                          "max_position_error_m", "rms_heading_error_rad",
+                          "final_position_error_m", "realtime_factor"}
+        assert all(math.isfinite(v) for k, v in r.items() if k not in ("scenario", "controller"))
+    assert (out / "s_curve.png").stat().st_size > 10_000
+    assert "proposed" in capsys.readouterr().out
