@@ -52,8 +52,8 @@ class MavlinkSensors:
             except Exception:  # a dead port or socket error must not reach the loop
                 self.decoder.stats["io_error"] += 1
                 break
-            if not data:
-                break
+            if isinstance(data, str) or not (data or self._datagram):
+                break  # pymavlink's UDP recv says "nothing pending" with "" (str), not b""
             out.extend(self.decoder.feed(data, arrival_s, self._datagram))
         return out
 
