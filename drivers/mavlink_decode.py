@@ -44,7 +44,7 @@ _PARSER_RESET_LENGTH = mavlink.HEADER_LEN_V1 + 2
 STAT_KEYS = (
     # framing
     "datagrams", "bytes", "messages", "bad_data", "unknown_msg", "truncated", "oversize",
-    "decode_error", "io_error", "seq_lost",
+    "garbage_dropped", "decode_error", "io_error", "seq_lost",
     # routing
     "ignored", "other_system",
     # content
@@ -112,6 +112,10 @@ class DecoderConfig:
     """σ given to GLOBAL_POSITION_INT positions, which carry no accuracy."""
     fused_sigma_vel_mps: float = 0.1
     max_datagram_bytes: int = 4096
+    max_rescans_per_feed: int = 128
+    """False starts parsed again per ``feed``; past that the buffered bytes are dropped, which
+    bounds crafted garbage (every byte a false start) to a few ms per feed instead of ~0.1 s
+    per 4 KiB. Random line noise has about 2 start markers in 256 bytes."""
     clock_window_s: float = 10.0
     max_clock_jump_s: float = 0.1
     max_latency_s: float = 1.0
@@ -162,6 +166,7 @@ class MavlinkDecoder:
         self._clocks: dict[tuple[int, int, str], SenderClock] = {}
         self._last_seq: dict[tuple[int, int], int] = {}
         self._imu_held: list[float | None] = [None, None, None]  # gyro_z, accel_x, accel_y
+        self._rescans_left = cfg.max_rescans_per_feed
 
     # ---- framing -----------------------------------------------------------------------
 
@@ -174,6 +179,7 @@ class MavlinkDecoder:
         piece of a stream and an incomplete frame waits for the next piece.
         """
         self.stats["bytes"] += len(data)
+        self._rescans_left = self.config.max_rescans_per_feed
         out: list[Sample] = []
         if datagram:
             self.stats["datagrams"] += 1
@@ -222,6 +228,11 @@ class MavlinkDecoder:
         """
         if len(frame) < 2:
             return
+        if self._rescans_left <= 0:
+            self.stats["garbage_dropped"] += 1
+            self._drop_buffer()
+            return
+        self._rescans_left -= 1
         parser = self._parser
         if parser.buf_len() == 0:
             parser.buf = bytearray(frame[1:])

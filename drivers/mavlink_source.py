@@ -26,6 +26,7 @@ from drivers.mavlink_wire import mavutil
 __all__ = ["AttitudeSample", "DecoderConfig", "Heartbeat", "MavlinkSensors", "Sample"]
 
 _READ_SIZE = 4096
+"""Bytes per stream read; a UDP read returns one whole datagram whatever its size."""
 
 
 class MavlinkSensors:
@@ -33,19 +34,24 @@ class MavlinkSensors:
 
     def __init__(self, connection: str, clock: Callable[[], float],
                  source: GnssSource = "gps_raw_int", config: DecoderConfig | None = None,
-                 max_reads_per_poll: int = 64) -> None:
-        """``max_reads_per_poll`` bounds one poll's work (datagrams or stream reads) so a
-        flood cannot stall the control loop; what is left waits in the kernel buffer."""
+                 max_reads_per_poll: int = 64, max_bytes_per_poll: int = 16384) -> None:
+        """The two bounds limit one poll's work so a flood cannot stall the control loop;
+        what is left waits in the kernel buffer for the next poll. A link at 921600 baud
+        carries about 92 bytes per millisecond, far inside them. Worst-case crafted garbage
+        costs about 10 ms per KiB to parse (tests/bench_mavlink_decode.py)."""
         self.decoder = MavlinkDecoder(source, config)
         self._clock = clock
         self._max_reads = max_reads_per_poll
+        self._max_bytes = max_bytes_per_poll
         self._conn = mavutil.mavlink_connection(connection)
         self._datagram = isinstance(self._conn, mavutil.mavudp)
 
     def poll(self) -> list[Sample]:
-        """All samples decoded from what is pending on the link; never blocks, never raises."""
+        """Samples decoded from what is pending on the link, up to the per-poll bounds;
+        never blocks, never raises."""
         arrival_s = self._clock()
         out: list[Sample] = []
+        budget = self._max_bytes
         for _ in range(self._max_reads):
             try:
                 data = self._conn.recv(_READ_SIZE)
@@ -55,6 +61,9 @@ class MavlinkSensors:
             if isinstance(data, str) or not (data or self._datagram):
                 break  # pymavlink's UDP recv says "nothing pending" with "" (str), not b""
             out.extend(self.decoder.feed(data, arrival_s, self._datagram))
+            budget -= len(data)
+            if budget <= 0:
+                break
         return out
 
     @property

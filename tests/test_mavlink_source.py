@@ -311,6 +311,24 @@ def test_sensor_messages_from_another_system_are_counted_and_dropped(link):
     assert lk.sensors.stats["other_system"] == 1
 
 
+def test_one_poll_reads_no_more_than_its_byte_budget():
+    clock = ManualClock(T0)
+    with MavlinkSensors("udpin:127.0.0.1:0", clock, max_bytes_per_poll=100) as sensors:
+        mav = packer()
+        frames = [highres_frame(mav, sender_us(T0 + 0.01 * i)) for i in range(5)]
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+            for frame in frames:
+                sock.sendto(frame, sensors.local_address)
+        per_poll = []
+        deadline = time.monotonic() + 2.0
+        while sum(per_poll) < len(frames) and time.monotonic() < deadline:
+            select.select([sensors.fileno()], [], [], 0.05)
+            per_poll.append(len(sensors.poll()))
+    assert 50 < len(frames[0]) < 100  # so two frames, not one or three, reach the budget
+    assert sum(per_poll) == 5
+    assert max(per_poll) == 2
+
+
 # ---- untrusted input --------------------------------------------------------------------
 
 
@@ -411,17 +429,20 @@ def test_serial_stream_split_and_corrupted_still_decodes():
 # ---- property: random bytes into the decoder --------------------------------------------
 
 VALID = highres_frame(packer(), sender_us(T0), zgyro=0.6)
+UNBOUNDED = DecoderConfig(max_rescans_per_feed=10**6)
 
 
 @settings(max_examples=300, deadline=None)
 @given(garbage=st.binary(max_size=400))
 def test_random_bytes_never_break_the_decoder(garbage):
+    """Whatever precedes it, a valid frame decodes: in the next datagram, in the same one,
+    or later in a stream (with the rescan bound lifted: hypothesis likes runs of 0xFD)."""
     datagrams = MavlinkDecoder()
     assert datagrams.feed(garbage, T0) == []
     assert [s.t_s for s in datagrams.feed(VALID, T0 + 0.01)] == [pytest.approx(T0 + 0.01)]
-    joined = MavlinkDecoder().feed(garbage + VALID, T0)
+    joined = MavlinkDecoder(config=UNBOUNDED).feed(garbage + VALID, T0)
     assert [type(s) for s in joined] == [ImuSample]
-    stream = MavlinkDecoder()
+    stream = MavlinkDecoder(config=UNBOUNDED)
     stream.feed(garbage, T0, datagram=False)
     decoded = stream.feed(VALID + bytes(300), T0, datagram=False)
     assert [s.gyro_z_radps for s in decoded] == [pytest.approx(-0.6, rel=F32)]
@@ -430,3 +451,10 @@ def test_random_bytes_never_break_the_decoder(garbage):
         assert decoder.stats["bytes"] == len(garbage) + len(VALID) + (
             300 if decoder is stream else 0)
 
+
+def test_crafted_false_starts_are_dropped_after_the_rescan_bound_and_the_next_datagram_decodes():
+    decoder = MavlinkDecoder(config=DecoderConfig(max_rescans_per_feed=16))
+    assert decoder.feed(b"\xfd" * 2000 + VALID, T0) == []
+    assert decoder.stats["garbage_dropped"] == 1
+    assert decoder.stats["bad_data"] == 17  # 16 parsed again, then the rest dropped
+    assert [type(s) for s in decoder.feed(VALID, T0)] == [ImuSample]
