@@ -214,13 +214,35 @@ def test_emitter_puts_flu_values_on_the_wire_as_frd():
         emitter = MavlinkEmitter(f"udpout:127.0.0.1:{sock.getsockname()[1]}")
         emitter.send_imu(1.0, gyro_z=0.4, accel_x=0.2, accel_y=1.5)
         sock.settimeout(2.0)
-        (msg,) = packer().parse_buffer(sock.recv(1024))
+        data = sock.recv(1024)
         emitter.close()
+    assert data[0] == 0xFD  # MAVLink 2
+    (msg,) = packer().parse_buffer(data)
     assert msg.get_type() == "HIGHRES_IMU"
     assert (msg.xacc, msg.yacc, msg.zacc) == pytest.approx((0.2, -1.5, -G), rel=F32)
     assert msg.zgyro == pytest.approx(-0.4, rel=F32)
     assert msg.time_usec == 1_000_000
     assert msg.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1
+
+
+def mavlink1_frame(msg, mav: mavlink.MAVLink, v1_payload_len: int) -> bytes:
+    """A MAVLink 1 frame without the v2 extension fields, which pymavlink's
+    ``force_mavlink1`` packing would keep in the payload."""
+    packed = msg.pack(mav, force_mavlink1=True)
+    header = bytes([0xFE, v1_payload_len]) + packed[2:6]
+    payload = packed[6:6 + v1_payload_len]
+    crc = mavlink.x25crc(header[1:] + payload + bytes([msg.crc_extra])).crc
+    return header + payload + crc.to_bytes(2, "little")
+
+
+def test_a_mavlink_1_frame_decodes_and_its_missing_extensions_read_as_absent(link):
+    lk = link()
+    mav = packer()
+    lat, lon = round(ORIGIN[0] * 1e7), round(ORIGIN[1] * 1e7)
+    msg = mav.gps_raw_int_encode(sender_us(T0), 3, lat, lon, 0, 80, 65535, 0, 0, 9, h_acc=300)
+    lk.send_raw(mavlink1_frame(msg, mav, 30))  # common.xml: 30 bytes before the extensions
+    (fix,) = lk.receive(1)
+    assert fix.sigma_m == pytest.approx(0.8 * DecoderConfig().uere_m)  # h_acc is not in v1
 
 
 RAW_ACCEL_SCALE = G / 2048  # MPU-6000 at ±16 g
