@@ -1,0 +1,39 @@
+"""Fixed-rate scheduling on absolute deadlines, with an injected clock and sleep.
+
+Deadlines are k·period from the start, so the rate does not drift with the work's length.
+A cycle that starts after its successor's deadline is late by more than a period: the
+deadlines it overran are skipped and counted as misses rather than run back to back.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+#: Sleep until this close to the deadline, then spin: the kernel's sleep overshoots by tens of
+#: µs, which would be all of the jitter budget.
+SPIN_S = 150e-6
+
+
+class Ticker:
+    def __init__(self, period_s: float, clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep, spin_s: float = SPIN_S) -> None:
+        self.period_s = period_s
+        self.clock = clock
+        self.sleep = sleep
+        self.spin_s = spin_s
+        self.next_s = clock() + period_s
+
+    def wait(self) -> tuple[float, float, int]:
+        """Block until the next deadline. Returns (now, lateness, deadlines missed)."""
+        deadline = self.next_s
+        remaining = deadline - self.clock()
+        if remaining > self.spin_s:
+            self.sleep(remaining - self.spin_s)
+        now = self.clock()
+        while now < deadline:
+            now = self.clock()
+        late = now - deadline
+        missed = int(late // self.period_s)
+        self.next_s = deadline + (missed + 1) * self.period_s
+        return now, late, missed
