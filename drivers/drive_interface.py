@@ -1,0 +1,97 @@
+"""What the real-time loop needs from the two track drives, whatever protocol they speak.
+
+The loop calls, once per cycle: poll() → (control) → send() → sync(), and heartbeat(now)
+every cycle (the implementation decides when a frame is due). bring_up() is the one blocking
+call, made before the loop starts or to recover a drive that stopped. A CANopen CiA 402 pair
+(drivers/canopen_drive.py) implements it; an ODrive "CAN Simple" pair can implement it too
+(sync and heartbeat may be no-ops there).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+from daemon.samples import CrawlerSetpoint, TrackSample
+
+
+class DriveError(Exception):
+    """A drive could not be brought to, or kept in, the state the loop needs."""
+
+    def __init__(self, node: int, state: str, detail: str) -> None:
+        super().__init__(f"drive node {node} (state {state!r}): {detail}")
+        self.node = node
+        self.state = state
+        self.detail = detail
+
+
+class DriveConfigError(DriveError):
+    """The drive did not answer its configuration, refused it, or is not the expected kind."""
+
+
+class DriveEnableError(DriveError):
+    """The drive answered but did not walk to operation enabled: stuck in `state`."""
+
+
+@dataclass(frozen=True, slots=True)
+class DriveStatus:
+    """One drive as the daemon last saw it (for the supervisor and the log)."""
+
+    node_id: int
+    state: str  # CiA 402 state name, "unknown" before the first statusword
+    fault: bool
+    last_emcy_code: int | None  # last emergency code received; 0x0000 = error reset
+    active_emcy_codes: tuple[int, ...]
+    link_state: str  # CANopen: NMT state from the drive's heartbeat
+    frames_rx: int
+    frames_tx: int
+    rejected: int  # frames or setpoints refused (bad DLC, out of range, non-finite)
+    clamped: int  # setpoints limited to the configured speed range
+    last_feedback_s: float | None  # injected clock at the last accepted speed/position
+    last_heartbeat_s: float | None  # injected clock at the drive's last heartbeat
+
+
+@dataclass(frozen=True, slots=True)
+class TrackDrivesStatus:
+    left: DriveStatus
+    right: DriveStatus
+
+
+class TrackDrives(ABC):
+    """A left and a right track drive on one bus, in SI units (belt m/s, m)."""
+
+    @abstractmethod
+    def bring_up(self, timeout_s: float) -> None:
+        """Configure both drives and enable them with a zero target, blocking.
+
+        Raises a DriveError subclass naming the node and the state it got stuck in; on failure
+        both drives are left disabled.
+        """
+
+    @abstractmethod
+    def poll(self) -> TrackSample | None:
+        """Drain received frames without blocking; a sample once both drives reported anew."""
+
+    @abstractmethod
+    def send(self, setpoint: CrawlerSetpoint) -> None:
+        """One speed command per drive. Zero unless the drive is enabled and was brought up."""
+
+    @abstractmethod
+    def sync(self) -> None:
+        """Mark the sampling instant of this cycle (CANopen: the SYNC frame)."""
+
+    @abstractmethod
+    def heartbeat(self, now_s: float) -> None:
+        """Produce the daemon's liveness signal if one is due at `now_s`."""
+
+    @abstractmethod
+    def quick_stop(self) -> None:
+        """Brake both tracks on the drives' quick-stop ramp; stays stopped until bring_up."""
+
+    @abstractmethod
+    def disable(self) -> None:
+        """Remove power from both motors; stays disabled until bring_up."""
+
+    @abstractmethod
+    def status(self) -> TrackDrivesStatus:
+        """Per-drive state, fault, emergency and frame counters."""
