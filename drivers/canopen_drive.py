@@ -1,0 +1,515 @@
+"""The two track drives as CANopen CiA 402 nodes in profile velocity mode.
+
+Split by rate. The cyclic frames (RPDO1 out, SYNC out, TPDO1/TPDO2 in) are raw python-can
+messages through precompiled structs: one reused Message per drive, no canopen PDO objects.
+The canopen library does what is rare and stateful: NMT commands, SDO configuration, and
+consuming EMCY and the drives' heartbeats (its RemoteNode callbacks, fed through
+Network.notify).
+
+Threads: bring_up() blocks in canopen's SDO client, which waits for a response another
+thread must deliver, so bring_up runs a python-can Notifier for its own duration and stops
+it before returning. After that nothing runs behind the loop's back: poll() reads the bus
+itself, and every callback runs inside poll().
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import can
+import canopen
+from canopen.sdo import SdoAbortedError, SdoCommunicationError
+
+from daemon.samples import CrawlerSetpoint, TrackSample
+from drivers import cia402
+from drivers.cia402 import State, Verdict
+from drivers.drive_interface import (
+    DriveConfigError,
+    DriveEnableError,
+    DriveStatus,
+    TrackDrives,
+    TrackDrivesStatus,
+)
+
+COB_SYNC = 0x080
+COB_EMCY = 0x080
+COB_TPDO1 = 0x180
+COB_RPDO1 = 0x200
+COB_TPDO2 = 0x280
+COB_SDO_TX = 0x580
+COB_HEARTBEAT = 0x700
+COB_ID_INVALID = 0x80000000  # PDO COB-ID bit 31: PDO disabled
+
+NMT_START = 0x01
+NMT_PRE_OPERATIONAL = 0x80
+NMT_STATE_OPERATIONAL = 0x05
+
+ABORT_QUICK_STOP = 3  # 0x6007: quick stop on heartbeat or RPDO loss
+TRANSMISSION_SYNC_EVERY = 1  # PDO transmission type: every SYNC
+TRANSMISSION_EVENT = 255  # PDO transmission type: on change / event timer
+CIA402_PROFILE = 402  # low 16 bits of 0x1000 device type
+
+_WALK_RESEND_S = 0.01  # resend the walk's controlword if no state change came back
+_NOTIFIER_TIMEOUT_S = 0.005  # how long stopping bring_up's notifier may take
+
+
+@dataclass(frozen=True, slots=True)
+class HeartbeatSettings:
+    """Daemon ↔ drive liveness (CiA 301 heartbeat), in seconds.
+
+    The daemon produces its heartbeat every `producer_period_s`; each drive's consumer
+    (0x1016) quick-stops it when none arrived for `consumer_timeout_s`. The drives produce
+    theirs every `drive_period_s` (0x1017).
+    """
+
+    daemon_node_id: int = 0x7F
+    producer_period_s: float = 0.01
+    consumer_timeout_s: float = 0.05
+    drive_period_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.daemon_node_id <= 127:
+            raise ValueError("daemon_node_id must be 1..127")
+        if not 0 < self.producer_period_s < self.consumer_timeout_s <= 65.535:
+            raise ValueError("need 0 < producer_period_s < consumer_timeout_s <= 65.535 s")
+        if not 0.001 <= self.drive_period_s <= 65.535:
+            raise ValueError("drive_period_s must be 1 ms .. 65.535 s")
+
+
+@dataclass(frozen=True, slots=True)
+class ProfileRamps:
+    """Drive-side profile ramps (0x6083/0x6084/0x6085), m/s² at the belt."""
+
+    accel_mps2: float = 4.0
+    decel_mps2: float = 4.0
+    quick_stop_decel_mps2: float = 6.0
+
+    def __post_init__(self) -> None:
+        for value in (self.accel_mps2, self.decel_mps2, self.quick_stop_decel_mps2):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError("ramps must be finite and > 0")
+
+
+def _u8(v: int) -> bytes:
+    return struct.pack("<B", v)
+
+
+def _i8(v: int) -> bytes:
+    return struct.pack("<b", v)
+
+
+def _u16(v: int) -> bytes:
+    return struct.pack("<H", v)
+
+
+def _i16(v: int) -> bytes:
+    return struct.pack("<h", v)
+
+
+def _u32(v: int) -> bytes:
+    return struct.pack("<L", v)
+
+
+def _i32(v: int) -> bytes:
+    return struct.pack("<l", v)
+
+
+def _pdo_writes(comm: int, mapping: int, cob_id: int, transmission: int,
+                entries: tuple[int, ...], event_timer_ms: int | None = None,
+                ) -> list[tuple[int, int, bytes]]:
+    """CiA 301 PDO (re)mapping order: disable, set type, clear map, map, count, enable."""
+    writes = [(comm, 1, _u32(COB_ID_INVALID | cob_id)), (comm, 2, _u8(transmission))]
+    if event_timer_ms is not None:
+        writes.append((comm, 5, _u16(event_timer_ms)))
+    writes.append((mapping, 0, _u8(0)))
+    writes += [(mapping, sub, _u32(entry)) for sub, entry in enumerate(entries, start=1)]
+    writes += [(mapping, 0, _u8(len(entries))), (comm, 1, _u32(cob_id))]
+    return writes
+
+
+def configuration_writes(node_id: int, units: cia402.DriveUnits, ramps: ProfileRamps,
+                         heartbeat: HeartbeatSettings, status_period_s: float,
+                         ) -> list[tuple[int, int, bytes]]:
+    """The SDO downloads of bring-up (reference/protocols.md), in order, while pre-operational.
+
+    Starts with disable voltage and a zero target so a drive left enabled by an earlier run
+    stops before it is reconfigured.
+    """
+    consumer = heartbeat.daemon_node_id << 16 | round(heartbeat.consumer_timeout_s * 1000)
+    return [
+        (0x6040, 0, _u16(cia402.CW_DISABLE_VOLTAGE)),
+        (0x60FF, 0, _i32(0)),
+        (0x6060, 0, _i8(cia402.MODE_PROFILE_VELOCITY)),
+        (0x6083, 0, _u32(cia402.accel_to_counts(ramps.accel_mps2, units))),
+        (0x6084, 0, _u32(cia402.accel_to_counts(ramps.decel_mps2, units))),
+        (0x6085, 0, _u32(cia402.accel_to_counts(ramps.quick_stop_decel_mps2, units))),
+        *_pdo_writes(0x1400, 0x1600, COB_RPDO1 + node_id, TRANSMISSION_EVENT,
+                     cia402.RPDO1_MAPPING),
+        *_pdo_writes(0x1800, 0x1A00, COB_TPDO1 + node_id, TRANSMISSION_SYNC_EVERY,
+                     cia402.TPDO1_MAPPING),
+        *_pdo_writes(0x1801, 0x1A01, COB_TPDO2 + node_id, TRANSMISSION_EVENT,
+                     cia402.TPDO2_MAPPING, event_timer_ms=round(status_period_s * 1000)),
+        (0x1016, 1, _u32(consumer)),
+        (0x1017, 0, _u16(round(heartbeat.drive_period_s * 1000))),
+        (0x6007, 0, _i16(ABORT_QUICK_STOP)),
+    ]
+
+
+class _Drive:
+    """One drive's cyclic state: its reused RPDO1 frame, last feedback, counters."""
+
+    __slots__ = (
+        "bus", "clamped", "clock", "controlword", "emcy_code", "fresh", "last_feedback_s",
+        "last_heartbeat_s", "limit_mps", "node", "node_id", "position_counts", "raw_position",
+        "rejected", "rpdo", "rx", "speed_mps", "state", "state_changed", "statusword", "tx",
+        "units",
+    )
+
+    def __init__(self, bus: can.BusABC, node: canopen.RemoteNode, units: cia402.DriveUnits,
+                 clock: Callable[[], float], state_changed: threading.Event) -> None:
+        self.bus = bus
+        self.node = node
+        self.node_id = node.id
+        self.units = units
+        self.clock = clock
+        self.state_changed = state_changed
+        self.limit_mps = units.max_speed_mps
+        self.rpdo = can.Message(arbitration_id=COB_RPDO1 + node.id, is_extended_id=False,
+                                data=bytearray(cia402.RPDO1.size))
+        self.controlword = cia402.CW_DISABLE_VOLTAGE  # gate: targets stay 0 until enabled
+        self.statusword: int | None = None
+        self.state = State.UNKNOWN
+        self.speed_mps = 0.0
+        self.position_counts = 0
+        self.raw_position: int | None = None
+        self.fresh = False
+        self.emcy_code: int | None = None
+        self.last_feedback_s: float | None = None
+        self.last_heartbeat_s: float | None = None
+        self.rx = self.tx = self.rejected = self.clamped = 0
+        node.emcy.add_callback(self.on_emcy)
+
+    def command(self, speed_mps: float) -> None:
+        """Send RPDO1: limited setpoint, zero unless enabled and reported enabled."""
+        speed, verdict = cia402.limit_speed(speed_mps, self.limit_mps)
+        if verdict is Verdict.CLAMPED:
+            self.clamped += 1
+        elif verdict is Verdict.REJECTED:
+            self.rejected += 1
+        if (self.controlword != cia402.CW_ENABLE_OPERATION
+                or self.state is not State.OPERATION_ENABLED):
+            speed = 0.0
+        self._send(self.controlword, round(speed * self.units.counts_per_m))
+
+    def write_controlword(self, controlword: int) -> None:
+        """Send RPDO1 with `controlword` and a zero target."""
+        self._send(controlword, 0)
+
+    def _send(self, controlword: int, target_counts: int) -> None:
+        cia402.RPDO1.pack_into(self.rpdo.data, 0, controlword, target_counts)
+        self.bus.send(self.rpdo)
+        self.tx += 1
+
+    def on_tpdo1(self, msg: can.Message) -> None:
+        decoded = cia402.decode_tpdo1(msg.data, self.units.feedback_limit_counts)
+        if decoded is None:
+            self.rejected += 1
+            return
+        velocity, raw = decoded
+        if self.raw_position is None:
+            self.position_counts = raw
+        else:
+            self.position_counts += cia402.delta_i32(raw, self.raw_position)
+        self.raw_position = raw
+        self.speed_mps = velocity / self.units.counts_per_m
+        self.fresh = True
+        self.last_feedback_s = self.clock()
+        self.rx += 1
+
+    def on_tpdo2(self, msg: can.Message) -> None:
+        statusword = cia402.decode_tpdo2(msg.data)
+        if statusword is None:
+            self.rejected += 1
+            return
+        self.rx += 1
+        self.statusword = statusword
+        state = cia402.decode_statusword(statusword)
+        if state is not self.state:
+            self.state = state
+            self.state_changed.set()
+
+    def on_heartbeat(self) -> None:
+        self.last_heartbeat_s = self.clock()
+
+    def on_emcy(self, entry: canopen.emcy.EmcyError) -> None:
+        """canopen's EmcyConsumer keeps every EMCY in `log` forever: keep only the last few."""
+        self.emcy_code = entry.code
+        del self.node.emcy.log[:-16]
+
+    def status(self) -> DriveStatus:
+        fault = self.statusword is not None and bool(self.statusword & cia402.STATUSWORD_FAULT)
+        return DriveStatus(
+            node_id=self.node_id,
+            state=str(self.state),
+            fault=fault,
+            last_emcy_code=self.emcy_code,
+            active_emcy_codes=tuple(e.code for e in self.node.emcy.active),
+            link_state=self.node.nmt.state if self.last_heartbeat_s is not None else "unknown",
+            frames_rx=self.rx,
+            frames_tx=self.tx,
+            rejected=self.rejected,
+            clamped=self.clamped,
+            last_feedback_s=self.last_feedback_s,
+            last_heartbeat_s=self.last_heartbeat_s,
+        )
+
+
+# Frames that go to canopen, with the DLC canopen's decoders assume (they raise otherwise).
+_CANOPEN_DLC = {COB_EMCY: 8, COB_HEARTBEAT: 1, COB_SDO_TX: 8}
+
+
+class CanopenTrackDrives(TrackDrives):
+    """Left and right CiA 402 drives in profile velocity mode on one python-can bus.
+
+    `clock` is the process's injected monotonic clock: it stamps samples (t_s is the clock
+    at the SYNC the drives sampled on) and status times. bring_up's own waits use real time.
+    """
+
+    def __init__(self, bus: can.BusABC, left_node_id: int, right_node_id: int,
+                 left_units: cia402.DriveUnits, right_units: cia402.DriveUnits,
+                 clock: Callable[[], float], *,
+                 heartbeat: HeartbeatSettings | None = None,
+                 ramps: ProfileRamps | None = None,
+                 status_period_s: float = 0.1,
+                 step_timeout_s: float = 0.5,
+                 sdo_timeout_s: float = 0.3,
+                 max_frames_per_poll: int = 64) -> None:
+        ids = {left_node_id, right_node_id}
+        self._hb = heartbeat or HeartbeatSettings()
+        if len(ids) != 2 or not ids <= set(range(1, 128)) or self._hb.daemon_node_id in ids:
+            raise ValueError("node ids must be distinct, 1..127, and not the daemon's")
+        self._bus = bus
+        self._clock = clock
+        self._ramps = ramps or ProfileRamps()
+        self._status_period_s = status_period_s
+        self._step_timeout_s = step_timeout_s
+        self._max_frames = max_frames_per_poll
+        self._network = canopen.Network(bus)  # never connect(): no notifier thread of its own
+        self._state_changed = threading.Event()
+        self._left = self._make_drive(left_node_id, left_units, sdo_timeout_s)
+        self._right = self._make_drive(right_node_id, right_units, sdo_timeout_s)
+        self._drives = (self._left, self._right)
+        self._routes = self._build_routes()
+        self._sync_msg = can.Message(arbitration_id=COB_SYNC, is_extended_id=False, data=b"")
+        self._heartbeat_msg = can.Message(
+            arbitration_id=COB_HEARTBEAT + self._hb.daemon_node_id, is_extended_id=False,
+            data=bytes([NMT_STATE_OPERATIONAL]))
+        self._sync_t: float | None = None
+        self._next_heartbeat_s = -math.inf
+
+    def _make_drive(self, node_id: int, units: cia402.DriveUnits, sdo_timeout_s: float
+                    ) -> _Drive:
+        node = canopen.RemoteNode(node_id, canopen.ObjectDictionary())
+        node.sdo.RESPONSE_TIMEOUT = sdo_timeout_s
+        self._network.add_node(node)
+        return _Drive(self._bus, node, units, self._clock, self._state_changed)
+
+    def _build_routes(self) -> dict[int, Callable[[can.Message], None]]:
+        routes: dict[int, Callable[[can.Message], None]] = {}
+        for drive in self._drives:
+            nid = drive.node_id
+            routes[COB_TPDO1 + nid] = drive.on_tpdo1
+            routes[COB_TPDO2 + nid] = drive.on_tpdo2
+            for base in _CANOPEN_DLC:
+                routes[base + nid] = self._canopen_route(drive, base)
+        return routes
+
+    def _canopen_route(self, drive: _Drive, base: int) -> Callable[[can.Message], None]:
+        dlc = _CANOPEN_DLC[base]
+
+        def route(msg: can.Message) -> None:
+            if len(msg.data) != dlc:
+                drive.rejected += 1
+                return
+            try:
+                self._network.notify(msg.arbitration_id, msg.data, msg.timestamp)
+            except Exception:  # a canopen decoder choked on it: count, never raise
+                drive.rejected += 1
+                return
+            drive.rx += 1
+            if base == COB_HEARTBEAT:
+                drive.on_heartbeat()
+
+        return route
+
+    def _on_message(self, msg: can.Message) -> None:
+        """Route one received frame; foreign frames are ignored, malformed ours counted."""
+        route = self._routes.get(msg.arbitration_id)
+        if route is None or msg.is_extended_id or msg.is_error_frame:
+            return
+        if msg.is_remote_frame:
+            self._owner(msg.arbitration_id).rejected += 1
+            return
+        route(msg)
+
+    def _owner(self, cob_id: int) -> _Drive:
+        return self._left if cob_id & 0x7F == self._left.node_id else self._right
+
+    # ---- the loop's calls ---------------------------------------------------------------
+
+    def poll(self) -> TrackSample | None:
+        recv = self._bus.recv
+        for _ in range(self._max_frames):
+            msg = recv(0.0)
+            if msg is None:
+                break
+            self._on_message(msg)
+        left, right = self._left, self._right
+        if not (left.fresh and right.fresh):
+            return None
+        left.fresh = right.fresh = False
+        t_s = self._sync_t if self._sync_t is not None else self._clock()
+        return TrackSample(
+            t_s=t_s,
+            left_speed_mps=left.speed_mps,
+            right_speed_mps=right.speed_mps,
+            left_position_m=left.position_counts / left.units.counts_per_m,
+            right_position_m=right.position_counts / right.units.counts_per_m,
+        )
+
+    def send(self, setpoint: CrawlerSetpoint) -> None:
+        self._left.command(setpoint.left_mps)
+        self._right.command(setpoint.right_mps)
+
+    def sync(self) -> None:
+        self._sync_t = self._clock()
+        self._bus.send(self._sync_msg)
+
+    def heartbeat(self, now_s: float) -> None:
+        if now_s >= self._next_heartbeat_s:
+            self._bus.send(self._heartbeat_msg)
+            period = self._hb.producer_period_s
+            self._next_heartbeat_s = max(self._next_heartbeat_s + period, now_s)
+
+    def quick_stop(self) -> None:
+        self._hold(cia402.CW_QUICK_STOP)
+
+    def disable(self) -> None:
+        self._hold(cia402.CW_DISABLE_VOLTAGE)
+
+    def _hold(self, controlword: int) -> None:
+        for drive in self._drives:
+            drive.controlword = controlword
+            drive.write_controlword(controlword)
+
+    def status(self) -> TrackDrivesStatus:
+        return TrackDrivesStatus(left=self._left.status(), right=self._right.status())
+
+    # ---- bring-up (blocking) ------------------------------------------------------------
+
+    def bring_up(self, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        for drive in self._drives:
+            drive.controlword = cia402.CW_DISABLE_VOLTAGE
+        notifier = can.Notifier(self._bus, [self._on_message], timeout=_NOTIFIER_TIMEOUT_S)
+        try:
+            for drive in self._drives:
+                self._configure(drive, deadline)
+            for drive in self._drives:
+                drive.node.nmt.send_command(NMT_START)
+            self._walk(deadline)
+        except BaseException:
+            self.disable()
+            raise
+        finally:
+            notifier.stop(timeout=10 * _NOTIFIER_TIMEOUT_S)
+        for drive in self._drives:
+            drive.controlword = cia402.CW_ENABLE_OPERATION
+
+    def _configure(self, drive: _Drive, deadline: float) -> None:
+        """NMT pre-operational, check it is a 402 drive, then the SDO downloads."""
+        drive.node.nmt.send_command(NMT_PRE_OPERATIONAL)
+        device_type = self._upload(drive, 0x1000, 0, "<L", deadline)
+        if device_type & 0xFFFF != CIA402_PROFILE:
+            raise DriveConfigError(drive.node_id, str(drive.state),
+                                   f"device type 0x{device_type:08X} is not a CiA 402 drive")
+        writes = configuration_writes(drive.node_id, drive.units, self._ramps, self._hb,
+                                      self._status_period_s)
+        for index, subindex, data in writes:
+            self._sdo(drive, deadline, f"write 0x{index:04X}:{subindex}",
+                      drive.node.sdo.download, index, subindex, data)
+        mode = self._upload(drive, 0x6061, 0, "<b", deadline)
+        if mode != cia402.MODE_PROFILE_VELOCITY:
+            raise DriveConfigError(drive.node_id, str(drive.state),
+                                   f"mode display 0x6061 = {mode}, wanted profile velocity")
+
+    def _upload(self, drive: _Drive, index: int, subindex: int, fmt: str, deadline: float
+                ) -> int:
+        data = self._sdo(drive, deadline, f"read 0x{index:04X}:{subindex}",
+                         drive.node.sdo.upload, index, subindex)
+        try:
+            return struct.unpack(fmt, data)[0]
+        except struct.error as exc:
+            raise DriveConfigError(drive.node_id, str(drive.state),
+                                   f"read 0x{index:04X}:{subindex}: {len(data)} bytes") from exc
+
+    def _sdo(self, drive: _Drive, deadline: float, what: str,
+             call: Callable[..., bytes | None], *args: object) -> bytes:
+        if time.monotonic() > deadline:
+            raise DriveConfigError(drive.node_id, str(drive.state),
+                                   f"bring-up timed out before {what}")
+        try:
+            return call(*args) or b""
+        except SdoAbortedError as exc:
+            raise DriveConfigError(drive.node_id, str(drive.state),
+                                   f"{what} refused: {exc}") from exc
+        except SdoCommunicationError as exc:
+            raise DriveConfigError(drive.node_id, str(drive.state),
+                                   f"{what}: no SDO answer ({exc})") from exc
+
+    def _walk(self, deadline: float) -> None:
+        """Controlword steps until both drives report operation enabled (TPDO2).
+
+        Each drive must change state within step_timeout_s of the last change; the whole
+        walk must end by `deadline`. The daemon's heartbeat runs meanwhile, arming the
+        drives' consumers, so the loop must start heartbeat(now) without a long gap.
+        """
+        for drive in self._drives:
+            drive.statusword = self._upload(drive, 0x6041, 0, "<H", deadline)
+            drive.state = cia402.decode_statusword(drive.statusword)
+        now = time.monotonic()
+        seen = {d.node_id: (d.state, now) for d in self._drives}
+        sent = {d.node_id: cia402.CW_DISABLE_VOLTAGE for d in self._drives}
+        next_send = next_heartbeat = now
+        while True:
+            now = time.monotonic()
+            pending = [d for d in self._drives if d.state is not State.OPERATION_ENABLED]
+            if not pending:
+                return
+            changed = False
+            for drive in pending:
+                state, since = seen[drive.node_id]
+                if drive.state is not state:
+                    seen[drive.node_id] = (drive.state, now)
+                    changed = True
+                elif now - since > self._step_timeout_s or now > deadline:
+                    raise DriveEnableError(
+                        drive.node_id, str(drive.state),
+                        f"no progress towards operation enabled after controlword "
+                        f"0x{sent[drive.node_id]:04X} for {now - since:.2f} s")
+            if changed or now >= next_send:
+                for drive in pending:
+                    sent[drive.node_id] = cia402.next_enable_command(drive.state,
+                                                                     sent[drive.node_id])
+                    drive.write_controlword(sent[drive.node_id])
+                next_send = now + _WALK_RESEND_S
+            if now >= next_heartbeat:
+                self._bus.send(self._heartbeat_msg)
+                next_heartbeat = now + self._hb.producer_period_s
+            self._state_changed.wait(0.002)
+            self._state_changed.clear()
