@@ -311,6 +311,7 @@ class CanopenTrackDrives(TrackDrives):
             data=bytes([NMT_STATE_OPERATIONAL]))
         self._sync_t: float | None = None
         self._next_heartbeat_s = -math.inf
+        self._sdo_open = False  # SDO responses expected only while bring_up runs
 
     def _make_drive(self, node_id: int, units: cia402.DriveUnits, sdo_timeout_s: float
                     ) -> _Drive:
@@ -333,7 +334,8 @@ class CanopenTrackDrives(TrackDrives):
         dlc = _CANOPEN_DLC[base]
 
         def route(msg: can.Message) -> None:
-            if len(msg.data) != dlc:
+            # Outside bring-up no SDO is pending, and canopen would queue the frame forever.
+            if len(msg.data) != dlc or (base == COB_SDO_TX and not self._sdo_open):
                 drive.rejected += 1
                 return
             try:
@@ -416,6 +418,7 @@ class CanopenTrackDrives(TrackDrives):
         deadline = time.monotonic() + timeout_s
         for drive in self._drives:
             drive.controlword = cia402.CW_DISABLE_VOLTAGE
+        self._sdo_open = True
         notifier = can.Notifier(self._bus, [self._on_message], timeout=_NOTIFIER_TIMEOUT_S)
         try:
             for drive in self._drives:
@@ -428,6 +431,7 @@ class CanopenTrackDrives(TrackDrives):
             raise
         finally:
             notifier.stop(timeout=10 * _NOTIFIER_TIMEOUT_S)
+            self._sdo_open = False
         for drive in self._drives:
             drive.controlword = cia402.CW_ENABLE_OPERATION
 
