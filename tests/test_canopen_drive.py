@@ -1,0 +1,324 @@
+"""CanopenTrackDrives against two emulated CiA 402 drives on an in-process virtual CAN bus.
+
+Bring-up runs with the emulators on EmulatorPump (the daemon blocks on SDO); afterwards the
+tests step daemon and emulators in lockstep on a manual clock, one 1 ms cycle at a time.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+import uuid
+from dataclasses import dataclass, field
+
+import can
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from daemon.samples import CrawlerSetpoint, TrackSample
+from drivers.canopen_drive import CanopenTrackDrives, HeartbeatSettings, ProfileRamps
+from drivers.cia402 import DriveUnits, State
+from drivers.drive_interface import DriveConfigError, DriveEnableError
+from sim.drive_emulator import EMCY_HEARTBEAT_LOST, EMCY_OVERCURRENT, DriveEmulator, EmulatorPump
+
+LEFT, RIGHT, DAEMON = 1, 2, 0x7F
+LEFT_UNITS = DriveUnits(4096, 20, 0.1)
+RIGHT_UNITS = DriveUnits(4096, 20, 0.1, invert=True)  # mirrored motor
+QUANTUM_M = 1 / LEFT_UNITS.counts_per_m  # one count, in metres
+HEARTBEAT = HeartbeatSettings(daemon_node_id=DAEMON, producer_period_s=0.01,
+                              consumer_timeout_s=0.05, drive_period_s=0.1)
+RAMPS = ProfileRamps(accel_mps2=20.0, decel_mps2=20.0, quick_stop_decel_mps2=5.0)
+STEP_TIMEOUT_S = 0.3
+SDO_TIMEOUT_S = 0.5  # generous: the test machine's two cores are shared
+CYCLE_S = 0.001
+STOP = CrawlerSetpoint(0.0, 0.0)
+
+
+class ManualClock:
+    def __init__(self, start_s: float = 100.0) -> None:
+        self.now_s = start_s
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+@dataclass
+class Rig:
+    drives: CanopenTrackDrives
+    left: DriveEmulator
+    right: DriveEmulator | None
+    clock: ManualClock
+    watch: can.BusABC  # a bystander on the bus, to see what goes over the wire
+    buses: list[can.BusABC] = field(default_factory=list)
+
+    def emulators(self) -> list[DriveEmulator]:
+        return [e for e in (self.left, self.right) if e is not None]
+
+    def bring_up(self, timeout_s: float = 2.0) -> None:
+        with EmulatorPump(self.emulators(), self.clock):
+            self.drives.bring_up(timeout_s)
+
+    def step(self, setpoint: CrawlerSetpoint = STOP, *,
+             heartbeat: bool = True) -> TrackSample | None:
+        """One loop cycle: poll → send → sync (→ heartbeat), then the drives run."""
+        self.clock.now_s = round(self.clock.now_s + CYCLE_S, 9)
+        now = self.clock()
+        sample = self.drives.poll()
+        if heartbeat:
+            self.drives.heartbeat(now)
+        self.drives.send(setpoint)
+        self.drives.sync()
+        for emulator in self.emulators():
+            emulator.process(now)
+        return sample
+
+    def watched(self) -> list[can.Message]:
+        frames = []
+        while (msg := self.watch.recv(0.0)) is not None:
+            frames.append(msg)
+        return frames
+
+
+def make_rig(*, with_right: bool = True, sdo_timeout_s: float = SDO_TIMEOUT_S) -> Rig:
+    channel = f"crawlerd-test-{uuid.uuid4()}"
+    buses: list[can.BusABC] = []
+
+    def bus() -> can.BusABC:
+        buses.append(can.Bus(interface="virtual", channel=channel))
+        return buses[-1]
+
+    clock = ManualClock()
+    left = DriveEmulator(bus(), LEFT, LEFT_UNITS)
+    right = DriveEmulator(bus(), RIGHT, RIGHT_UNITS) if with_right else None
+    drives = CanopenTrackDrives(bus(), LEFT, RIGHT, LEFT_UNITS, RIGHT_UNITS, clock,
+                                heartbeat=HEARTBEAT, ramps=RAMPS, step_timeout_s=STEP_TIMEOUT_S,
+                                sdo_timeout_s=sdo_timeout_s)
+    return Rig(drives, left, right, clock, bus(), buses)
+
+
+@pytest.fixture
+def rig():
+    rig = make_rig()
+    yield rig
+    for bus in rig.buses:
+        bus.shutdown()
+
+
+@pytest.fixture
+def running(rig):
+    """Both drives brought up and a few cycles run."""
+    rig.bring_up()
+    for _ in range(5):
+        rig.step()
+    return rig
+
+
+def test_bring_up_reaches_operation_enabled_in_profile_velocity(rig):
+    rig.bring_up()
+    rig.step()
+    status = rig.drives.status()
+    for emulator, seen in ((rig.left, status.left), (rig.right, status.right)):
+        assert emulator.state is State.OPERATION_ENABLED
+        assert emulator.nmt_state == "OPERATIONAL"
+        assert emulator.peak_target_counts == 0
+        assert seen.state == "operation enabled" and not seen.fault
+        assert seen.link_state == "OPERATIONAL"
+
+
+def test_setpoints_reach_the_drives_and_feedback_returns_in_si(running):
+    rig = running
+    setpoint = CrawlerSetpoint(right_mps=0.4, left_mps=-0.3)
+    for _ in range(50):  # 0.4 m/s at 20 m/s² takes 20 ms
+        rig.step(setpoint)
+    assert rig.left.target_speed_mps == pytest.approx(-0.3, abs=QUANTUM_M)
+    assert rig.right.target_speed_mps == pytest.approx(0.4, abs=QUANTUM_M)
+    assert rig.right.target_velocity_counts < 0  # mirrored motor turns the other way
+    assert rig.left.target_velocity_counts < 0
+
+    rig.left.report(belt_speed_mps=-0.29, belt_position_m=1.5)
+    rig.right.report(belt_speed_mps=0.41, belt_position_m=-2.25)
+    rig.step(setpoint)  # the drives sample on this cycle's SYNC
+    sync_time = rig.clock()
+    sample = rig.step(setpoint)
+    assert sample is not None
+    assert sample.t_s == sync_time
+    assert sample.left_speed_mps == pytest.approx(-0.29, abs=QUANTUM_M)
+    assert sample.right_speed_mps == pytest.approx(0.41, abs=QUANTUM_M)
+    assert sample.left_position_m == pytest.approx(1.5, abs=QUANTUM_M)
+    assert sample.right_position_m == pytest.approx(-2.25, abs=QUANTUM_M)
+
+
+def test_position_stays_continuous_across_the_drive_counter_wrap(running):
+    rig = running
+    wrap_m = 2**31 / LEFT_UNITS.counts_per_m  # ≈ 16.5 km of belt
+    for position in (wrap_m - 0.01, wrap_m + 0.01):
+        rig.left.report(0.0, position)
+        rig.step()
+        sample = rig.step()
+    assert sample is not None
+    assert sample.left_position_m == pytest.approx(wrap_m + 0.01, abs=QUANTUM_M)
+
+
+def test_setpoints_are_limited_and_nonfinite_ones_stop(running):
+    rig = running
+    for _ in range(200):
+        rig.step(CrawlerSetpoint(right_mps=math.nan, left_mps=50.0))
+    assert rig.left.target_speed_mps == pytest.approx(LEFT_UNITS.max_speed_mps, abs=QUANTUM_M)
+    assert rig.right.target_speed_mps == 0.0
+    status = rig.drives.status()
+    assert status.left.clamped == 200 and status.left.rejected == 0
+    assert status.right.rejected == 200
+
+
+def test_drive_refusing_to_enable_is_named_and_never_gets_a_target(rig):
+    rig.right.refuse_enable = True
+    started = time.monotonic()
+    with pytest.raises(DriveEnableError) as caught:
+        rig.bring_up(timeout_s=2.0)
+    elapsed = time.monotonic() - started
+    assert caught.value.node == RIGHT
+    assert caught.value.state == "switched on"
+    assert "node 2" in str(caught.value) and "switched on" in str(caught.value)
+    assert STEP_TIMEOUT_S <= elapsed < 2.0
+    for _ in range(20):  # the loop carries on sending: nothing may move
+        rig.step(CrawlerSetpoint(0.5, 0.5))
+    assert rig.right.peak_target_counts == 0
+    assert rig.left.peak_target_counts == 0
+    assert rig.left.state is State.SWITCH_ON_DISABLED  # the good drive was disabled again
+
+
+def test_absent_drive_fails_configuration_naming_it():
+    rig = make_rig(with_right=False, sdo_timeout_s=0.1)
+    try:
+        started = time.monotonic()
+        with pytest.raises(DriveConfigError) as caught:
+            rig.bring_up(timeout_s=2.0)
+        assert caught.value.node == RIGHT
+        assert "no SDO answer" in str(caught.value)
+        assert time.monotonic() - started < 1.0
+    finally:
+        for bus in rig.buses:
+            bus.shutdown()
+
+
+def test_daemon_heartbeat_is_produced_at_its_period(running):
+    rig = running
+    rig.watched()
+    beats = []
+    for _ in range(100):
+        rig.step()
+        beats += [(rig.clock(), bytes(m.data)) for m in rig.watched()
+                  if m.arbitration_id == 0x700 + DAEMON]
+    assert len(beats) == 10
+    assert all(data == b"\x05" for _, data in beats)  # operational
+    gaps = [b[0] - a[0] for a, b in itertools.pairwise(beats)]
+    assert all(g == pytest.approx(HEARTBEAT.producer_period_s, abs=CYCLE_S) for g in gaps)
+
+
+def test_silent_daemon_makes_the_drives_quick_stop_within_the_consumer_time(running):
+    rig = running
+    cruise = CrawlerSetpoint(0.5, 0.5)
+    for _ in range(50):
+        rig.step(cruise)
+    assert rig.left.target_speed_mps == pytest.approx(0.5, abs=QUANTUM_M)
+    rig.watched()
+    last_beat = None
+    while last_beat is None:  # stop right after a heartbeat went out
+        rig.step(cruise)
+        if any(m.arbitration_id == 0x700 + DAEMON for m in rig.watched()):
+            last_beat = rig.clock()
+
+    stopped_at = {}
+    while len(stopped_at) < 2 and rig.clock() < last_beat + 1.0:
+        rig.step(cruise, heartbeat=False)  # the loop still streams 0x0F and 0.5 m/s
+        for emulator in rig.emulators():
+            if emulator.state is State.QUICK_STOP_ACTIVE:
+                stopped_at.setdefault(emulator.node_id, rig.clock())
+    limit = HEARTBEAT.consumer_timeout_s
+    assert all(last_beat + limit < t <= last_beat + limit + 0.010 for t in stopped_at.values())
+    assert len(stopped_at) == 2
+
+    braking_from = max(stopped_at.values())
+    for _ in range(40):
+        rig.step(cruise, heartbeat=False)
+    # 0.5 m/s braking at 5 m/s² (quick-stop ramp), 40 ms in: about 0.3 m/s left.
+    assert rig.left.target_speed_mps == pytest.approx(
+        0.5 - RAMPS.quick_stop_decel_mps2 * (rig.clock() - braking_from), abs=0.01)
+    for _ in range(100):
+        rig.step(cruise, heartbeat=True)  # heartbeat back: still stopped until bring-up
+    assert rig.left.target_speed_mps == 0.0 and rig.right.target_speed_mps == 0.0
+    status = rig.drives.status()
+    for seen in (status.left, status.right):
+        assert seen.state == "quick stop active"
+        assert seen.last_emcy_code == EMCY_HEARTBEAT_LOST
+    assert rig.left.state is State.QUICK_STOP_ACTIVE
+
+    rig.bring_up()
+    for _ in range(50):
+        rig.step(cruise)
+    assert rig.left.target_speed_mps == pytest.approx(0.5, abs=QUANTUM_M)
+
+
+def test_fault_is_surfaced_and_bring_up_clears_it(running):
+    rig = running
+    rig.left.inject_fault(EMCY_OVERCURRENT)
+    for _ in range(5):
+        rig.step(CrawlerSetpoint(0.5, 0.5))
+    left = rig.drives.status().left
+    assert left.fault and left.state == "fault"
+    assert left.last_emcy_code == EMCY_OVERCURRENT
+    assert left.active_emcy_codes == (EMCY_OVERCURRENT,)
+    assert rig.left.target_velocity_counts == 0  # no target for a drive not enabled
+
+    rig.bring_up()
+    rig.step()
+    left = rig.drives.status().left
+    assert left.state == "operation enabled" and not left.fault
+    assert left.active_emcy_codes == () and left.last_emcy_code == 0  # EMCY error reset
+
+
+def test_quick_stop_and_disable_commands(running):
+    rig = running
+    for _ in range(50):
+        rig.step(CrawlerSetpoint(0.5, 0.5))
+    rig.drives.quick_stop()
+    for _ in range(150):
+        rig.step(CrawlerSetpoint(0.5, 0.5))
+    assert rig.left.state is State.QUICK_STOP_ACTIVE and rig.left.target_speed_mps == 0.0
+    rig.drives.disable()
+    rig.step(CrawlerSetpoint(0.5, 0.5))
+    assert rig.left.state is rig.right.state is State.SWITCH_ON_DISABLED
+    rig.step()  # the daemon reads the new statusword (TPDO2) at the next poll
+    assert rig.drives.status().left.state == "switch on disabled"
+
+
+OUR_FRAMES = {  # base COB-ID: the DLC a well-formed frame has (None: check separately)
+    0x180: 8,  # TPDO1
+    0x280: 2,  # TPDO2
+    0x080: 8,  # EMCY
+    0x700: 1,  # heartbeat
+    0x580: None,  # SDO response: never expected outside bring-up
+}
+
+
+@settings(max_examples=300, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(base=st.sampled_from(sorted(OUR_FRAMES)), node=st.sampled_from([LEFT, RIGHT]),
+       data=st.binary(max_size=8), remote=st.booleans())
+def test_garbage_frames_are_counted_never_raised(rig, base, node, data, remote):
+    side = "left" if node == LEFT else "right"
+    before = getattr(rig.drives.status(), side)
+    rig.watch.send(can.Message(arbitration_id=base + node, is_extended_id=False,
+                               is_remote_frame=remote, dlc=len(data),
+                               data=None if remote else data))
+    rig.drives.poll()
+    after = getattr(rig.drives.status(), side)
+    expected_dlc = OUR_FRAMES[base]
+    well_formed = not remote and expected_dlc == len(data)
+    if base == 0x180 and well_formed:
+        velocity = int.from_bytes(data[:4], "little", signed=True)
+        well_formed = abs(velocity) <= LEFT_UNITS.feedback_limit_counts
+    assert after.rejected - before.rejected == (0 if well_formed else 1)
+    assert after.frames_rx - before.frames_rx == (1 if well_formed else 0)
