@@ -95,6 +95,20 @@ class ProfileRamps:
                 raise ValueError("ramps must be finite and > 0")
 
 
+DUE_SLACK_S = 1e-6  # a tick that misses a due time only by float rounding is on time
+
+
+def is_due(now_s: float, due_s: float) -> bool:
+    return now_s + DUE_SLACK_S >= due_s
+
+
+def next_due(due_s: float, period_s: float, now_s: float) -> float:
+    """Next time of a periodic frame just sent at `now_s` (due at `due_s`): on the grid of
+    the period, without drift, but restarting from now after a stall instead of bursting."""
+    following = due_s + period_s
+    return following if not is_due(now_s, following) else now_s + period_s
+
+
 def _u8(v: int) -> bytes:
     return struct.pack("<B", v)
 
@@ -393,10 +407,10 @@ class CanopenTrackDrives(TrackDrives):
         self._bus.send(self._sync_msg)
 
     def heartbeat(self, now_s: float) -> None:
-        if now_s >= self._next_heartbeat_s:
+        if is_due(now_s, self._next_heartbeat_s):
             self._bus.send(self._heartbeat_msg)
-            period = self._hb.producer_period_s
-            self._next_heartbeat_s = max(self._next_heartbeat_s + period, now_s)
+            self._next_heartbeat_s = next_due(self._next_heartbeat_s,
+                                              self._hb.producer_period_s, now_s)
 
     def quick_stop(self) -> None:
         self._hold(cia402.CW_QUICK_STOP)

@@ -33,6 +33,7 @@ import canopen.objectdictionary as cod
 from canopen.sdo import SdoAbortedError
 
 from drivers import cia402
+from drivers.canopen_drive import is_due, next_due
 from drivers.cia402 import State
 
 COB_SYNC = 0x080
@@ -176,10 +177,10 @@ class _LoopTask:
         self._due_s: float | None = None  # first frame at the next service()
 
     def service(self, now_s: float) -> None:
-        if self._due_s is None or now_s >= self._due_s:
+        if self._due_s is None or is_due(now_s, self._due_s):
             self._network.bus.send(self._msg)
             due = now_s if self._due_s is None else self._due_s
-            self._due_s = max(due + self._period_s, now_s)
+            self._due_s = next_due(due, self._period_s, now_s)
 
     def update(self, data: bytes) -> None:
         self._msg.data = bytearray(data)

@@ -217,6 +217,15 @@ def test_daemon_heartbeat_is_produced_at_its_period(running):
     assert all(g == pytest.approx(HEARTBEAT.producer_period_s, abs=CYCLE_S) for g in gaps)
 
 
+def test_heartbeat_schedule_keeps_its_period_from_the_first_beat(rig):
+    beats = []
+    for _ in range(35):
+        rig.step()
+        beats += [rig.clock() for m in rig.watched() if m.arbitration_id == 0x700 + DAEMON]
+    assert beats == pytest.approx([beats[0] + k * HEARTBEAT.producer_period_s
+                                   for k in range(4)])
+
+
 def test_silent_daemon_makes_the_drives_quick_stop_within_the_consumer_time(running):
     rig = running
     cruise = CrawlerSetpoint(0.5, 0.5)
