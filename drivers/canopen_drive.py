@@ -246,6 +246,9 @@ class _Drive:
         self.rx += 1
 
     def on_tpdo2(self, msg: can.Message) -> None:
+        """Statusword. A drive that leaves operation enabled by itself (fault, its heartbeat
+        consumer) gets quick stop from then on: some drives would take the streamed 0x0F as
+        a new enable command and drive off again. bring_up clears the latch."""
         statusword = cia402.decode_tpdo2(msg.data)
         if statusword is None:
             self.rejected += 1
@@ -254,6 +257,9 @@ class _Drive:
         self.statusword = statusword
         state = cia402.decode_statusword(statusword)
         if state is not self.state:
+            if (self.state is State.OPERATION_ENABLED
+                    and self.controlword == cia402.CW_ENABLE_OPERATION):
+                self.controlword = cia402.CW_QUICK_STOP
             self.state = state
             self.state_changed.set()
 

@@ -258,6 +258,8 @@ def test_silent_daemon_makes_the_drives_quick_stop_within_the_consumer_time(runn
     for _ in range(100):
         rig.step(cruise, heartbeat=True)  # heartbeat back: still stopped until bring-up
     assert rig.left.target_speed_mps == 0.0 and rig.right.target_speed_mps == 0.0
+    last_rpdo = [m for m in rig.watched() if m.arbitration_id == 0x200 + LEFT][-1]
+    assert bytes(last_rpdo.data) == bytes.fromhex("020000000000")  # quick stop, target 0
     status = rig.drives.status()
     for seen in (status.left, status.right):
         assert seen.state == "quick stop active"
