@@ -440,6 +440,10 @@ class CanopenTrackDrives(TrackDrives):
             drive.controlword = cia402.CW_DISABLE_VOLTAGE
         self._sdo_open = True
         notifier = can.Notifier(self._bus, [self._on_message], timeout=_NOTIFIER_TIMEOUT_S)
+        # The daemon's heartbeat must go on while SDO blocks this thread (a drive whose
+        # consumer is armed from an earlier run would stop on its own): python-can's cyclic
+        # sender produces it until bring-up ends, then heartbeat(now) takes over.
+        beat = self._bus.send_periodic(self._heartbeat_msg, self._hb.producer_period_s)
         try:
             for drive in self._drives:
                 self._configure(drive, deadline)
@@ -450,6 +454,7 @@ class CanopenTrackDrives(TrackDrives):
             self.disable()
             raise
         finally:
+            beat.stop()
             notifier.stop(timeout=10 * _NOTIFIER_TIMEOUT_S)
             self._sdo_open = False
         for drive in self._drives:
@@ -500,8 +505,7 @@ class CanopenTrackDrives(TrackDrives):
         """Controlword steps until both drives report operation enabled (TPDO2).
 
         Each drive must change state within step_timeout_s of the last change; the whole
-        walk must end by `deadline`. The daemon's heartbeat runs meanwhile, arming the
-        drives' consumers, so the loop must start heartbeat(now) without a long gap.
+        walk must end by `deadline`.
         """
         for drive in self._drives:
             drive.statusword = self._upload(drive, 0x6041, 0, "<H", deadline)
@@ -509,7 +513,7 @@ class CanopenTrackDrives(TrackDrives):
         now = time.monotonic()
         seen = {d.node_id: (d.state, now) for d in self._drives}
         sent = {d.node_id: cia402.CW_DISABLE_VOLTAGE for d in self._drives}
-        next_send = next_heartbeat = now
+        next_send = now
         while True:
             now = time.monotonic()
             pending = [d for d in self._drives if d.state is not State.OPERATION_ENABLED]
@@ -532,8 +536,5 @@ class CanopenTrackDrives(TrackDrives):
                                                                      sent[drive.node_id])
                     drive.write_controlword(sent[drive.node_id])
                 next_send = now + _WALK_RESEND_S
-            if now >= next_heartbeat:
-                self._bus.send(self._heartbeat_msg)
-                next_heartbeat = now + self._hb.producer_period_s
             self._state_changed.wait(0.002)
             self._state_changed.clear()

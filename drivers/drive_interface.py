@@ -65,7 +65,8 @@ class TrackDrives(ABC):
         """Configure both drives and enable them with a zero target, blocking.
 
         Raises a DriveError subclass naming the node and the state it got stuck in; on failure
-        both drives are left disabled.
+        both drives are left disabled. The implementation keeps the daemon's liveness signal
+        going while it blocks; the loop must call heartbeat(now) again as soon as it returns.
         """
 
     @abstractmethod

@@ -226,6 +226,20 @@ def test_heartbeat_schedule_keeps_its_period_from_the_first_beat(rig):
                                    for k in range(4)])
 
 
+def test_bring_up_keeps_the_heartbeat_going_while_it_blocks_on_sdo(running):
+    """A drive armed by an earlier run's heartbeats must keep hearing the daemon while
+    bring-up blocks in SDO configuration (checked by order on the wire, not by timing)."""
+    rig = running
+    rig.watched()
+    with EmulatorPump(rig.emulators(), rig.clock, period_s=0.003):  # slow drives: ≥ 0.1 s
+        rig.drives.bring_up(timeout_s=5.0)
+    frames = [(m.arbitration_id, bytes(m.data[:1])) for m in rig.watched()]
+    first_sdo = next(i for i, (cob, _) in enumerate(frames) if cob == 0x600 + LEFT)
+    nmt_start = frames.index((0x000, b"\x01"))
+    configuring = frames[first_sdo:nmt_start]
+    assert sum(cob == 0x700 + DAEMON for cob, _ in configuring) >= 3
+
+
 def test_silent_daemon_makes_the_drives_quick_stop_within_the_consumer_time(running):
     rig = running
     cruise = CrawlerSetpoint(0.5, 0.5)
