@@ -134,12 +134,15 @@ def _i32(v: int) -> bytes:
 
 
 def _pdo_writes(comm: int, mapping: int, cob_id: int, transmission: int,
-                entries: tuple[int, ...], event_timer_ms: int | None = None,
-                ) -> list[tuple[int, int, bytes]]:
-    """CiA 301 PDO (re)mapping order: disable, set type, clear map, map, count, enable."""
+                entries: tuple[int, ...], *, inhibit_s: float | None = None,
+                event_timer_s: float | None = None) -> list[tuple[int, int, bytes]]:
+    """CiA 301 PDO (re)mapping order: disable, set type and timing, clear map, map, count,
+    enable. Inhibit time is in 100 µs units, event timer in ms."""
     writes = [(comm, 1, _u32(COB_ID_INVALID | cob_id)), (comm, 2, _u8(transmission))]
-    if event_timer_ms is not None:
-        writes.append((comm, 5, _u16(event_timer_ms)))
+    if inhibit_s is not None:
+        writes.append((comm, 3, _u16(round(inhibit_s * 10_000))))
+    if event_timer_s is not None:
+        writes.append((comm, 5, _u16(round(event_timer_s * 1000))))
     writes.append((mapping, 0, _u8(0)))
     writes += [(mapping, sub, _u32(entry)) for sub, entry in enumerate(entries, start=1)]
     writes += [(mapping, 0, _u8(len(entries))), (comm, 1, _u32(cob_id))]
@@ -148,11 +151,13 @@ def _pdo_writes(comm: int, mapping: int, cob_id: int, transmission: int,
 
 def configuration_writes(node_id: int, units: cia402.DriveUnits, ramps: ProfileRamps,
                          heartbeat: HeartbeatSettings, status_period_s: float,
-                         ) -> list[tuple[int, int, bytes]]:
+                         status_inhibit_s: float) -> list[tuple[int, int, bytes]]:
     """The SDO downloads of bring-up (reference/protocols.md), in order, while pre-operational.
 
     Starts with disable voltage and a zero target so a drive left enabled by an earlier run
-    stops before it is reconfigured.
+    stops before it is reconfigured. TPDO2 (statusword) goes on change, at least every
+    status_period_s, at most every status_inhibit_s: "target reached" (b10) toggles with
+    every new setpoint, and without an inhibit time TPDO2 could run at the loop rate.
     """
     consumer = heartbeat.daemon_node_id << 16 | round(heartbeat.consumer_timeout_s * 1000)
     return [
@@ -167,7 +172,8 @@ def configuration_writes(node_id: int, units: cia402.DriveUnits, ramps: ProfileR
         *_pdo_writes(0x1800, 0x1A00, COB_TPDO1 + node_id, TRANSMISSION_SYNC_EVERY,
                      cia402.TPDO1_MAPPING),
         *_pdo_writes(0x1801, 0x1A01, COB_TPDO2 + node_id, TRANSMISSION_EVENT,
-                     cia402.TPDO2_MAPPING, event_timer_ms=round(status_period_s * 1000)),
+                     cia402.TPDO2_MAPPING, inhibit_s=status_inhibit_s,
+                     event_timer_s=status_period_s),
         (0x1016, 1, _u32(consumer)),
         (0x1017, 0, _u16(round(heartbeat.drive_period_s * 1000))),
         (0x6007, 0, _i16(ABORT_QUICK_STOP)),
@@ -306,6 +312,7 @@ class CanopenTrackDrives(TrackDrives):
                  heartbeat: HeartbeatSettings | None = None,
                  ramps: ProfileRamps | None = None,
                  status_period_s: float = 0.1,
+                 status_inhibit_s: float = 0.01,
                  step_timeout_s: float = 0.5,
                  sdo_timeout_s: float = 0.3,
                  max_frames_per_poll: int = 64) -> None:
@@ -316,7 +323,10 @@ class CanopenTrackDrives(TrackDrives):
         self._bus = bus
         self._clock = clock
         self._ramps = ramps or ProfileRamps()
+        if not 0 <= status_inhibit_s < status_period_s <= 65.535:
+            raise ValueError("need 0 <= status_inhibit_s < status_period_s <= 65.535 s")
         self._status_period_s = status_period_s
+        self._status_inhibit_s = status_inhibit_s
         self._step_timeout_s = step_timeout_s
         self._max_frames = max_frames_per_poll
         self._network = canopen.Network(bus)  # never connect(): no notifier thread of its own
@@ -468,7 +478,7 @@ class CanopenTrackDrives(TrackDrives):
             raise DriveConfigError(drive.node_id, str(drive.state),
                                    f"device type 0x{device_type:08X} is not a CiA 402 drive")
         writes = configuration_writes(drive.node_id, drive.units, self._ramps, self._hb,
-                                      self._status_period_s)
+                                      self._status_period_s, self._status_inhibit_s)
         for index, subindex, data in writes:
             self._sdo(drive, deadline, f"write 0x{index:04X}:{subindex}",
                       drive.node.sdo.download, index, subindex, data)

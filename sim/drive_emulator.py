@@ -213,6 +213,7 @@ class _Pdo:
 
     cob_id: int | None
     transmission: int
+    inhibit_s: float
     event_timer_s: float
     entries: tuple[tuple[int, int, int], ...]  # (index, subindex, bytes)
     size: int
@@ -353,7 +354,8 @@ class DriveEmulator:
             self._sync_count[comm] = count
 
     def _send_event_pdos(self, now_s: float) -> None:
-        """Event-driven TPDOs (type 254/255): on change of the mapped data, and on the timer."""
+        """Event-driven TPDOs (type 254/255): on change of the mapped data and on the event
+        timer, never twice within the inhibit time (a change waits for it to pass)."""
         if self.nmt_state != "OPERATIONAL":
             return
         for comm in _TPDO_COMM:
@@ -362,6 +364,8 @@ class DriveEmulator:
                 continue
             payload = self._payload(pdo)
             last = self._event_sent.get(comm)
+            if last is not None and now_s - last[1] < pdo.inhibit_s:
+                continue
             timer_due = last is not None and pdo.event_timer_s > 0 \
                 and now_s - last[1] >= pdo.event_timer_s
             if last is None or payload != last[0] or timer_due:
@@ -469,6 +473,7 @@ class DriveEmulator:
                 entries.append((entry >> 16, entry >> 8 & 0xFF, (entry & 0xFF) // 8))
             pdo = _Pdo(cob_id=None if cob_id & COB_ID_INVALID else cob_id & 0x7FF,
                        transmission=self._stored(comm, 2, "<B"),
+                       inhibit_s=self._stored(comm, 3, "<H") / 10_000.0,
                        event_timer_s=self._stored(comm, 5, "<H") / 1000.0,
                        entries=tuple(entries), size=sum(e[2] for e in entries))
             self._pdos[comm] = pdo

@@ -99,12 +99,14 @@ def frame_bits(dlc: int) -> int:
 
 def bus_load(loop_hz: float = 1000.0, bitrate: float = 1e6) -> None:
     heartbeat = HeartbeatSettings()
-    status_hz = 10.0  # TPDO2 event timer (status_period_s = 0.1 s)
+    # TPDO2 (statusword): on change, at most once per inhibit time (status_inhibit_s =
+    # 0.01 s), which is also the worst case when "target reached" toggles with the setpoint.
+    status_max_hz = 100.0
     cyclic = [("SYNC", 0, 1), ("RPDO1 ×2", 6, 2), ("TPDO1 ×2", 8, 2)]
     slow = [
         ("daemon heartbeat", 1, 1 / heartbeat.producer_period_s),
         ("drive heartbeats", 1, 2 / heartbeat.drive_period_s),
-        ("TPDO2 ×2 (timer)", 2, 2 * status_hz),
+        ("TPDO2 ×2 (at most)", 2, 2 * status_max_hz),
     ]
     total = 0.0
     print(f"\nbus load at {loop_hz:.0f} Hz, {bitrate / 1e6:.0f} Mbit/s (worst-case stuffing):")
@@ -117,7 +119,7 @@ def bus_load(loop_hz: float = 1000.0, bitrate: float = 1e6) -> None:
         print(f"  {name:18s} DLC {dlc}  {rate_hz:.0f}/s × {frame_bits(dlc)} bits")
     cycle_bits = sum(frame_bits(d) * n for _, d, n in cyclic)
     print(f"  cyclic: 5 frames, {cycle_bits} bits/cycle = {cycle_bits * loop_hz / bitrate:.1%}")
-    print(f"  with slow frames: {total / bitrate:.1%} of {bitrate / 1e6:.0f} Mbit/s")
+    print(f"  with slow frames, worst case: {total / bitrate:.1%} of {bitrate / 1e6:.0f} Mbit/s")
 
 
 def main() -> None:

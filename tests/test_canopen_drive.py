@@ -1,7 +1,8 @@
 """CanopenTrackDrives against two emulated CiA 402 drives on an in-process virtual CAN bus.
 
-Bring-up runs with the emulators on EmulatorPump (the daemon blocks on SDO); afterwards the
-tests step daemon and emulators in lockstep on a manual clock, one 1 ms cycle at a time.
+Bring-up runs with the emulators on EmulatorPump (the daemon blocks on SDO) and the clock
+following real time; afterwards the tests step daemon and emulators in lockstep on the
+manual clock, one 1 ms cycle at a time.
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ import itertools
 import math
 import time
 import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import can
@@ -27,8 +30,9 @@ LEFT, RIGHT, DAEMON = 1, 2, 0x7F
 LEFT_UNITS = DriveUnits(4096, 20, 0.1)
 RIGHT_UNITS = DriveUnits(4096, 20, 0.1, invert=True)  # mirrored motor
 QUANTUM_M = 1 / LEFT_UNITS.counts_per_m  # one count, in metres
+# A long consumer time: bring-up runs in real time on a shared machine and must not trip it.
 HEARTBEAT = HeartbeatSettings(daemon_node_id=DAEMON, producer_period_s=0.01,
-                              consumer_timeout_s=0.05, drive_period_s=0.1)
+                              consumer_timeout_s=0.5, drive_period_s=0.1)
 RAMPS = ProfileRamps(accel_mps2=20.0, decel_mps2=20.0, quick_stop_decel_mps2=5.0)
 STEP_TIMEOUT_S = 0.3
 SDO_TIMEOUT_S = 0.5  # generous: the test machine's two cores are shared
@@ -37,11 +41,26 @@ STOP = CrawlerSetpoint(0.0, 0.0)
 
 
 class ManualClock:
+    """Stepped by the test, or following real time from where it stands (bring-up)."""
+
     def __init__(self, start_s: float = 100.0) -> None:
         self.now_s = start_s
+        self._real_from: tuple[float, float] | None = None
 
     def __call__(self) -> float:
-        return self.now_s
+        if self._real_from is None:
+            return self.now_s
+        real_s, sim_s = self._real_from
+        return sim_s + (time.monotonic() - real_s)
+
+    @contextmanager
+    def real_time(self) -> Iterator[None]:
+        self._real_from = (time.monotonic(), self.now_s)
+        try:
+            yield
+        finally:
+            self.now_s = round(self(), 6)
+            self._real_from = None
 
 
 @dataclass
@@ -56,8 +75,9 @@ class Rig:
     def emulators(self) -> list[DriveEmulator]:
         return [e for e in (self.left, self.right) if e is not None]
 
-    def bring_up(self, timeout_s: float = 2.0) -> None:
-        with EmulatorPump(self.emulators(), self.clock):
+    def bring_up(self, timeout_s: float = 2.0, pump_period_s: float = 0.0005) -> None:
+        with self.clock.real_time(), \
+                EmulatorPump(self.emulators(), self.clock, period_s=pump_period_s):
             self.drives.bring_up(timeout_s)
 
     def step(self, setpoint: CrawlerSetpoint = STOP, *,
@@ -203,6 +223,19 @@ def test_absent_drive_fails_configuration_naming_it():
             bus.shutdown()
 
 
+def test_statusword_frames_respect_the_inhibit_time(running):
+    rig = running
+    rig.watched()
+    sent = []
+    for cycle in range(300):  # a new target every 6 ms; the ramp needs 5: b10 toggles
+        speed = 0.2 if cycle // 6 % 2 else 0.3
+        rig.step(CrawlerSetpoint(speed, speed))
+        sent += [rig.clock() for m in rig.watched() if m.arbitration_id == 0x280 + LEFT]
+    gaps = [b - a for a, b in itertools.pairwise(sent)]
+    assert len(sent) >= 20  # changes still reported, as fast as allowed
+    assert min(gaps) >= 0.01 - 1e-9  # status_inhibit_s default
+
+
 def test_daemon_heartbeat_is_produced_at_its_period(running):
     rig = running
     rig.watched()
@@ -231,8 +264,7 @@ def test_bring_up_keeps_the_heartbeat_going_while_it_blocks_on_sdo(running):
     bring-up blocks in SDO configuration (checked by order on the wire, not by timing)."""
     rig = running
     rig.watched()
-    with EmulatorPump(rig.emulators(), rig.clock, period_s=0.003):  # slow drives: ≥ 0.1 s
-        rig.drives.bring_up(timeout_s=5.0)
+    rig.bring_up(timeout_s=5.0, pump_period_s=0.003)  # slow drives: configuring takes ≥ 0.1 s
     frames = [(m.arbitration_id, bytes(m.data[:1])) for m in rig.watched()]
     first_sdo = next(i for i, (cob, _) in enumerate(frames) if cob == 0x600 + LEFT)
     nmt_start = frames.index((0x000, b"\x01"))
@@ -254,7 +286,7 @@ def test_silent_daemon_makes_the_drives_quick_stop_within_the_consumer_time(runn
             last_beat = rig.clock()
 
     stopped_at = {}
-    while len(stopped_at) < 2 and rig.clock() < last_beat + 1.0:
+    while len(stopped_at) < 2 and rig.clock() < last_beat + 2 * HEARTBEAT.consumer_timeout_s:
         rig.step(cruise, heartbeat=False)  # the loop still streams 0x0F and 0.5 m/s
         for emulator in rig.emulators():
             if emulator.state is State.QUICK_STOP_ACTIVE:
