@@ -101,7 +101,7 @@ class Rig:
         return frames
 
 
-def make_rig(*, with_right: bool = True, sdo_timeout_s: float = SDO_TIMEOUT_S) -> Rig:
+def make_rig(*, with_right: bool = True) -> Rig:
     channel = f"crawlerd-test-{uuid.uuid4()}"
     buses: list[can.BusABC] = []
 
@@ -114,7 +114,7 @@ def make_rig(*, with_right: bool = True, sdo_timeout_s: float = SDO_TIMEOUT_S) -
     right = DriveEmulator(bus(), RIGHT, RIGHT_UNITS) if with_right else None
     drives = CanopenTrackDrives(bus(), LEFT, RIGHT, LEFT_UNITS, RIGHT_UNITS, clock,
                                 heartbeat=HEARTBEAT, ramps=RAMPS, step_timeout_s=STEP_TIMEOUT_S,
-                                sdo_timeout_s=sdo_timeout_s)
+                                sdo_timeout_s=SDO_TIMEOUT_S)
     return Rig(drives, left, right, clock, bus(), buses)
 
 
@@ -210,14 +210,14 @@ def test_drive_refusing_to_enable_is_named_and_never_gets_a_target(rig):
 
 
 def test_absent_drive_fails_configuration_naming_it():
-    rig = make_rig(with_right=False, sdo_timeout_s=0.1)
+    rig = make_rig(with_right=False)
     try:
         started = time.monotonic()
         with pytest.raises(DriveConfigError) as caught:
-            rig.bring_up(timeout_s=2.0)
+            rig.bring_up(timeout_s=5.0)
         assert caught.value.node == RIGHT
         assert "no SDO answer" in str(caught.value)
-        assert time.monotonic() - started < 1.0
+        assert time.monotonic() - started < 2.0  # one SDO timeout, not the bring-up's
     finally:
         for bus in rig.buses:
             bus.shutdown()
