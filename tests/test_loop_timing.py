@@ -22,7 +22,7 @@ def test_ticker_keeps_absolute_deadlines():
     clock = FakeClock()
     ticker = Ticker(0.001, clock, clock.sleep)
     start = clock.now
-    for k in range(1, 501):
+    for _k in range(1, 501):
         now, late, missed = ticker.wait()
         assert missed == 0
         assert 0 <= late < 5e-6
@@ -35,9 +35,9 @@ def test_overrun_skips_and_counts_missed_deadlines():
     ticker = Ticker(0.001, clock, clock.sleep)
     ticker.wait()
     clock.now += 0.0035  # a cycle that took 3.5 periods
-    now, late, missed = ticker.wait()
+    now, _late, missed = ticker.wait()
     assert missed == 2
-    now2, late2, missed2 = ticker.wait()
+    now2, _late2, missed2 = ticker.wait()
     assert missed2 == 0
     assert now2 - now == pytest.approx(0.0005, abs=1e-5)
 
