@@ -20,3 +20,35 @@ controller:
 limits:
   max_speed_mps: 1.5      # belt speed
   max_accel_mps2: 3.0     # belt acceleration
+can:                      # python-can settings
+  interface: virtual      # in-process bus of the demo; socketcan on a vehicle
+  channel: crawlerd
+  bitrate: 1000000
+drives:                   # CANopen CiA 402, profile velocity mode
+  protocol: canopen
+  left_node_id: 1
+  right_node_id: 2
+  counts_per_rev: 4096    # encoder counts per motor revolution
+  gear_ratio: 20.0        # motor revolutions per sprocket revolution
+  sprocket_radius_m: 0.06
+  invert_left: false      # true where the motor is mounted mirrored
+  invert_right: false
+  bring_up_timeout_s: 5.0
+  heartbeat:
+    daemon_node_id: 127
+    producer_period_s: 0.01    # the daemon's heartbeat
+    consumer_timeout_s: 0.05   # a drive quick-stops when the daemon's heartbeat is this late
+    drive_period_s: 0.1
+  ramps:
+    accel_mps2: 4.0
+    decel_mps2: 4.0
+    quick_stop_decel_mps2: 6.0
+mavlink:
+  connection: udpin:127.0.0.1:14550   # pymavlink connection string
+  gnss_source: gps_raw_int            # or global_position_int
+  imu_message: highres_imu            # or scaled_imu, raw_imu
+  origin_lat_deg: 45.5017             # local ENU origin; omit both to anchor at the first fix
+  origin_lon_deg: -73.5673
+  sensor_timeout_s: 10.0
+trajectory:
+  scenario: scenarios/s_curve.yaml    # relative to this file

@@ -1,7 +1,8 @@
 """The daemon's configuration schema (one YAML file per vehicle); defaults are the paper's.
 
 Sections: vehicle geometry the controller knows, loop rate, controller (gains given
-directly or as dynamics at a nominal speed), setpoint limits.
+directly or as dynamics at a nominal speed), setpoint limits, the CAN bus (python-can's own
+setting names), the track drives, the MAVLink sensor link, and the trajectory to follow.
 """
 
 from __future__ import annotations
@@ -9,13 +10,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import Field
+import can
+from pydantic import Field, field_validator, model_validator
 
 from daemon.control import Gains
 from daemon.controllers import PurePursuitSettings
 from daemon.limits import SetpointLimits
 from daemon.paths import config_dir
 from daemon.yamlconf import Strict, load
+from drivers.canopen_drive import HeartbeatSettings, ProfileRamps
+from drivers.cia402 import DriveUnits
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 
@@ -92,11 +96,124 @@ class LimitsSection(Strict):
         return SetpointLimits(self.max_speed_mps, self.max_accel_mps2)
 
 
+class CanSection(Strict):
+    """python-can bus settings, named as python-can names them."""
+
+    interface: str = "virtual"
+    channel: str = "crawlerd"
+    bitrate: Annotated[int, Field(ge=10_000, le=1_000_000)] = 1_000_000
+
+    @field_validator("interface")
+    @classmethod
+    def _known(cls, v: str) -> str:
+        if v not in can.VALID_INTERFACES:
+            raise ValueError(f"not a python-can interface; one of {sorted(can.VALID_INTERFACES)}")
+        return v
+
+    def bus_kwargs(self) -> dict[str, object]:
+        return {"interface": self.interface, "channel": self.channel, "bitrate": self.bitrate}
+
+
+class HeartbeatSection(Strict):
+    """CiA 301 heartbeats: the daemon's (watched by the drives) and the drives' own."""
+
+    daemon_node_id: Annotated[int, Field(ge=1, le=127)] = 127
+    producer_period_s: Positive = 0.01
+    consumer_timeout_s: Positive = 0.05
+    drive_period_s: Annotated[float, Field(ge=0.001, le=65.535, allow_inf_nan=False)] = 0.1
+
+    @model_validator(mode="after")
+    def _consumer_outlasts_producer(self) -> HeartbeatSection:
+        if not self.producer_period_s < self.consumer_timeout_s <= 65.535:
+            raise ValueError(
+                f"consumer_timeout_s ({self.consumer_timeout_s}) must be longer than "
+                f"producer_period_s ({self.producer_period_s}) and at most 65.535 s: the "
+                "drives would quick-stop between two of the daemon's heartbeats")
+        return self
+
+    def resolve(self) -> HeartbeatSettings:
+        return HeartbeatSettings(**self.model_dump())
+
+
+class RampsSection(Strict):
+    """Drive-side profile ramps (0x6083/0x6084/0x6085) at the belt."""
+
+    accel_mps2: Positive = 4.0
+    decel_mps2: Positive = 4.0
+    quick_stop_decel_mps2: Positive = 6.0
+
+    def resolve(self) -> ProfileRamps:
+        return ProfileRamps(**self.model_dump())
+
+
+class DrivesSection(Strict):
+    """The two track drives: CANopen CiA 402 nodes in profile velocity mode."""
+
+    protocol: Literal["canopen"] = "canopen"
+    left_node_id: Annotated[int, Field(ge=1, le=127)] = 1
+    right_node_id: Annotated[int, Field(ge=1, le=127)] = 2
+    counts_per_rev: Positive = 4096
+    gear_ratio: Positive = 20.0
+    sprocket_radius_m: Positive = 0.06
+    invert_left: bool = False
+    invert_right: bool = False
+    bring_up_timeout_s: Positive = 5.0
+    heartbeat: HeartbeatSection = HeartbeatSection()
+    ramps: RampsSection = RampsSection()
+
+    @model_validator(mode="after")
+    def _distinct_nodes(self) -> DrivesSection:
+        ids = {self.left_node_id, self.right_node_id, self.heartbeat.daemon_node_id}
+        if len(ids) != 3:
+            raise ValueError("left_node_id, right_node_id and heartbeat.daemon_node_id must "
+                             "be three different CANopen node ids")
+        return self
+
+    def units(self, side: Literal["left", "right"], max_speed_mps: float) -> DriveUnits:
+        invert = self.invert_left if side == "left" else self.invert_right
+        return DriveUnits(self.counts_per_rev, self.gear_ratio, self.sprocket_radius_m,
+                          invert=invert, max_speed_mps=max_speed_mps)
+
+
+class MavlinkSection(Strict):
+    """GPS/IMU source: a pymavlink connection string and which messages to use."""
+
+    connection: str = "udpin:127.0.0.1:14550"
+    gnss_source: Literal["gps_raw_int", "global_position_int"] = "gps_raw_int"
+    imu_message: Literal["highres_imu", "scaled_imu", "raw_imu"] = "highres_imu"
+    origin_lat_deg: Annotated[float, Field(ge=-90, le=90, allow_inf_nan=False)] | None = None
+    origin_lon_deg: Annotated[float, Field(ge=-180, le=180, allow_inf_nan=False)] | None = None
+    origin_alt_m: Annotated[float, Field(ge=-500, le=9000, allow_inf_nan=False)] = 0.0
+    sensor_timeout_s: Positive = 10.0
+
+    @model_validator(mode="after")
+    def _origin_pair(self) -> MavlinkSection:
+        if (self.origin_lat_deg is None) != (self.origin_lon_deg is None):
+            raise ValueError("give both origin_lat_deg and origin_lon_deg, or neither (then "
+                             "the local frame is anchored at the first good fix)")
+        return self
+
+    def origin(self) -> tuple[float, float, float] | None:
+        if self.origin_lat_deg is None or self.origin_lon_deg is None:
+            return None
+        return self.origin_lat_deg, self.origin_lon_deg, self.origin_alt_m
+
+
+class TrajectorySection(Strict):
+    """What to follow: a scenario file's trajectory (path relative to this config file)."""
+
+    scenario: str = "scenarios/s_curve.yaml"
+
+
 class CrawlerdConfig(Strict):
     vehicle: VehicleSection = VehicleSection()
     loop: LoopSection = LoopSection()
     controller: ControllerSection = ControllerSection()
     limits: LimitsSection = LimitsSection()
+    can: CanSection = CanSection()
+    drives: DrivesSection = DrivesSection()
+    mavlink: MavlinkSection = MavlinkSection()
+    trajectory: TrajectorySection = TrajectorySection()
 
 
 

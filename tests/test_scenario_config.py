@@ -101,6 +101,13 @@ def test_gains_given_as_dynamics(tmp_path):
     ("limits:\n  max_speed_mps: .inf\n", r"c.yaml:2: limits.max_speed_mps = inf"),
     ("loop:\n  rate_hz: 1\n", r"c.yaml:2: loop.rate_hz = 1: Input should be greater than or"),
     ("lop:\n  rate_hz: 100\n", r"c.yaml:1: unknown key 'lop'"),
+    ("can:\n  interface: sockcan\n", r"c.yaml:2: can.interface = 'sockcan': .*socketcan"),
+    ("drives:\n  heartbeat: {producer_period_s: 0.1, consumer_timeout_s: 0.05}\n",
+     r"c.yaml:2: drives.heartbeat = .*consumer_timeout_s \(0.05\) must be longer than "
+     r"producer_period_s \(0.1\)"),
+    ("drives:\n  left_node_id: 2\n", r"c.yaml:1: drives = .*three different CANopen node ids"),
+    ("mavlink:\n  origin_lat_deg: 45\n", r"give both origin_lat_deg and origin_lon_deg"),
+    ("drives:\n  right_node_id: 300\n", r"c.yaml:2: drives.right_node_id = 300"),
 ])
 def test_bad_config_is_explained(tmp_path, text, expected):
     msg = refused(write(tmp_path, text, "c.yaml"), load_config)
