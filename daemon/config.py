@@ -15,6 +15,7 @@ from pydantic import Field, field_validator, model_validator
 
 from daemon.control import Gains
 from daemon.controllers import PurePursuitSettings
+from daemon.kinematics import VirtualModel
 from daemon.limits import SetpointLimits
 from daemon.paths import config_dir
 from daemon.yamlconf import Strict, load
@@ -62,10 +63,24 @@ class DynamicsGains(Strict):
                                    self.natural_frequency_radps, self.nominal_speed_mps)
 
 
+class FixedModelSection(Strict):
+    """A virtual model (x_ō, y_ō, T̄) identified offline."""
+
+    x_m: Annotated[float, Field(allow_inf_nan=False)]
+    y_m: Annotated[float, Field(allow_inf_nan=False)]
+    tread_m: Positive
+
+
 class FixedIcrSection(Strict):
-    """The `fixed-icr` baseline's constant model, identified offline on this soil."""
+    """The `fixed-icr` baseline's constant model: given, or (offline evaluation only)
+    identified by the simulator on the soil `identified_on`."""
 
     identified_on: str = "loose_sand"
+    model: FixedModelSection | None = None
+
+    def resolve(self) -> VirtualModel | None:
+        m = self.model
+        return None if m is None else VirtualModel(m.x_m, m.y_m, m.tread_m)
 
 
 class PurePursuitSection(Strict):

@@ -46,6 +46,24 @@ class PurePursuitSettings:
     along_track_gain_per_s: float = 1.0
 
 
+def build_controller(name: str, gains: Gains, tread_m: float, trajectory: SplineTrajectory,
+                     pure_pursuit: PurePursuitSettings,
+                     fixed_model: VirtualModel | None = None
+                     ) -> VirtualRobotController | PurePursuitController:
+    """The named controller; `fixed-icr` needs its identified model."""
+    if name == "proposed":
+        return VirtualRobotController(gains)
+    if name == "conventional":
+        return VirtualRobotController(gains, VirtualModel.ideal(tread_m))
+    if name == "fixed-icr":
+        if fixed_model is None:
+            raise ValueError("fixed-icr needs an identified model (controller.fixed_icr.model)")
+        return VirtualRobotController(gains, fixed_model)
+    if name == "pure-pursuit":
+        return PurePursuitController(trajectory, tread_m, pure_pursuit)
+    raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLER_NAMES)}")
+
+
 class PurePursuitController:
     """Steers onto the arc through a carrot on the path; speed keeps to the path's timing."""
 

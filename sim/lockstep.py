@@ -15,7 +15,7 @@ from functools import lru_cache
 import numpy as np
 
 from daemon.config import CrawlerdConfig
-from daemon.controllers import PurePursuitController, VirtualRobotController
+from daemon.controllers import build_controller
 from daemon.direct_estimator import DirectModelEstimator
 from daemon.kinematics import ModelLimits, VirtualModel
 from daemon.limits import SetpointLimiter
@@ -77,19 +77,12 @@ def identify_fixed_model(soil: Soil, vehicle: VehicleParams, speed_mps: float = 
 def make_controller(name: str, scenario: Scenario, config: CrawlerdConfig):
     """The named controller on this scenario's trajectory, with the config's settings."""
     c = config.controller
-    traj = scenario.trajectory
-    gains = c.gains.resolve()
-    tread = scenario.vehicle.tread_m
-    if name == "proposed":
-        return VirtualRobotController(gains)
-    if name == "conventional":
-        return VirtualRobotController(gains, VirtualModel.ideal(tread))
-    if name == "fixed-icr":
+    fixed = c.fixed_icr.resolve()
+    if name == "fixed-icr" and fixed is None:
         soil = load_soils()[c.fixed_icr.identified_on]
-        return VirtualRobotController(gains, identify_fixed_model(soil, scenario.vehicle))
-    if name == "pure-pursuit":
-        return PurePursuitController(traj, tread, c.pure_pursuit.resolve())
-    raise ValueError(f"unknown controller {name!r}")
+        fixed = identify_fixed_model(soil, scenario.vehicle)
+    return build_controller(name, c.gains.resolve(), scenario.vehicle.tread_m,
+                            scenario.trajectory, c.pure_pursuit.resolve(), fixed)
 
 
 def run(scenario: Scenario, controller_name: str, config: CrawlerdConfig,
