@@ -11,7 +11,8 @@ import time
 from collections.abc import Callable
 
 #: Sleep until this close to the deadline, then spin: the kernel's sleep overshoots by tens of
-#: µs, which would be all of the jitter budget.
+#: µs, which would be all of the jitter budget. The spin yields (sleep(0)) on every turn, so it
+#: releases the GIL to another thread of the process (the in-process simulated vehicle).
 SPIN_S = 150e-6
 
 
@@ -32,6 +33,7 @@ class Ticker:
             self.sleep(remaining - self.spin_s)
         now = self.clock()
         while now < deadline:
+            self.sleep(0)
             now = self.clock()
         late = now - deadline
         missed = int(late // self.period_s)

@@ -15,7 +15,7 @@ class FakeClock:
         return self.now
 
     def sleep(self, seconds: float) -> None:
-        self.now += seconds + 20e-6  # the kernel overshoots
+        self.now += seconds + (20e-6 if seconds > 0 else 2e-6)  # the kernel overshoots
 
 
 def test_ticker_keeps_absolute_deadlines():
