@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test lint bench clean
+.PHONY: venv demo test lint bench clean hil-setup
 
 venv: $(STAMP)
 
@@ -26,6 +26,10 @@ lint: venv
 
 bench: venv
 	$(BIN)/python -m tests.bench
+
+# HIL: qemu, a stock Debian kernel with vcan (into .hil-cache/) and virtme-ng; idempotent.
+hil-setup: venv
+	bash tests/hil/setup_vm.sh
 
 clean:
 	rm -rf $(VENV) out bench-results.json
