@@ -82,12 +82,12 @@ def run(
     for name in RESULT_FILES:
         (outdir / name).unlink(missing_ok=True)
     cwd = Path(cwd or os.getcwd()).resolve()
-    if mode == "host" or (mode == "auto" and _host_vcan_up()):
+    if mode == "host" or (mode == "auto" and host_has_vcan()):
         return _run_on_host(cmd, outdir, timeout_s, cwd, env or {})
     return _run_in_vm(cmd, outdir, timeout_s, boot_timeout_s, memory, cpus, cwd, env or {})
 
 
-def _host_vcan_up() -> bool:
+def host_has_vcan() -> bool:
     """True when the host has (or can create) vcan0 and it is up: then no VM is needed."""
     quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
     if shutil.which("ip") is None:
