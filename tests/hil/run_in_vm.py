@@ -14,8 +14,9 @@ everything the host needs into ``outdir``:
     vng.log     vng's output and the kernel console (read when the boot stalls)
 
 CLI: ``run_in_vm.py --outdir DIR [--timeout S] [--boot-timeout S] [--mode auto|host|vm]
-[--memory 1G] [--cpus 2] [--env K=V]... -- CMD...``; prints the logs and exits with CMD's
-status.
+[--memory 1G] [--cpus 2] [--env K=V]... [--no-pyimages] -- CMD...``; prints the logs and
+exits with CMD's status. Python in the guest imports from disk images of the stdlib and the
+venv (tests/hil/pyimage.py), built or refreshed before the boot when the venv changed.
 """
 
 from __future__ import annotations
@@ -32,7 +33,11 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[2]
+if not __package__:  # run as a script: make the `tests.hil` package importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+from tests.hil import pyimage
+
+REPO = pyimage.REPO
 KERNEL_GLOB = ".hil-cache/kernel/boot/vmlinuz-*"
 RESULT_FILES = ("booted", "guest.log", "stdout.log", "stderr.log", "status", "vng.log")
 
@@ -43,6 +48,14 @@ STATUS_NO_STATUS = 99  # the VM ended without a status (kernel panic, OOM, vng e
 
 SHUTDOWN_GRACE_S = 60.0  # after CMD's own limit: guest poweroff plus vng teardown
 POLL_S = 0.2
+
+
+@dataclass(frozen=True)
+class VmConfig:
+    boot_timeout_s: float
+    memory: str
+    cpus: int
+    pyimages: bool
 
 
 class HilSetupError(RuntimeError):
@@ -71,8 +84,13 @@ def run(
     cpus: int = 2,
     cwd: Path | None = None,
     env: Mapping[str, str] | None = None,
+    pyimages: bool = True,
 ) -> RunResult:
-    """Run ``cmd`` with ``vcan0`` up; ``mode`` "auto" uses the host when it has vcan."""
+    """Run ``cmd`` with ``vcan0`` up; ``mode`` "auto" uses the host when it has vcan.
+
+    ``pyimages``: in the VM, import Python from ext4 images of the stdlib and site-packages
+    (tests/hil/pyimage.py) instead of the 9p root: 2-4x faster imports under emulation.
+    """
     if not cmd:
         raise ValueError("no command given")
     if mode not in ("auto", "host", "vm"):
@@ -84,7 +102,8 @@ def run(
     cwd = Path(cwd or os.getcwd()).resolve()
     if mode == "host" or (mode == "auto" and host_has_vcan()):
         return _run_on_host(cmd, outdir, timeout_s, cwd, env or {})
-    return _run_in_vm(cmd, outdir, timeout_s, boot_timeout_s, memory, cpus, cwd, env or {})
+    vm = VmConfig(boot_timeout_s, memory, cpus, pyimages)
+    return _run_in_vm(cmd, outdir, timeout_s, vm, cwd, env or {})
 
 
 def host_has_vcan() -> bool:
@@ -140,9 +159,14 @@ def find_vng() -> Path:
 
 
 def guest_script(
-    cmd: Sequence[str], outdir: Path, timeout_s: float, cwd: Path, env: Mapping[str, str]
+    cmd: Sequence[str],
+    outdir: Path,
+    timeout_s: float,
+    cwd: Path,
+    env: Mapping[str, str],
+    mounts: str = "",
 ) -> str:
-    """The POSIX sh script the guest runs: vcan0 up, then CMD under timeout(1)."""
+    """The POSIX sh script the guest runs: ``mounts``, vcan0 up, then CMD under timeout(1)."""
     out, quoted_cwd = shlex.quote(str(outdir)), shlex.quote(str(cwd))
     exports = "".join(f"export {k}={shlex.quote(v)}\n" for k, v in env.items())
     return f"""\
@@ -153,7 +177,7 @@ exec > "$out/guest.log" 2>&1
 up() {{ cut -d' ' -f1 /proc/uptime; }}
 echo "hil-guest: kernel $(uname -r), script started at uptime $(up) s"
 {exports}mkdir -p "$HOME"
-if ! {{ modprobe vcan && ip link add dev vcan0 type vcan && ip link set vcan0 up; }}; then
+{mounts}if ! {{ modprobe vcan && ip link add dev vcan0 type vcan && ip link set vcan0 up; }}; then
     echo "hil-guest: could not bring up vcan0"
     echo {STATUS_VCAN_FAILED} > "$out/status"
     exit 0
@@ -188,21 +212,22 @@ def _run_in_vm(
     cmd: Sequence[str],
     outdir: Path,
     timeout_s: float,
-    boot_timeout_s: float,
-    memory: str,
-    cpus: int,
+    vm: VmConfig,
     cwd: Path,
     env: Mapping[str, str],
 ) -> RunResult:
     kernel, vng = find_kernel(), find_vng()
-    guest_env = _guest_env(env)
+    trees = pyimage.ensure() if vm.pyimages else []
     script = outdir / "guest.sh"
-    script.write_text(guest_script(cmd, outdir, timeout_s, cwd, guest_env))
+    mounts = pyimage.guest_mounts(trees) if trees else ""
+    script.write_text(guest_script(cmd, outdir, timeout_s, cwd, _guest_env(env), mounts))
     vng_cmd = [
-        str(vng), "--run", str(kernel), "--disable-kvm", "--memory", memory,
-        "--cpus", str(cpus), "--rwdir", str(outdir), "--verbose",
+        str(vng), "--run", str(kernel), "--disable-kvm", "--memory", vm.memory,
+        "--cpus", str(vm.cpus), "--rwdir", str(outdir), "--verbose",
         "--exec", f"sh {shlex.quote(str(script))}",
     ]
+    if trees:  # vng hands these to virtme-run through a shell: quote them
+        vng_cmd.append(f"--qemu-opts={shlex.join(pyimage.qemu_drives(trees))}")
     vng_env = {**os.environ, "PATH": f"{vng.parent}{os.pathsep}{os.environ.get('PATH', '')}"}
     start = time.monotonic()
     with (outdir / "vng.log").open("wb") as log:
@@ -211,7 +236,7 @@ def _run_in_vm(
             cwd=cwd, env=vng_env, start_new_session=True,
         )
         try:
-            boot_s, status = _wait_vm(proc, outdir, start, boot_timeout_s, timeout_s)
+            boot_s, status = _wait_vm(proc, outdir, start, vm.boot_timeout_s, timeout_s)
         finally:
             _kill_group(proc)
     if status is None:
@@ -301,6 +326,7 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--memory", default="1G")
     parser.add_argument("--cpus", type=int, default=2)
     parser.add_argument("--env", action="append", default=[], metavar="K=V")
+    parser.add_argument("--no-pyimages", action="store_true", help="import over 9p (slow)")
     parser.add_argument("cmd", nargs=argparse.REMAINDER, help="-- CMD...")
     args = parser.parse_args(argv)
     if args.cmd[:1] == ["--"]:
@@ -317,6 +343,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         result = run(
             args.cmd, args.outdir, timeout_s=args.timeout, boot_timeout_s=args.boot_timeout,
             mode=args.mode, memory=args.memory, cpus=args.cpus, env=env,
+            pyimages=not args.no_pyimages,
         )
     except HilSetupError as exc:
         print(f"hil: {exc}", file=sys.stderr)

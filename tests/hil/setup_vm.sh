@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # Provision what the HIL runner (tests/hil/run_in_vm.py) needs to boot a VM with SocketCAN:
 #   1. host packages: qemu (TCG emulation), busybox-static (vng's initramfs), kmod (depmod),
-#      iproute2 (the guest runs the host's `ip` to create vcan0);
+#      iproute2 (the guest runs the host's `ip` to create vcan0), e2fsprogs (mkfs.ext4);
 #   2. a stock Debian kernel, the versioned package behind `linux-image-amd64`, extracted
 #      into the cache (it has the vcan, can and can-raw modules our CI kernel lacks);
-#   3. a check that virtme-ng (`vng`, a dev extra in pyproject.toml) runs from the venv.
+#   3. a check that virtme-ng (`vng`, a dev extra in pyproject.toml) runs from the venv;
+#   4. ext4 images of the venv's Python trees (tests/hil/pyimage.py): imports in the guest
+#      read them instead of the 9p root, several times faster under emulation.
 # Idempotent: each step is skipped when its result is already there. Prints each step's time.
 # Env: HIL_CACHE (default <repo>/.hil-cache), VENV (default <repo>/.venv).
 set -euo pipefail
@@ -12,7 +14,7 @@ set -euo pipefail
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)
 CACHE=${HIL_CACHE:-$ROOT/.hil-cache}
 VENV=${VENV:-$ROOT/.venv}
-PACKAGES=(qemu-system-x86 busybox-static kmod iproute2)
+PACKAGES=(qemu-system-x86 busybox-static kmod iproute2 e2fsprogs)
 export DEBIAN_FRONTEND=noninteractive
 
 die() { echo "hil-setup: ERROR: $*" >&2; exit 1; }
@@ -89,12 +91,19 @@ check_vng() {
     took "virtme-ng ($("$VENV/bin/vng" --version 2>&1 | tail -n1))" "$t"
 }
 
+python_images() {
+    local t; t=$(now)
+    (cd "$ROOT" && "$VENV/bin/python" -m tests.hil.pyimage) || die "building the python images failed"
+    took "python images" "$t"
+}
+
 main() {
     local t; t=$(now)
     mkdir -p "$CACHE"
     install_packages
     fetch_kernel
     check_vng
+    python_images
     took "total" "$t"
 }
 
