@@ -19,7 +19,7 @@ export DEBIAN_FRONTEND=noninteractive
 
 die() { echo "hil-setup: ERROR: $*" >&2; exit 1; }
 now() { echo "$EPOCHREALTIME"; }
-took() { awk -v s="$1" -v a="$2" -v b="$(now)" 'BEGIN { printf "hil-setup: %-34s %6.1f s\n", s, b - a }'; }
+took() { awk -v s="$1" -v a="$2" -v b="$(now)" 'BEGIN { printf "hil-setup: %-40s %6.1f s\n", s, b - a }'; }
 
 APT_UPDATED=0
 apt_update() {
@@ -49,7 +49,7 @@ install_packages() {
 
 kernel_package() {
     # `linux-image-amd64` is a metapackage; its Depends names the versioned image package.
-    apt-cache depends linux-image-amd64 2>/dev/null \
+    { apt-cache depends linux-image-amd64 2>/dev/null || true; } \
         | awk '/Depends: linux-image-[0-9]/ {print $2; exit}'
 }
 
@@ -64,7 +64,7 @@ fetch_kernel() {
     if kernel_ready; then took "kernel (cached)" "$t"; return; fi
     pkg=$(kernel_package)
     if [[ -z $pkg ]]; then apt_update; pkg=$(kernel_package); fi
-    [[ -n $pkg ]] || die "apt-cache depends linux-image-amd64 names no linux-image-<ver> package"
+    [[ -n $pkg ]] || die "apt-cache depends linux-image-amd64 names no linux-image-<ver> package (apt sources missing?)"
     mkdir -p "$CACHE/download"
     rm -f "$CACHE"/download/*.deb
     # apt-get download writes into the current directory; stale lists give a 404: update, retry.
