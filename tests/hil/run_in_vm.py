@@ -222,7 +222,8 @@ def _run_in_vm(
     mounts = pyimage.guest_mounts(trees) if trees else ""
     script.write_text(guest_script(cmd, outdir, timeout_s, cwd, _guest_env(env), mounts))
     vng_cmd = [
-        str(vng), "--run", str(kernel), "--disable-kvm", "--memory", vm.memory,
+        # --force-9p: else vng waits ~3 s for a virtiofsd that fails here, then uses 9p.
+        str(vng), "--run", str(kernel), "--disable-kvm", "--force-9p", "--memory", vm.memory,
         "--cpus", str(vm.cpus), "--rwdir", str(outdir), "--verbose",
         "--exec", f"sh {shlex.quote(str(script))}",
     ]
