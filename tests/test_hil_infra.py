@@ -67,3 +67,14 @@ def test_a_stalled_boot_is_killed_and_reported(tmp_path: Path) -> None:
     assert result.boot_s is None
     assert "boot stalled" in run_in_vm.explain(result, 600, 1.0)
     assert not (tmp_path / "status").exists()
+
+
+def test_host_mode_gives_the_same_result_files_and_enforces_the_limit(tmp_path: Path) -> None:
+    """The path taken where the host has vcan0 (forced here: it needs no VM)."""
+    done = run_in_vm.run(["sh", "-c", "echo out; echo err >&2; exit 3"], tmp_path, mode="host")
+    assert (done.status, done.mode) == (3, "host")
+    assert (tmp_path / "stdout.log").read_text() == "out\n"
+    assert (tmp_path / "stderr.log").read_text() == "err\n"
+    hung = run_in_vm.run(["sleep", "60"], tmp_path / "hung", mode="host", timeout_s=0.5)
+    assert hung.status == run_in_vm.STATUS_TIMEOUT
+    assert (tmp_path / "hung" / "status").read_text().strip() == str(run_in_vm.STATUS_TIMEOUT)

@@ -136,7 +136,7 @@ def _run_on_host(
         finally:
             _kill_group(proc)
     total = time.monotonic() - start
-    (outdir / "guest.log").write_text(f"hil: host has vcan0, ran without a VM in {total:.1f} s\n")
+    (outdir / "guest.log").write_text(f"hil: ran on the host, without a VM, in {total:.1f} s\n")
     (outdir / "status").write_text(f"{status}\n")
     return RunResult(status, "host", outdir, None, total)
 
