@@ -82,6 +82,23 @@ def wait_ready(proc: subprocess.Popen, seen: threading.Event, timeout_s: float) 
             raise RuntimeError(f"{proc.args[2:]} not ready within {timeout_s:g} s")
 
 
+def wait_drained(proc: subprocess.Popen, timeout_s: float) -> None:
+    """Block until the child sleeps (in its bus's select), i.e. its receive queue is empty.
+
+    vcan delivers a frame to every bound socket in one softirq pass, so each pong we got
+    is in the logger's queue too; SIGINT before the logger has read them would lose them.
+    A process that has frames queued is runnable, never asleep in select.
+    """
+    stat = Path(f"/proc/{proc.pid}/stat")
+    deadline, streak = time.monotonic() + timeout_s, 0
+    while streak < 3:  # three samples in a row: not a passing instant
+        state = stat.read_text().rsplit(")", 1)[1].split()[0]
+        streak = streak + 1 if state == "S" else 0
+        if time.monotonic() > deadline:
+            raise RuntimeError(f"{proc.args[2:]} still busy after {timeout_s:g} s")
+        time.sleep(0.02)
+
+
 def ping(channel: str, frames: int, reply_timeout_s: float) -> tuple[list[float], list[int]]:
     """Send pings one at a time; returns round trips (s) and the sequence numbers lost."""
     rtts, lost = [], []
@@ -133,6 +150,7 @@ def main_role(channel: str, frames: int, log: Path, reply_timeout_s: float) -> i
         wait_ready(logger, logger_seen, START_TIMEOUT_S)
         rtts, lost = ping(channel, frames, reply_timeout_s)
         echo_status = echoer.wait(timeout=START_TIMEOUT_S)
+        wait_drained(logger, START_TIMEOUT_S)
         logger.send_signal(signal.SIGINT)  # the logger flushes and closes its file on Ctrl-C
         logger.wait(timeout=START_TIMEOUT_S)
     finally:
@@ -161,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--channel", default="vcan0")
     parser.add_argument("--frames", type=int, default=200)
     parser.add_argument("--log", type=Path, help="candump log (default: a temporary file)")
-    parser.add_argument("--reply-timeout", type=float, default=2.0, help="per ping, s")
+    parser.add_argument("--reply-timeout", type=float, default=5.0, help="per ping, s")
     parser.add_argument("--echo", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.echo:
