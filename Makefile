@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 demo: venv
 	$(BIN)/crawlerd evaluate --out out/evaluation
 
-test: venv
+test: venv hil-setup
 	$(BIN)/ruff check .
 	$(BIN)/pytest -q
 

@@ -6,6 +6,7 @@ emulation). Skipped, with the fix, when neither host vcan nor a provisioned VM i
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import can
@@ -25,7 +26,9 @@ def _require_vm() -> None:
         run_in_vm.find_kernel()
         run_in_vm.find_vng()
     except run_in_vm.HilSetupError as exc:
-        pytest.skip(str(exc))
+        if os.environ.get("CI"):
+            pytest.fail(f"CI must run the HIL tests: {exc}")
+        pytest.skip(f"no vcan on this host and no HIL VM provisioned (make hil-setup): {exc}")
 
 
 @pytest.fixture(scope="module")
