@@ -179,7 +179,7 @@ def _residual(q, q0, rhs, dt, g):
     return worst
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def step(state, set_left, set_right, dt, geom, prm):
     """Advance `state` by dt in place (backward Euler on the velocities, Newton iterations).
 
@@ -188,7 +188,8 @@ def step(state, set_left, set_right, dt, geom, prm):
     contact saturates: on high-cohesion clay a plain linearised step chatters). The forces at
     the accepted state are kept in `state` and reused by the next step, so a step that
     converges at once costs one contact evaluation. Few arguments on purpose: numba's
-    dispatcher costs about 0.3 µs per argument.
+    dispatcher costs about 0.3 µs per argument. It releases the GIL (nogil), so a daemon thread
+    sharing the process with the simulator runs meanwhile.
     """
     q0 = state[U:SL].copy()
     f = state[F0:F0 + 5]
