@@ -13,11 +13,14 @@ from pydantic import Field
 
 from daemon.control import Gains
 from daemon.controllers import PurePursuitSettings
+from daemon.direct_state import ComplementaryGains
+from daemon.estimator import FilterSettings
 from daemon.limits import SetpointLimits
 from daemon.paths import config_dir
 from daemon.yamlconf import Strict, load
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 
 
 class VehicleSection(Strict):
@@ -92,11 +95,55 @@ class LimitsSection(Strict):
         return SetpointLimits(self.max_speed_mps, self.max_accel_mps2)
 
 
+class FilterSection(Strict):
+    """The EKF's priors (1σ), random-walk densities and gating (daemon/estimator.py)."""
+
+    initial_position_sigma_m: Positive = 0.02
+    initial_heading_sigma_rad: Positive = 0.005
+    initial_speed_ratio_sigma: Positive = 0.02
+    initial_inverse_tread_sigma_per_m: Positive = 1.0
+    initial_icr_ratio_sigma: Positive = 0.1
+    speed_ratio_walk_per_rts: NonNegative = 1e-3
+    inverse_tread_walk_per_m_rts: NonNegative = 0.05
+    icr_ratio_walk_per_rts: NonNegative = 0.005
+    odometry_sigma_m_per_rtm: NonNegative = 1e-3
+    heading_sigma_rad_per_rtm: NonNegative = 1e-3
+    gate_probability: Annotated[float, Field(gt=0.5, lt=1, allow_inf_nan=False)] = 0.999
+    max_consecutive_rejections: Annotated[int, Field(ge=1)] = 5
+    history_s: Annotated[float, Field(gt=0, le=5, allow_inf_nan=False)] = 0.6
+    flush_every_steps: Annotated[int, Field(ge=1, le=1000)] = 10
+
+    def resolve(self) -> FilterSettings:
+        return FilterSettings(**self.model_dump())
+
+
+class DirectSection(Strict):
+    """The direct method's complementary pose filter: per-fix gains (daemon/direct_state.py)."""
+
+    position_gain: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = 0.3
+    heading_gain: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = 0.3
+    gyro_bias_gain: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)] = 0.02
+    min_course_speed_mps: Positive = 0.1
+
+    def resolve(self) -> ComplementaryGains:
+        return ComplementaryGains(self.position_gain, self.heading_gain, self.gyro_bias_gain,
+                                  self.min_course_speed_mps)
+
+
+class EstimatorSection(Strict):
+    """State estimation when the state is not given: the EKF or the paper's direct method."""
+
+    kind: Literal["filter", "direct"] = "filter"
+    filter: FilterSection = FilterSection()
+    direct: DirectSection = DirectSection()
+
+
 class CrawlerdConfig(Strict):
     vehicle: VehicleSection = VehicleSection()
     loop: LoopSection = LoopSection()
     controller: ControllerSection = ControllerSection()
     limits: LimitsSection = LimitsSection()
+    estimator: EstimatorSection = EstimatorSection()
 
 
 

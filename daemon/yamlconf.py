@@ -8,10 +8,10 @@ unknown keys forbidden) do the checking, and their errors are mapped back onto l
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Annotated, Any, TypeVar
 
 import yaml
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, Discriminator, Tag, ValidationError
 
 Loc = tuple[str | int, ...]
 M = TypeVar("M", bound=BaseModel)
@@ -19,6 +19,19 @@ M = TypeVar("M", bound=BaseModel)
 
 class ConfigError(ValueError):
     """A configuration the daemon refuses; str() is the full, user-facing explanation."""
+
+
+TAG_PREFIX = "union:"  # pydantic puts a union member's tag in an error's location: not a key
+
+
+def name_or_inline(model: type[BaseModel]) -> Any:
+    """Field type for "a preset's name, or inline values": a string picks the name branch, a
+    mapping the model, so a typo inside inline values is reported as that key alone."""
+    return Annotated[
+        Annotated[str, Tag(f"{TAG_PREFIX}name")] | Annotated[model, Tag(f"{TAG_PREFIX}inline")],
+        Discriminator(lambda v: f"{TAG_PREFIX}name" if isinstance(v, str)
+                      else f"{TAG_PREFIX}inline"),
+    ]
 
 
 class Strict(BaseModel):
@@ -71,7 +84,8 @@ def explain(exc: ValidationError, source: str, lines: dict[Loc, int],
     """One line per problem: `file:line: key.path = value: what was expected`."""
     msgs = []
     for err in exc.errors(include_url=False):
-        loc = (*prefix, *(p for p in err["loc"] if not str(p).startswith("function-")))
+        loc = (*prefix, *(p for p in err["loc"]
+                          if not str(p).startswith(("function-", TAG_PREFIX))))
         key = ".".join(str(p) for p in loc) or "(top level)"
         line = _line_of(loc, lines)
         where = f"{source}:{line}" if line else source

@@ -50,11 +50,13 @@ class RunResult:
     final_position_error_m: float
     realtime_factor: float
     trace: Trace
+    estimation: dict[str, float | str] | None = None
 
     def metrics(self) -> dict[str, float | str]:
-        return {k: getattr(self, k) for k in (
+        record = {k: getattr(self, k) for k in (
             "scenario", "controller", "rms_position_error_m", "max_position_error_m",
             "rms_heading_error_rad", "final_position_error_m", "realtime_factor")}
+        return record | (self.estimation or {})
 
 
 @lru_cache(maxsize=16)
@@ -93,9 +95,26 @@ def make_controller(name: str, scenario: Scenario, config: CrawlerdConfig):
 
 
 def run(scenario: Scenario, controller_name: str, config: CrawlerdConfig,
-        progress: Callable[[float], None] | None = None) -> RunResult:
+        progress: Callable[[float], None] | None = None, state: str = "truth",
+        estimator: str | None = None) -> RunResult:
     """Run one scenario in lockstep at the config's control period; the simulator steps
-    once per control period (1 ms by default)."""
+    once per control period (1 ms by default).
+
+    state="truth": the controller sees the simulator's true motion through the §4.3 filter
+    (the paper's setting). state="estimated": it sees what an estimator (`filter`, the
+    config's default, or `direct`) makes of the scenario's sensor models (sim/estimated.py).
+    """
+    if state == "estimated":
+        from sim.estimated import run_estimated
+        return run_estimated(scenario, controller_name, config,
+                             estimator or config.estimator.kind, progress)
+    if state != "truth":
+        raise ValueError(f"unknown state source {state!r}: truth or estimated")
+    return _run_truth(scenario, controller_name, config, progress)
+
+
+def _run_truth(scenario: Scenario, controller_name: str, config: CrawlerdConfig,
+               progress: Callable[[float], None] | None) -> RunResult:
     dt = config.loop.period_s
     c = config.controller
     vehicle = scenario.vehicle

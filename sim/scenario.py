@@ -11,11 +11,19 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Annotated
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from daemon.paths import config_dir
 from daemon.trajectory import SplineTrajectory, TrajectoryError
-from daemon.yamlconf import ConfigError, Strict, load, parse_yaml, validate
+from daemon.yamlconf import ConfigError, Strict, load, name_or_inline, parse_yaml, validate
+from sim.sensors import (
+    EncoderSpec,
+    GnssSpec,
+    ImuSpec,
+    SensorCatalogue,
+    SensorSetup,
+    load_sensor_presets,
+)
 from sim.soil import Soil
 from sim.vehicle import VehicleParams
 
@@ -63,25 +71,55 @@ class TrajectorySpec(Strict):
         return v
 
 
+class SensorsSpec(Strict):
+    """The scenario's `sensors:` block: presets by name (config/sensors.yaml) or inline values,
+    GNSS outages as [t_start_s, t_end_s] windows of time of validity, and the noise seed."""
+
+    gnss: name_or_inline(GnssSpec) | None = None
+    imu: name_or_inline(ImuSpec) | None = None
+    encoders: EncoderSpec | None = None
+    gnss_outages: tuple[tuple[float, float], ...] = ()
+    seed: Annotated[int, Field(ge=0)] = 0
+
+    @model_validator(mode="after")
+    def _outages_ordered(self) -> SensorsSpec:
+        for start, end in self.gnss_outages:
+            if not (math.isfinite(start) and math.isfinite(end) and start < end):
+                raise ValueError(f"outage [{start}, {end}]: need finite t_start_s < t_end_s")
+        return self
+
+
 class ScenarioSpec(Strict):
     name: str
     soil: str | SoilSpec
     vehicle: VehicleOverrides = VehicleOverrides()
     trajectory: TrajectorySpec
     duration_s: Positive | None = None
+    sensors: name_or_inline(SensorsSpec) | None = None
 
 
 class Scenario:
     """A validated scenario, resolved: soil, vehicle parameters, trajectory, duration."""
 
     def __init__(self, name: str, soil: Soil, vehicle: VehicleParams,
-                 trajectory: SplineTrajectory, duration_s: float, path: Path | None) -> None:
+                 trajectory: SplineTrajectory, duration_s: float, path: Path | None,
+                 sensors: SensorSetup | None = None) -> None:
         self.name = name
         self.soil = soil
         self.vehicle = vehicle
         self.trajectory = trajectory
         self.duration_s = duration_s
         self.path = path
+        self.sensors = sensors or load_sensor_presets().default_setup()
+
+    def with_soil(self, soil: Soil) -> Scenario:
+        """The same scenario on another soil (for checks on soils nobody tuned on)."""
+        return Scenario(f"{self.name}@{soil.name}", soil, self.vehicle, self.trajectory,
+                        self.duration_s, self.path, self.sensors)
+
+    def with_sensors(self, sensors: SensorSetup) -> Scenario:
+        return Scenario(self.name, self.soil, self.vehicle, self.trajectory, self.duration_s,
+                        self.path, sensors)
 
 
 def load_soils(path: Path | None = None) -> dict[str, Soil]:
@@ -91,7 +129,8 @@ def load_soils(path: Path | None = None) -> dict[str, Soil]:
     return {name: spec.to_soil(name) for name, spec in catalogue.soils.items()}
 
 
-def load_scenario(path: Path, soils: dict[str, Soil] | None = None) -> Scenario:
+def load_scenario(path: Path, soils: dict[str, Soil] | None = None,
+                  presets: SensorCatalogue | None = None) -> Scenario:
     """Read and resolve a scenario file; every error names the file, line and key."""
     try:
         text = path.read_text(encoding="utf-8")
@@ -99,11 +138,35 @@ def load_scenario(path: Path, soils: dict[str, Soil] | None = None) -> Scenario:
         raise ConfigError(f"{path}: cannot read: {exc.strerror}") from exc
     data, lines = parse_yaml(text, str(path))
     spec = validate(ScenarioSpec, data, str(path), lines)
-    return resolve(spec, soils or load_soils(), str(path), lines, path)
+    return resolve(spec, soils or load_soils(), str(path), lines, path, presets)
+
+
+def _preset(kind: str, value, presets: dict, source: str, lines: dict):
+    if not isinstance(value, str):
+        return value
+    if value not in presets:
+        line = lines.get(("sensors", kind), lines.get(("sensors",), "?"))
+        raise ConfigError(f"{source}:{line}: sensors.{kind} = {value!r}: not a {kind} preset; "
+                          f"known presets: {', '.join(sorted(presets))}")
+    return presets[value]
+
+
+def resolve_sensors(spec: str | SensorsSpec | None, presets: SensorCatalogue, source: str,
+                    lines: dict) -> SensorSetup:
+    """The fitted sensors: a GNSS preset name alone, or the block, over the defaults."""
+    if spec is None:
+        return presets.default_setup()
+    if isinstance(spec, str):
+        spec = SensorsSpec(gnss=spec)
+    gnss = _preset("gnss", spec.gnss or presets.default_gnss, presets.gnss, source, lines)
+    imu = _preset("imu", spec.imu or presets.default_imu, presets.imu, source, lines)
+    return SensorSetup(encoders=spec.encoders or presets.encoders, imu=imu, gnss=gnss,
+                       gnss_outages=tuple(spec.gnss_outages), seed=spec.seed)
 
 
 def resolve(spec: ScenarioSpec, soils: dict[str, Soil], source: str,
-            lines: dict, path: Path | None = None) -> Scenario:
+            lines: dict, path: Path | None = None,
+            presets: SensorCatalogue | None = None) -> Scenario:
     where = f"{source}:{lines.get(('soil',), '?')}"
     if isinstance(spec.soil, str):
         if spec.soil not in soils:
@@ -124,7 +187,8 @@ def resolve(spec: ScenarioSpec, soils: dict[str, Soil], source: str,
         raise ConfigError(
             f"{source}:{lines.get(('duration_s',), '?')}: duration_s = {duration}: "
             f"longer than the trajectory ({span} s from the first to the last waypoint)")
-    return Scenario(spec.name, soil, vehicle, trajectory, duration, path)
+    sensors = resolve_sensors(spec.sensors, presets or load_sensor_presets(), source, lines)
+    return Scenario(spec.name, soil, vehicle, trajectory, duration, path, sensors)
 
 
 def shipped_scenarios() -> list[Path]:

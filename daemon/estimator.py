@@ -1,0 +1,408 @@
+"""Multi-rate EKF for the pose and the virtual model (issue 3, DESIGN.md §3).
+
+State (8): pose p = (x, y, θ) in Σ_U, and the slip parameters of the kinematic track model
+
+    ω = a Δ,    v_ox = k V̄ + b Δ,    v_oy = c Δ,        V̄ = (v_r + v_l)/2,  Δ = v_r − v_l,
+
+plus the gyro bias b_g. (a, b, c) are the virtual model divided through by its tread,
+a = 1/T̄, b = y_ō/T̄, c = −x_ō/T̄ (eq. 6 with ω = Δ/T̄), i.e. the track ICRs of Pentzer et al.
+in a form where the body velocity is linear in the parameters: no division by ω, nothing
+singular in straight driving (there the parameters are unobservable and are simply held
+while their variance grows towards its prior); k carries straight-line longitudinal slip.
+
+Rates:
+- every loop cycle the mean is integrated from the encoders' belt travel increments (so
+  quantisation does not accumulate), and the pose rows of the Jacobian are accumulated in
+  closed form (the transition has the block form [[A, B], [0, I]], closed under products);
+- the covariance is propagated with that accumulated transition when a measurement comes or
+  every `flush_every_steps` cycles: P ← Φ P Φᵀ + Q;
+- each gyro sample corrects with z = a Δ̄ + b_g, Δ̄ the mean track speed difference over the
+  IMU's own output interval (the IMU averages over that interval too);
+- each GNSS fix corrects the state of its time of validity (Larsen et al. 1998): the
+  innovation is formed against the estimate stored for that time, and the gain uses the
+  cross-covariance M P_s of now and then, M the product of the stored transitions, measurement
+  updates included, since. A late fix costs one small product chain, not a re-run.
+
+Fixes are χ²-gated (position and velocity separately); each rejection is counted, and after
+`max_consecutive_rejections` position rejections in a row the filter re-anchors on the fix
+(a real jump of the GNSS solution, not an outlier). Without fixes the filter dead-reckons
+with the learned parameters. The output model is limited by §4.3 (ModelLimits.apply).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import chi2
+
+from daemon.estimate import Estimate
+from daemon.kinematics import ModelLimits, VirtualModel
+from daemon.samples import BodyVelocity, GnssFix, ImuSample, Pose, TrackSample
+
+X, Y, TH, K, A, B, C, BG = range(8)
+N = 8
+# Flat indices into Φ of the accumulated Jacobian terms, in the order of `_acc[:11]`.
+_PHI_IDX = np.array([X * N + TH, Y * N + TH, X * N + K, Y * N + K, X * N + A, Y * N + A,
+                     TH * N + A, X * N + B, Y * N + B, X * N + C, Y * N + C])
+# Covariance snapshots for late fixes are kept this often; a fix uses the last one before its
+# time of validity (its position prediction comes from the per-cycle history, exactly).
+SLOT_EVERY_S = 0.02
+
+
+@dataclass(frozen=True, slots=True)
+class ImuNoise:
+    """The fitted gyro's datasheet figures (what the filter assumes, not what the sim draws)."""
+
+    rate_hz: float
+    gyro_noise_density_radps_per_rthz: float
+    gyro_bias_sigma_radps: float
+    gyro_bias_walk_radps_per_rts: float
+
+    @property
+    def gyro_sigma_radps(self) -> float:
+        """σ of one averaged sample: N √f_s."""
+        return self.gyro_noise_density_radps_per_rthz * math.sqrt(self.rate_hz)
+
+
+@dataclass(frozen=True, slots=True)
+class FilterSettings:
+    """Priors (1σ), random-walk densities and gating; config's `estimator.filter` section."""
+
+    initial_position_sigma_m: float = 0.02
+    initial_heading_sigma_rad: float = 0.005
+    initial_speed_ratio_sigma: float = 0.02
+    initial_inverse_tread_sigma_per_m: float = 1.0
+    initial_icr_ratio_sigma: float = 0.1
+    speed_ratio_walk_per_rts: float = 1e-3
+    inverse_tread_walk_per_m_rts: float = 0.05
+    icr_ratio_walk_per_rts: float = 0.005
+    odometry_sigma_m_per_rtm: float = 1e-3
+    heading_sigma_rad_per_rtm: float = 1e-3
+    gate_probability: float = 0.999
+    max_consecutive_rejections: int = 5
+    history_s: float = 0.6
+    flush_every_steps: int = 10
+
+
+class VirtualModelFilter:
+    """The EKF above; `step` once per loop cycle."""
+
+    def __init__(self, settings: FilterSettings, limits: ModelLimits, imu: ImuNoise,
+                 period_s: float, t0: float, pose: Pose,
+                 initial_model: VirtualModel | None = None) -> None:
+        s = settings
+        m = initial_model or VirtualModel.ideal(limits.tread_m)
+        self.settings = s
+        self.period_s = period_s
+        self.limits = limits
+        self.a_bounds = (1.0 / (limits.max_tread_ratio * limits.tread_m),
+                         1.0 / (limits.min_tread_ratio * limits.tread_m))
+        self.x = [pose.x_m, pose.y_m, pose.theta_rad, 1.0, 1.0 / m.tread_m,
+                  m.y_m / m.tread_m, -m.x_m / m.tread_m, 0.0]
+        prior = np.array([s.initial_position_sigma_m, s.initial_position_sigma_m,
+                          s.initial_heading_sigma_rad, s.initial_speed_ratio_sigma,
+                          s.initial_inverse_tread_sigma_per_m, s.initial_icr_ratio_sigma,
+                          s.initial_icr_ratio_sigma, imu.gyro_bias_sigma_radps]) ** 2
+        self.P = np.diag(prior)
+        self._cap = np.where(np.arange(N) >= K, prior, np.inf)
+        self._qrate = np.array([0.0, 0.0, 0.0, s.speed_ratio_walk_per_rts,
+                                s.inverse_tread_walk_per_m_rts, s.icr_ratio_walk_per_rts,
+                                s.icr_ratio_walk_per_rts, imu.gyro_bias_walk_radps_per_rts]) ** 2
+        self._q_odo = s.odometry_sigma_m_per_rtm ** 2
+        self._q_head = s.heading_sigma_rad_per_rtm ** 2
+        self._r_gyro = imu.gyro_sigma_radps ** 2
+        self._gate1 = float(chi2.ppf(s.gate_probability, 1))
+        self._gate2 = float(chi2.ppf(s.gate_probability, 2))
+        self._eye = np.eye(N)
+        self._T = self._eye
+        self._acc = [0.0] * 13
+        self._steps = 0
+        self._t_flush = t0
+        self._track: tuple[float, float] | None = None
+        self._imu_ref: tuple[float, float, float] | None = None
+        self._corr = [0.0, 0.0, 0.0]
+        rows = max(2, round(s.history_s / period_s))
+        self._rows: deque[tuple[float, ...]] = deque(maxlen=rows)
+        self._slots: deque[tuple[float, np.ndarray, np.ndarray]] = deque(
+            maxlen=max(2, round(s.history_s / SLOT_EVERY_S)))
+        self._slots.append((t0, self.P, self._eye))
+        self._consecutive = 0
+        self._fixes: deque[GnssFix] = deque()
+        self._covariances()
+        self.model = self._model()
+        self.gnss_accepted = 0
+        self.gnss_rejected = 0
+        self.gnss_velocity_rejected = 0
+        self.gnss_stale = 0
+        self.gnss_resets = 0
+        self.gyro_rejected = 0
+
+    # -- per cycle ------------------------------------------------------------------------
+    def step(self, t: float, track: TrackSample, imu: ImuSample | None,
+             fix: GnssFix | None) -> Estimate:
+        """Predict from this cycle's belt travel; correct with what came; return the estimate."""
+        self._predict(track)
+        x = self.x
+        vr, vl = track.right_speed_mps, track.left_speed_mps
+        cr = self._corr
+        self._rows.append((t, x[X], x[Y], x[TH], 0.5 * (vr + vl), vr - vl, cr[0], cr[1], cr[2]))
+        self._steps += 1
+        if fix is not None:
+            self._fixes.append(fix)
+        if imu is not None:
+            self._flush(t)
+            self._gyro(imu, track)
+        elif self._fixes:
+            self._flush(t)
+            self._gnss(self._fixes.popleft())
+            self._slot(t)
+        elif t - self._slots[-1][0] >= SLOT_EVERY_S - 1e-9:
+            self._flush(t)
+            self._slot(t)
+        elif self._steps >= self.settings.flush_every_steps:
+            self._flush(t)
+        mean, diff = 0.5 * (vr + vl), vr - vl
+        body = BodyVelocity(x[K] * mean + x[B] * diff, x[C] * diff, x[A] * diff)
+        return Estimate(t, Pose(x[X], x[Y], x[TH]), body, self.model, self.P[:3, :3],
+                        self._model_cov)
+
+    def _predict(self, track: TrackSample) -> None:
+        sr, sl = track.right_position_m, track.left_position_m
+        last = self._track
+        self._track = (sr, sl)
+        if last is None:
+            return
+        dr, dl = sr - last[0], sl - last[1]
+        dv = 0.5 * (dr + dl)
+        dd = dr - dl
+        x = self.x
+        k, a, b, c = x[K], x[A], x[B], x[C]
+        dth = a * dd
+        thm = x[TH] + 0.5 * dth
+        cs, sn = math.cos(thm), math.sin(thm)
+        bx = k * dv + b * dd
+        by = c * dd
+        wx = cs * bx - sn * by
+        wy = sn * bx + cs * by
+        x[X] += wx
+        x[Y] += wy
+        x[TH] += dth
+        acc = self._acc
+        b2a = acc[6]
+        half = 0.5 * dd
+        acc[4] -= wy * (b2a + half)
+        acc[5] += wx * (b2a + half)
+        acc[6] = b2a + dd
+        acc[0] -= wy
+        acc[1] += wx
+        acc[2] += cs * dv
+        acc[3] += sn * dv
+        acc[7] += cs * dd
+        acc[8] += sn * dd
+        acc[9] -= sn * dd
+        acc[10] += cs * dd
+        acc[11] += abs(dv)
+        acc[12] += abs(dd)
+
+    # -- covariance -----------------------------------------------------------------------
+    def _flush(self, t: float) -> None:
+        """P ← Φ P Φᵀ + Q over the cycles since the last flush."""
+        dt = t - self._t_flush
+        if self._steps == 0 and dt <= 0.0:
+            return
+        acc = self._acc
+        phi = self._eye.copy()
+        phi.flat[_PHI_IDX] = acc[:11]
+        P = phi @ self.P @ phi.T
+        q = self._qrate * dt
+        q[X] = q[Y] = self._q_odo * acc[11]
+        q[TH] = self._q_head * acc[12]
+        diag = P.reshape(-1)[::N + 1]
+        np.minimum(diag + q, np.maximum(diag, self._cap), out=diag)
+        self.P = P
+        self._T = phi @ self._T
+        self._acc = [0.0] * 13
+        self._steps = 0
+        self._t_flush = t
+
+    def _slot(self, t: float) -> None:
+        """Remember (t, P, transition since the previous slot) for late fixes; refresh outputs."""
+        self._slots.append((t, self.P, self._T))
+        self._T = self._eye
+        self._covariances()
+
+    def _covariances(self) -> None:
+        """The model's covariance, by first order through (x_ō, y_ō, T̄) = (−c, b, 1)/a."""
+        P = self.P
+        x = self.x
+        a, b, c = x[A], x[B], x[C]
+        jac = np.array([[c / (a * a), 0.0, -1.0 / a], [-b / (a * a), 1.0 / a, 0.0],
+                        [-1.0 / (a * a), 0.0, 0.0]])
+        self._model_cov = jac @ P[A:C + 1, A:C + 1] @ jac.T
+
+    # -- measurements ---------------------------------------------------------------------
+    def _gyro(self, imu: ImuSample, track: TrackSample) -> None:
+        """z = a Δ̄ + b_g with Δ̄ over the IMU's output interval."""
+        ref = self._imu_ref
+        now = (imu.t_s, track.right_position_m, track.left_position_m)
+        self._imu_ref = now
+        if ref is None or now[0] <= ref[0]:
+            return
+        delta = ((now[1] - ref[1]) - (now[2] - ref[2])) / (now[0] - ref[0])
+        x = self.x
+        P = self.P
+        ph = delta * P[:, A] + P[:, BG]
+        s = delta * ph[A] + ph[BG] + self._r_gyro
+        y = imu.gyro_z_radps - (x[A] * delta + x[BG])
+        if not math.isfinite(y) or y * y > self._gate1 * s:
+            self.gyro_rejected += 1
+            return
+        gain = ph / s
+        for i, g in enumerate((gain * y).tolist()):
+            x[i] += g
+        self.P = P - np.outer(gain, ph)
+        T = self._T
+        self._T = T - np.outer(gain, delta * T[A] + T[BG])
+        self._bound()
+
+    def _gnss(self, fix: GnssFix) -> None:
+        """Larsen's delayed update: innovation at the fix's time, gain through M P_s."""
+        t_v = fix.t_s
+        slots = self._slots
+        j = len(slots) - 1
+        while j >= 0 and slots[j][0] > t_v + 1e-9:
+            j -= 1
+        row = self._row_at(t_v)
+        if j < 0 or row is None or not _finite_fix(fix):
+            self.gnss_stale += 1
+            return
+        M = self._T
+        for i in range(len(slots) - 1, j, -1):
+            M = M @ slots[i][2]
+        P_s = slots[j][1]
+        H, y = self._gnss_model(fix, row)
+        HP = H @ P_s
+        S = HP @ H.T
+        sp, sv = fix.sigma_m ** 2, fix.sigma_vel_mps ** 2
+        S.reshape(-1)[::5] += (sp, sp, sv, sv)
+        keep = self._gate(S, y, fix)
+        if keep is None:
+            return
+        y, S = y[keep], S[keep, keep]
+        cross = M @ HP[keep].T
+        gain = cross @ np.linalg.inv(S)
+        dx = (gain @ y).tolist()
+        x = self.x
+        for i, d in enumerate(dx):
+            x[i] += d
+        cr = self._corr
+        cr[0] += dx[X]
+        cr[1] += dx[Y]
+        cr[2] += dx[TH]
+        P = self.P - gain @ cross.T
+        self.P = 0.5 * (P + P.T)
+        self._bound()
+
+    def _row_at(self, t_v: float) -> tuple[float, ...] | None:
+        """The last history row at or before t_v (rows are one loop period apart)."""
+        rows = self._rows
+        if not rows or rows[0][0] > t_v + 1e-9:
+            return None
+        i = len(rows) - 1 - int((rows[-1][0] - t_v) / self.period_s)
+        i = min(max(i, 0), len(rows) - 1)
+        while i > 0 and rows[i][0] > t_v + 1e-9:
+            i -= 1
+        while i + 1 < len(rows) and rows[i + 1][0] <= t_v + 1e-9:
+            i += 1
+        return rows[i]
+
+    def _gnss_model(self, fix: GnssFix, row: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """Position and ground velocity predicted for the fix's time, and their Jacobian."""
+        _, px, py, th, mean, diff, c0, c1, c2 = row
+        cr, x = self._corr, self.x
+        px += cr[0] - c0
+        py += cr[1] - c1
+        th += cr[2] - c2
+        cs, sn = math.cos(th), math.sin(th)
+        bx = x[K] * mean + x[B] * diff
+        by = x[C] * diff
+        vx, vy = cs * bx - sn * by, sn * bx + cs * by
+        H = np.zeros((4, N))
+        H[0, X] = H[1, Y] = 1.0
+        H[2, TH], H[3, TH] = -vy, vx
+        H[2, K], H[3, K] = cs * mean, sn * mean
+        H[2, B], H[3, B] = cs * diff, sn * diff
+        H[2, C], H[3, C] = -sn * diff, cs * diff
+        y = np.array([fix.east_m - px, fix.north_m - py, fix.vel_east_mps - vx,
+                      fix.vel_north_mps - vy])
+        return H, y
+
+    def _gate(self, S: np.ndarray, y: np.ndarray, fix: GnssFix) -> slice | None:
+        """χ² gates on the position and the velocity innovation; the rows kept, if any."""
+        position = _nis2(S[:2, :2], y[:2]) <= self._gate2
+        velocity = _nis2(S[2:, 2:], y[2:]) <= self._gate2
+        if position:
+            self._consecutive = 0
+            self.gnss_accepted += 1
+        else:
+            self.gnss_rejected += 1
+            self._consecutive += 1
+            if self._consecutive >= self.settings.max_consecutive_rejections:
+                self._reanchor(fix, y)
+                return None
+        if not velocity:
+            self.gnss_velocity_rejected += 1
+        if position:
+            return slice(0, 4) if velocity else slice(0, 2)
+        return slice(2, 4) if velocity else None
+
+    def _reanchor(self, fix: GnssFix, y: np.ndarray) -> None:
+        """The GNSS solution moved for good: take its position, forget the old one's certainty."""
+        x = self.x
+        x[X] += float(y[0])
+        x[Y] += float(y[1])
+        self._corr[0] += float(y[0])
+        self._corr[1] += float(y[1])
+        P = self.P.copy()
+        P[:2, :] = 0.0
+        P[:, :2] = 0.0
+        P[X, X] = P[Y, Y] = fix.sigma_m ** 2
+        self.P = P
+        self._consecutive = 0
+        self.gnss_resets += 1
+
+    def _bound(self) -> None:
+        """Keep the parameters physical (T/2 ≤ T̄ ≤ 4T, speed ratio positive); new model."""
+        x = self.x
+        lo, hi = self.a_bounds
+        x[A] = min(max(x[A], lo), hi)
+        x[K] = min(max(x[K], 0.5), 1.5)
+        self.model = self._model()
+
+    def _model(self) -> VirtualModel:
+        x = self.x
+        a = x[A]
+        return self.limits.apply(VirtualModel(-x[C] / a, x[B] / a, 1.0 / a))
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """Full state covariance as of the last propagation."""
+        return self.P
+
+
+def _nis2(S: np.ndarray, y: np.ndarray) -> float:
+    """yᵀ S⁻¹ y for a 2-vector, closed form."""
+    a, b, c, d = S[0, 0], S[0, 1], S[1, 0], S[1, 1]
+    det = a * d - b * c
+    if not det > 0.0:
+        return math.inf
+    return float((d * y[0] * y[0] - (b + c) * y[0] * y[1] + a * y[1] * y[1]) / det)
+
+
+def _finite_fix(fix: GnssFix) -> bool:
+    return all(math.isfinite(v) for v in (fix.east_m, fix.north_m, fix.vel_east_mps,
+                                          fix.vel_north_mps, fix.sigma_m, fix.sigma_vel_mps)) \
+        and fix.sigma_m > 0.0 and fix.sigma_vel_mps > 0.0

@@ -1,0 +1,94 @@
+"""Estimator benchmarks: per-cycle cost of the EKF, the EKF/UKF comparison, and the table of the
+direct method against the filter at GNSS 1, 5 and 10 Hz.
+
+    python -m tests.bench_estimator            # estimator_step_p99_us (what `make bench` reads)
+    python -m tests.bench_estimator --ukf      # EKF vs filterpy's UKF: cost and accuracy
+    python -m tests.bench_estimator --table    # direct vs filter, GNSS 1/5/10 Hz (closed loop)
+
+The step benchmark replays a recorded sensor stream (encoders at 1 kHz, IMU, delayed RTK
+fixes) from a turning run, so it times the estimator alone: one call per loop cycle, the
+amortised corrections included in the cycles they land in.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import math
+import time
+
+import numpy as np
+
+from daemon.config import CrawlerdConfig, load_config
+from daemon.samples import CrawlerSetpoint, Pose
+from sim.estimated import make_estimator
+from sim.scenario import Scenario, load_scenario, shipped_scenarios
+from sim.sensors import SensorSuite
+from sim.vehicle import TrackedVehicle
+
+
+def _setpoint(t: float) -> CrawlerSetpoint:
+    """Straight, then turns of changing sign and radius: every measurement path runs."""
+    if t < 2.0:
+        return CrawlerSetpoint(0.4, 0.4)
+    turn = 0.08 * math.sin(0.4 * (t - 2.0))
+    return CrawlerSetpoint(0.4 + turn, 0.4 - turn)
+
+
+def record_stream(scenario: Scenario, config: CrawlerdConfig, duration_s: float = 10.0):
+    """(t, track, imu, fix, true pose, true model) per cycle of an open-loop turning run."""
+    dt = config.loop.period_s
+    plant = TrackedVehicle(scenario.vehicle, scenario.soil)
+    suite = SensorSuite(scenario.sensors, dt, 0.0)
+    rows = []
+    for k in range(round(duration_s / dt)):
+        t = k * dt
+        pose, body = plant.pose, plant.body_velocity
+        track = suite.encoders.sample(t, plant.track_positions)
+        imu = suite.imu.sample(t, body.omega_radps, *plant.specific_force)
+        fix = suite.gnss.sample(t, pose.x_m, pose.y_m, pose.theta_rad, body.vx_mps,
+                                body.vy_mps)
+        rows.append((t, track, imu, fix, pose, plant.true_virtual_model()))
+        plant.step(dt, _setpoint(t))
+    return rows
+
+
+def estimator_step_cost(config: CrawlerdConfig | None = None, repeats: int = 3) -> dict:
+    """p50/p99/max of one `VirtualModelFilter.step` per loop cycle, in µs."""
+    config = config or load_config()
+    scenario = load_scenario(shipped_scenarios()[0])
+    stream = record_stream(scenario, config)
+    costs = []
+    clock = time.perf_counter_ns
+    for _ in range(repeats):
+        est = make_estimator("filter", scenario, config, 0.0, Pose(0.0, 0.0, 0.0))
+        gc.collect()
+        for t, track, imu, fix, _, _ in stream:
+            start = clock()
+            est.step(t, track, imu, fix)
+            costs.append(clock() - start)
+    us = np.asarray(costs) / 1e3
+    return {"estimator_step_p50_us": float(np.percentile(us, 50)),
+            "estimator_step_p99_us": float(np.percentile(us, 99)),
+            "estimator_step_max_us": float(us.max()),
+            "estimator_step_mean_us": float(us.mean())}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--ukf", action="store_true", help="EKF vs UKF, cost and accuracy")
+    parser.add_argument("--table", action="store_true", help="direct vs filter table")
+    args = parser.parse_args()
+    if args.ukf:
+        from tests.compare_ukf import compare
+        print(json.dumps(compare(), indent=2))
+    elif args.table:
+        from tests.estimator_table import print_table
+        print_table()
+    else:
+        print(json.dumps(estimator_step_cost(), indent=2))
+
+
+if __name__ == "__main__":
+    main()
