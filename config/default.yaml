@@ -20,3 +20,27 @@ controller:
 limits:
   max_speed_mps: 1.5      # belt speed
   max_accel_mps2: 3.0     # belt acceleration
+estimator:                # when the state is estimated, not given (crawlerd evaluate --state estimated)
+  kind: filter            # filter (EKF, daemon/estimator.py) | direct (the paper's eq. 6 on sensors)
+  filter:
+    initial_position_sigma_m: 0.02          # 1σ of the start pose the vehicle is given
+    initial_heading_sigma_rad: 0.005
+    initial_speed_ratio_sigma: 0.01         # k in v_ox = k V̄ + b Δ: straight-line slip, 1σ
+    initial_inverse_tread_sigma_per_m: 1.0  # a = 1/T̄
+    initial_icr_ratio_sigma: 0.1            # b = y_ō/T̄ and c = −x_ō/T̄
+    speed_ratio_walk_per_rts: 1.0e-4        # random walks of the slip parameters (per √s)
+    inverse_tread_walk_per_m_rts: 0.05
+    icr_ratio_walk_per_rts: 0.005
+    odometry_sigma_m_per_rtm: 1.0e-3        # unmodelled slip, per √m of travel
+    heading_sigma_rad_per_rtm: 1.0e-3       # ... per √m of track speed difference travelled
+    gate_probability: 0.999                 # χ² gate on GNSS position and velocity
+    gyro_inflation_probability: 1.0e-6      # a gyro innovation this unlikely grows the slip variance
+    yaw_model_sigma_ratio: 0.01             # ω = aΔ holds to this fraction (drive/soil lag)
+    max_consecutive_rejections: 5           # then the GNSS solution moved: re-anchor on it
+    history_s: 0.6                          # longest GNSS latency handled
+    flush_every_steps: 10                   # covariance propagation at least this often
+  direct:                 # complementary pose filter of the direct method, gains per fix
+    position_gain: 0.3
+    heading_gain: 0.3
+    gyro_bias_gain: 0.02
+    min_course_speed_mps: 0.1

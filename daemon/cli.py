@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from daemon.controllers import CONTROLLER_NAMES
+from daemon.estimate import ESTIMATORS
 from daemon.yamlconf import ConfigError
 
 EXIT_FAILED = 1
@@ -24,7 +25,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     paths = args.scenario or shipped_scenarios()
     scenarios = [load_scenario(Path(p), soils) for p in paths]
     controllers = args.controller or list(DEFAULT_CONTROLLERS)
-    results = evaluate(scenarios, controllers, config, args.out, show_progress=not args.quiet)
+    results = evaluate(scenarios, controllers, config, args.out, show_progress=not args.quiet,
+                       state=args.state, estimator=args.estimator)
     print(table(results))
     print(f"wrote {args.out / 'metrics.json'} and {len(scenarios)} plot(s) in {args.out}")
     return 0
@@ -41,14 +43,21 @@ def build_parser() -> argparse.ArgumentParser:
         "evaluate", help="run scenarios offline against the track-soil simulator",
         description="Run each scenario with each controller in lockstep with the simulated "
                     "vehicle (state from the simulator's truth through the low-pass filter, as "
-                    "in the paper) and write DIR/metrics.json and one Figure-6 style PNG per "
-                    "scenario.")
+                    "in the paper, or with --state estimated from an estimator fed by the "
+                    "scenario's simulated encoders, IMU and GNSS) and write DIR/metrics.json "
+                    "and one Figure-6 style PNG per scenario.")
     ev.add_argument("--scenario", action="append", type=Path, metavar="FILE",
                     help="scenario YAML (repeatable; default: every config/scenarios/*.yaml)")
     ev.add_argument("--controller", action="append", choices=CONTROLLER_NAMES,
                     help="controller to run (repeatable; default: proposed and conventional)")
     ev.add_argument("--config", type=Path, metavar="FILE",
                     help="daemon config: gains, filter, limits (default: config/default.yaml)")
+    ev.add_argument("--state", choices=("truth", "estimated"), default="truth",
+                    help="what the controller sees: the simulator's truth (default, the "
+                         "paper's setting) or an estimate from the simulated sensors")
+    ev.add_argument("--estimator", choices=ESTIMATORS,
+                    help="with --state estimated: the EKF (filter) or the paper's direct "
+                         "method (direct); default: the config's estimator.kind")
     ev.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
     ev.set_defaults(func=_evaluate)

@@ -100,15 +100,17 @@ class FilterSection(Strict):
 
     initial_position_sigma_m: Positive = 0.02
     initial_heading_sigma_rad: Positive = 0.005
-    initial_speed_ratio_sigma: Positive = 0.02
+    initial_speed_ratio_sigma: Positive = 0.01
     initial_inverse_tread_sigma_per_m: Positive = 1.0
     initial_icr_ratio_sigma: Positive = 0.1
-    speed_ratio_walk_per_rts: NonNegative = 1e-3
+    speed_ratio_walk_per_rts: NonNegative = 1e-4
     inverse_tread_walk_per_m_rts: NonNegative = 0.05
     icr_ratio_walk_per_rts: NonNegative = 0.005
     odometry_sigma_m_per_rtm: NonNegative = 1e-3
     heading_sigma_rad_per_rtm: NonNegative = 1e-3
     gate_probability: Annotated[float, Field(gt=0.5, lt=1, allow_inf_nan=False)] = 0.999
+    gyro_inflation_probability: Annotated[float, Field(gt=0, lt=0.5, allow_inf_nan=False)] = 1e-6
+    yaw_model_sigma_ratio: NonNegative = 0.01
     max_consecutive_rejections: Annotated[int, Field(ge=1)] = 5
     history_s: Annotated[float, Field(gt=0, le=5, allow_inf_nan=False)] = 0.6
     flush_every_steps: Annotated[int, Field(ge=1, le=1000)] = 10

@@ -11,6 +11,8 @@ import numpy as np
 from daemon.kinematics import VirtualModel
 from daemon.samples import BodyVelocity, GnssFix, ImuSample, Pose, TrackSample
 
+ESTIMATORS = ("filter", "direct")
+
 
 @dataclass(frozen=True, slots=True)
 class Estimate:

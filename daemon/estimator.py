@@ -50,6 +50,8 @@ _PHI_IDX = np.array([X * N + TH, Y * N + TH, X * N + K, Y * N + K, X * N + A, Y 
 # Covariance snapshots for late fixes are kept this often; a fix uses the last one before its
 # time of validity (its position prediction comes from the per-cycle history, exactly).
 SLOT_EVERY_S = 0.02
+# Below this track speed difference a surprising gyro reading is blamed on the bias, not a.
+INFLATE_MIN_DELTA_MPS = 0.05
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,15 +75,17 @@ class FilterSettings:
 
     initial_position_sigma_m: float = 0.02
     initial_heading_sigma_rad: float = 0.005
-    initial_speed_ratio_sigma: float = 0.02
+    initial_speed_ratio_sigma: float = 0.01
     initial_inverse_tread_sigma_per_m: float = 1.0
     initial_icr_ratio_sigma: float = 0.1
-    speed_ratio_walk_per_rts: float = 1e-3
+    speed_ratio_walk_per_rts: float = 1e-4
     inverse_tread_walk_per_m_rts: float = 0.05
     icr_ratio_walk_per_rts: float = 0.005
     odometry_sigma_m_per_rtm: float = 1e-3
     heading_sigma_rad_per_rtm: float = 1e-3
     gate_probability: float = 0.999
+    gyro_inflation_probability: float = 1e-6
+    yaw_model_sigma_ratio: float = 0.01
     max_consecutive_rejections: int = 5
     history_s: float = 0.6
     flush_every_steps: int = 10
@@ -114,7 +118,7 @@ class VirtualModelFilter:
         self._q_odo = s.odometry_sigma_m_per_rtm ** 2
         self._q_head = s.heading_sigma_rad_per_rtm ** 2
         self._r_gyro = imu.gyro_sigma_radps ** 2
-        self._gate1 = float(chi2.ppf(s.gate_probability, 1))
+        self._gate_gyro = float(chi2.isf(s.gyro_inflation_probability, 1))
         self._gate2 = float(chi2.ppf(s.gate_probability, 2))
         self._eye = np.eye(N)
         self._T = self._eye
@@ -139,6 +143,7 @@ class VirtualModelFilter:
         self.gnss_stale = 0
         self.gnss_resets = 0
         self.gyro_rejected = 0
+        self.gyro_inflations = 0
 
     # -- per cycle ------------------------------------------------------------------------
     def step(self, t: float, track: TrackSample, imu: ImuSample | None,
@@ -255,18 +260,36 @@ class VirtualModelFilter:
         x = self.x
         P = self.P
         ph = delta * P[:, A] + P[:, BG]
-        s = delta * ph[A] + ph[BG] + self._r_gyro
-        y = imu.gyro_z_radps - (x[A] * delta + x[BG])
-        if not math.isfinite(y) or y * y > self._gate1 * s:
+        w = x[A] * delta
+        r = self._r_gyro + (self.settings.yaw_model_sigma_ratio * w) ** 2
+        s = float(delta * ph[A] + ph[BG]) + r
+        y = imu.gyro_z_radps - (w + x[BG])
+        if not math.isfinite(y):
             self.gyro_rejected += 1
             return
+        if y * y > self._gate_gyro * s:
+            ph, s = self._inflate(delta, y * y / self._gate_gyro - s, r)
         gain = ph / s
         for i, g in enumerate((gain * y).tolist()):
             x[i] += g
-        self.P = P - np.outer(gain, ph)
+        self.P = self.P - np.outer(gain, ph)
         T = self._T
         self._T = T - np.outer(gain, delta * T[A] + T[BG])
         self._bound()
+
+    def _inflate(self, delta: float, extra: float, r: float) -> tuple[np.ndarray, float]:
+        """A gyro innovation beyond the gate: the slip changed (a turn began, the soil
+        changed), not the gyro. Grow the variance of what explains it, a while turning and
+        the bias when not, until the innovation is at the gate; never lock the gyro out."""
+        P = self.P.copy()
+        if abs(delta) >= INFLATE_MIN_DELTA_MPS:
+            P[A, A] += extra / (delta * delta)
+        else:
+            P[BG, BG] += extra
+        self.P = P
+        self.gyro_inflations += 1
+        ph = delta * P[:, A] + P[:, BG]
+        return ph, float(delta * ph[A] + ph[BG]) + r
 
     def _gnss(self, fix: GnssFix) -> None:
         """Larsen's delayed update: innovation at the fix's time, gain through M P_s."""

@@ -16,8 +16,12 @@ DEFAULT_CONTROLLERS = ("proposed", "conventional")
 
 
 def evaluate(scenarios: list[Scenario], controllers: list[str], config: CrawlerdConfig,
-             out: Path, show_progress: bool = True) -> list[RunResult]:
-    """Run every pair, write DIR/metrics.json and DIR/<scenario>.png, return the results."""
+             out: Path, show_progress: bool = True, state: str = "truth",
+             estimator: str | None = None) -> list[RunResult]:
+    """Run every pair, write DIR/metrics.json and DIR/<scenario>.png, return the results.
+
+    state="estimated" runs each controller on an estimator's (`estimator`, default the
+    config's) view of the scenario's sensors instead of the truth (sim/estimated.py)."""
     out.mkdir(parents=True, exist_ok=True)
     total = sum(s.duration_s for s in scenarios) * len(controllers)
     results: list[RunResult] = []
@@ -33,7 +37,7 @@ def evaluate(scenarios: list[Scenario], controllers: list[str], config: Crawlerd
                     bar.update(round(t) - round(done[0]))
                     done[0] = t
 
-                result = run(scenario, name, config, progress)
+                result = run(scenario, name, config, progress, state, estimator)
                 bar.update(round(scenario.duration_s) - round(done[0]))
                 per_scenario.append(result)
             plot_scenario(per_scenario, out / f"{scenario.name}.png")
@@ -44,13 +48,25 @@ def evaluate(scenarios: list[Scenario], controllers: list[str], config: Crawlerd
 
 
 def table(results: list[RunResult]) -> str:
-    """Plain-text summary, one line per run."""
+    """Plain-text summary, one line per run; estimated runs add the estimate's columns."""
+    estimated = any(r.estimation for r in results)
     head = f"{'scenario':<16}{'controller':<14}{'rms cm':>8}{'max cm':>8}{'final cm':>9}" \
            f"{'rms hdg °':>10}{'rt factor':>10}"
+    if estimated:
+        head += f"{'estimator':>10}{'est cm':>8}{'rejected':>9}{'drift %':>8}"
     lines = [head, "-" * len(head)]
     for r in results:
-        lines.append(
-            f"{r.scenario:<16}{r.controller:<14}{r.rms_position_error_m * 100:>8.2f}"
-            f"{r.max_position_error_m * 100:>8.2f}{r.final_position_error_m * 100:>9.2f}"
-            f"{r.rms_heading_error_rad * 57.29578:>10.2f}{r.realtime_factor:>10.1f}")
+        line = (f"{r.scenario:<16}{r.controller:<14}{r.rms_position_error_m * 100:>8.2f}"
+                f"{r.max_position_error_m * 100:>8.2f}{r.final_position_error_m * 100:>9.2f}"
+                f"{r.rms_heading_error_rad * 57.29578:>10.2f}{r.realtime_factor:>10.1f}")
+        if r.estimation:
+            line += _estimate_columns(r.estimation)
+        lines.append(line)
     return "\n".join(lines)
+
+
+def _estimate_columns(e: dict) -> str:
+    drift = (f"{100 * e['outage_drift_m'] / e['outage_distance_m']:>8.2f}"
+             if e.get("outage_distance_m") else f"{'-':>8}")
+    return (f"{e['estimator']:>10}{e['rms_estimate_position_error_m'] * 100:>8.2f}"
+            f"{e['gnss_rejected']:>9d}{drift}")

@@ -19,23 +19,23 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
 from daemon.config import CrawlerdConfig
 from daemon.direct_estimator import DirectModelEstimator
 from daemon.direct_state import DirectStateEstimator
-from daemon.estimate import StateEstimator
+from daemon.estimate import ESTIMATORS, StateEstimator
 from daemon.estimator import ImuNoise, VirtualModelFilter
-from daemon.kinematics import ModelLimits
+from daemon.kinematics import ModelLimits, VirtualModel
 from daemon.limits import SetpointLimiter
-from daemon.samples import Pose
+from daemon.samples import BodyVelocity, CrawlerSetpoint, GnssFix, ImuSample, Pose, TrackSample
 from sim.lockstep import RECORD_EVERY, RunResult, Trace, _row, make_controller
 from sim.scenario import Scenario
-from sim.sensors import SensorSuite
+from sim.sensors import SensorSetup, SensorSuite
 from sim.vehicle import TrackedVehicle
 
-ESTIMATORS = ("filter", "direct")
 TURNING_MIN_OMEGA_RADPS = 0.02
 TURNING_MIN_CURVATURE_PER_M = 0.05
 NEES_EVERY_S = 1.0
@@ -60,11 +60,9 @@ def make_estimator(name: str, scenario: Scenario, config: CrawlerdConfig, t0: fl
     raise ValueError(f"unknown estimator {name!r}: one of {', '.join(ESTIMATORS)}")
 
 
-def initial_guess(plant: TrackedVehicle, config: CrawlerdConfig,
-                  rng: np.random.Generator) -> Pose:
+def initial_guess(p: Pose, config: CrawlerdConfig, rng: np.random.Generator) -> Pose:
     """The start pose as the estimator is told it: the truth plus the prior's error."""
     f = config.estimator.filter
-    p = plant.pose
     ex, ey = rng.normal(0.0, f.initial_position_sigma_m, 2)
     return Pose(p.x_m + ex, p.y_m + ey,
                 p.theta_rad + rng.normal(0.0, f.initial_heading_sigma_rad))
@@ -135,7 +133,7 @@ class _Scores:
             "rms_estimate_position_error_m": math.sqrt(self.sum_e2 / max(self.n, 1)),
         }
         out["rms_virtual_model_error"] = {
-            key: math.sqrt(e2 / self.model_n) if self.model_n else math.nan
+            key: math.sqrt(e2 / self.model_n) if self.model_n else None
             for key, e2 in zip(("x_m", "y_m", "tread_m"), self.model_e2, strict=True)}
         out["gnss_rejected"] = estimator.gnss_rejected
         if self.nees:
@@ -145,6 +143,57 @@ class _Scores:
             out["outage_drift_m"] = drift
             out["outage_distance_m"] = dist
         return out
+
+
+@dataclass(frozen=True, slots=True)
+class TruthFrame:
+    """The plant's true state at one loop cycle, as the sensor models read it."""
+
+    t_s: float
+    pose: Pose
+    body: BodyVelocity
+    track_positions: tuple[float, float]
+    specific_force: tuple[float, float]
+    model: VirtualModel | None
+
+
+@dataclass(frozen=True, slots=True)
+class SensorFrame:
+    """One loop cycle: what the sensors gave, and the truth they measured."""
+
+    t_s: float
+    track: TrackSample
+    imu: ImuSample | None
+    fix: GnssFix | None
+    truth: TruthFrame
+
+
+def record_truth(scenario: Scenario, setpoints: Callable[[float], CrawlerSetpoint],
+                 duration_s: float, period_s: float = 0.001) -> list[TruthFrame]:
+    """Drive the plant open-loop with `setpoints(t)`; its true state at every cycle."""
+    plant = TrackedVehicle(scenario.vehicle, scenario.soil)
+    frames = []
+    for k in range(round(duration_s / period_s)):
+        t = k * period_s
+        frames.append(TruthFrame(t, plant.pose, plant.body_velocity, plant.track_positions,
+                                 plant.specific_force, plant.true_virtual_model()))
+        plant.step(period_s, setpoints(t))
+    return frames
+
+
+def sense(truth: list[TruthFrame], setup: SensorSetup,
+          period_s: float = 0.001) -> list[SensorFrame]:
+    """The sensors' samples of a recorded drive (one noise draw per seed of `setup`), so an
+    estimator can be replayed on many draws, or on altered streams, without the plant."""
+    suite = SensorSuite(setup, period_s, truth[0].t_s if truth else 0.0)
+    frames = []
+    for f in truth:
+        p, b = f.pose, f.body
+        track = suite.encoders.sample(f.t_s, f.track_positions)
+        imu = suite.imu.sample(f.t_s, b.omega_radps, *f.specific_force)
+        fix = suite.gnss.sample(f.t_s, p.x_m, p.y_m, p.theta_rad, b.vx_mps, b.vy_mps)
+        frames.append(SensorFrame(f.t_s, track, imu, fix, f))
+    return frames
 
 
 def run_estimated(scenario: Scenario, controller_name: str, config: CrawlerdConfig,
@@ -160,7 +209,7 @@ def run_estimated(scenario: Scenario, controller_name: str, config: CrawlerdConf
     rng = np.random.default_rng(scenario.sensors.seed)
     suite = SensorSuite(scenario.sensors, dt, t0, rng.spawn(1)[0])
     estimator = make_estimator(estimator_name, scenario, config, t0,
-                               initial_guess(plant, config, rng))
+                               initial_guess(plant.pose, config, rng))
     encoders, imu_model, gnss = suite.encoders, suite.imu, suite.gnss
     scores = _Scores(tuple(sorted(scenario.sensors.gnss_outages)))
     steps = round(scenario.duration_s / dt)

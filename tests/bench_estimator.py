@@ -22,13 +22,11 @@ import numpy as np
 
 from daemon.config import CrawlerdConfig, load_config
 from daemon.samples import CrawlerSetpoint, Pose
-from sim.estimated import make_estimator
-from sim.scenario import Scenario, load_scenario, shipped_scenarios
-from sim.sensors import SensorSuite
-from sim.vehicle import TrackedVehicle
+from sim.estimated import make_estimator, record_truth, sense
+from sim.scenario import load_scenario, shipped_scenarios
 
 
-def _setpoint(t: float) -> CrawlerSetpoint:
+def turning_setpoints(t: float) -> CrawlerSetpoint:
     """Straight, then turns of changing sign and radius: every measurement path runs."""
     if t < 2.0:
         return CrawlerSetpoint(0.4, 0.4)
@@ -36,37 +34,20 @@ def _setpoint(t: float) -> CrawlerSetpoint:
     return CrawlerSetpoint(0.4 + turn, 0.4 - turn)
 
 
-def record_stream(scenario: Scenario, config: CrawlerdConfig, duration_s: float = 10.0):
-    """(t, track, imu, fix, true pose, true model) per cycle of an open-loop turning run."""
-    dt = config.loop.period_s
-    plant = TrackedVehicle(scenario.vehicle, scenario.soil)
-    suite = SensorSuite(scenario.sensors, dt, 0.0)
-    rows = []
-    for k in range(round(duration_s / dt)):
-        t = k * dt
-        pose, body = plant.pose, plant.body_velocity
-        track = suite.encoders.sample(t, plant.track_positions)
-        imu = suite.imu.sample(t, body.omega_radps, *plant.specific_force)
-        fix = suite.gnss.sample(t, pose.x_m, pose.y_m, pose.theta_rad, body.vx_mps,
-                                body.vy_mps)
-        rows.append((t, track, imu, fix, pose, plant.true_virtual_model()))
-        plant.step(dt, _setpoint(t))
-    return rows
-
-
 def estimator_step_cost(config: CrawlerdConfig | None = None, repeats: int = 3) -> dict:
     """p50/p99/max of one `VirtualModelFilter.step` per loop cycle, in µs."""
     config = config or load_config()
     scenario = load_scenario(shipped_scenarios()[0])
-    stream = record_stream(scenario, config)
+    dt = config.loop.period_s
+    stream = sense(record_truth(scenario, turning_setpoints, 10.0, dt), scenario.sensors, dt)
     costs = []
     clock = time.perf_counter_ns
     for _ in range(repeats):
         est = make_estimator("filter", scenario, config, 0.0, Pose(0.0, 0.0, 0.0))
         gc.collect()
-        for t, track, imu, fix, _, _ in stream:
+        for f in stream:
             start = clock()
-            est.step(t, track, imu, fix)
+            est.step(f.t_s, f.track, f.imu, f.fix)
             costs.append(clock() - start)
     us = np.asarray(costs) / 1e3
     return {"estimator_step_p50_us": float(np.percentile(us, 50)),

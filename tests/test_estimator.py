@@ -1,0 +1,207 @@
+"""The EKF on the simulator: consistency, convergence, outliers, latency, dead reckoning.
+
+Each test drives the track–soil plant open-loop once (module fixtures), then replays the
+estimator on one or more sensor draws of that drive, so the plant is not re-simulated per
+seed. The turning drive changes curvature and sign, as the scenarios do.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from daemon.config import load_config
+from daemon.samples import CrawlerSetpoint, GnssFix, Pose
+from sim.estimated import SensorFrame, initial_guess, make_estimator, record_truth, sense
+from sim.scenario import load_scenario, shipped_scenarios
+from tests.bench_estimator import turning_setpoints
+
+CONFIG = load_config()
+SCENARIO = load_scenario(shipped_scenarios()[0])
+
+
+@pytest.fixture(scope="module")
+def turning_truth():
+    return record_truth(SCENARIO, turning_setpoints, 30.0)
+
+
+def replay(frames: list[SensorFrame], seed: int = 0,
+           each: Callable | None = None) -> tuple[np.ndarray, object]:
+    """Run the filter over a stream; per cycle |p̂ − p| (and `each(frame, estimate)`)."""
+    est = make_estimator("filter", SCENARIO, CONFIG, 0.0,
+                         initial_guess(frames[0].truth.pose, CONFIG,
+                                       np.random.default_rng(100 + seed)))
+    errors = []
+    for f in frames:
+        e = est.step(f.t_s, f.track, f.imu, f.fix)
+        p = f.truth.pose
+        errors.append(math.hypot(e.pose.x_m - p.x_m, e.pose.y_m - p.y_m))
+        if each is not None:
+            each(f, e)
+    return np.asarray(errors), est
+
+
+def draw(truth, seed: int = 0, **changes) -> list[SensorFrame]:
+    return sense(truth, SCENARIO.sensors.model_copy(update={"seed": seed, **changes}))
+
+
+def rms(a: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(a * a)))
+
+
+def test_pose_nees_is_within_its_chi2_bounds(turning_truth) -> None:
+    """Monte Carlo over sensor draws: the mean of eᵀP⁻¹e over (x, y, θ), sampled once a
+    second, lies in the two-sided 99 % band of χ²(3n)/n."""
+    truth = turning_truth[:12_000]
+    nees: list[float] = []
+
+    def sample(f: SensorFrame, e) -> None:
+        if f.imu is not None and f.t_s >= 1.0 and round(f.t_s * 1000) % 1000 == 0:
+            p = f.truth.pose
+            err = np.array([e.pose.x_m - p.x_m, e.pose.y_m - p.y_m,
+                            e.pose.theta_rad - p.theta_rad])
+            nees.append(float(err @ np.linalg.solve(e.pose_covariance, err)))
+
+    for seed in range(12):
+        replay(draw(truth, seed), seed, sample)
+    n = len(nees)
+    low, high = chi2.ppf([0.005, 0.995], 3 * n) / n
+    assert n == 12 * 11
+    assert low <= np.mean(nees) <= high
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_virtual_model_converges_within_5_s_of_turning(seed: int) -> None:
+    """From T̄ = T, x_ō = y_ō = 0: a straight run-in, then a steady turn of radius ≈ 0.8 m;
+    in the 5th second of the turn T̄ is within 2 % and (x_ō, y_ō) within 1.5 cm."""
+    turn_at = 2.0
+
+    def setpoints(t: float) -> CrawlerSetpoint:
+        return CrawlerSetpoint(0.4, 0.2) if t >= turn_at else CrawlerSetpoint(0.3, 0.3)
+
+    truth = record_truth(SCENARIO, setpoints, turn_at + 5.0)
+    errors, initial = [], []
+
+    def sample(f: SensorFrame, e) -> None:
+        m, true = e.model, f.truth.model
+        if true is None or f.t_s < turn_at:
+            return
+        err = (abs(m.x_m - true.x_m), abs(m.y_m - true.y_m),
+               abs(m.tread_m - true.tread_m) / true.tread_m)
+        (initial if f.t_s < turn_at + 0.004 else errors).append(err)
+        if f.t_s < turn_at + 4.0:
+            errors.clear()
+
+    replay(draw(truth, seed), seed, sample)
+    x_err, y_err, tread_err = np.max(errors, axis=0)
+    assert np.max(initial, axis=0)[2] > 0.3  # it did start from the wrong tread
+    assert tread_err <= 0.02
+    assert x_err <= 0.015
+    assert y_err <= 0.015
+
+
+def test_a_5_m_gnss_jump_is_rejected_and_counted(turning_truth) -> None:
+    frames = draw(turning_truth[:10_000])
+    clean_errors, clean = replay(frames)
+    jumped = list(frames)
+    k = next(i for i, f in enumerate(frames) if f.fix is not None and f.t_s > 6.0)
+    bad = dataclasses.replace(frames[k].fix, east_m=frames[k].fix.east_m + 5.0)
+    jumped[k] = dataclasses.replace(frames[k], fix=bad)
+    errors, est = replay(jumped)
+    assert est.gnss_rejected == clean.gnss_rejected + 1
+    after = slice(round(frames[k].t_s * 1000), None)
+    assert np.max(errors[after]) < max(0.05, np.max(clean_errors[after]) + 0.01)
+
+
+def test_a_gnss_solution_that_moves_for_good_is_followed(turning_truth) -> None:
+    """Not an outlier when it persists: after max_consecutive_rejections the filter
+    re-anchors on the new solution instead of rejecting it forever."""
+    frames = draw(turning_truth[:10_000])
+    shifted = [dataclasses.replace(f, fix=dataclasses.replace(f.fix, east_m=f.fix.east_m + 5.0))
+               if f.fix is not None and f.fix.t_s > 5.0 else f for f in frames]
+    _, est = replay(shifted)
+    assert est.gnss_resets == 1
+    assert est.gnss_rejected == CONFIG.estimator.filter.max_consecutive_rejections
+    assert abs(est.x[0] - (frames[-1].truth.pose.x_m + 5.0)) < 0.05
+
+
+def _moved(frames: list[SensorFrame], arrival: Callable[[SensorFrame], float],
+           stamp: Callable[[GnssFix, float], GnssFix]) -> list[SensorFrame]:
+    """The same fixes delivered at other cycles (and possibly stamped otherwise)."""
+    fixes = [(round(arrival(f) * 1000), f.fix) for f in frames if f.fix is not None]
+    by_cycle = {k: stamp(fix, k / 1000) for k, fix in fixes}
+    return [dataclasses.replace(f, fix=by_cycle.get(round(f.t_s * 1000))) for f in frames]
+
+
+def test_a_100_ms_late_fix_improves_the_estimate_and_is_not_mistaken_for_now(
+        turning_truth) -> None:
+    """Fixes arrive 100 ms after their time of validity. Used at that time they do about as
+    well as fixes with no latency and better than none (dead reckoning from 2 s); stamped
+    with their arrival time instead (the naive use) they are much worse. RMS position
+    error over 3…15 s, averaged over four sensor draws."""
+    truth = turning_truth[:15_000]
+    scores = []
+    for seed in range(4):
+        late = draw(truth, seed)
+        assert all(abs(f.t_s - f.fix.t_s - 0.1) < 1e-6 for f in late if f.fix is not None)
+        on_time = _moved(late, lambda f: f.fix.t_s, lambda fix, t: fix)
+        naive = _moved(late, lambda f: f.t_s, lambda fix, t: dataclasses.replace(fix, t_s=t))
+        without = [dataclasses.replace(f, fix=None) if f.t_s > 2.0 else f for f in late]
+        scores.append([rms(replay(s, seed)[0][3000:]) for s in (late, on_time, naive, without)])
+    e_late, e_on_time, e_naive, e_none = np.mean(scores, axis=0)
+    assert e_late < 0.8 * e_none
+    assert e_late < 0.5 * e_naive
+    assert e_late <= 1.1 * e_on_time
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_dead_reckoning_through_a_10_s_outage_drifts_under_1_percent(turning_truth,
+                                                                     seed: int) -> None:
+    """After 18 s of aided driving, fixes stop for 10 s; the estimate's position error
+    grows by less than 1 % of the distance driven meanwhile (Pentzer et al. 2014: ~1 %)."""
+    start, end = 18.0, 28.0
+    frames = draw(turning_truth, seed, gnss_outages=((start, end),))
+    assert not [f for f in frames if f.fix is not None and start <= f.fix.t_s <= end]
+    marks = {}
+
+    def sample(f: SensorFrame, e) -> None:
+        for name, t in (("start", start), ("end", end)):
+            if name not in marks and f.t_s >= t:
+                p = f.truth.pose
+                marks[name] = (e.pose.x_m - p.x_m, e.pose.y_m - p.y_m)
+
+    replay(frames, seed, sample)
+    path = [f.truth.pose for f in frames if start <= f.t_s <= end]
+    distance = sum(math.hypot(b.x_m - a.x_m, b.y_m - a.y_m) for a, b in itertools.pairwise(path))
+    (sx, sy), (ex, ey) = marks["start"], marks["end"]
+    assert distance > 3.5
+    assert math.hypot(ex - sx, ey - sy) <= 0.01 * distance
+
+
+def test_outputs_stay_finite_and_inside_the_practical_limits(turning_truth) -> None:
+    limits_seen = []
+
+    def sample(f: SensorFrame, e) -> None:
+        m = e.model
+        limits_seen.append(((2 * m.x_m / 0.55) ** 2 + (2 * m.y_m / 0.34) ** 2,
+                            m.tread_m / 0.34))
+
+    frames = draw(turning_truth[:5000], gnss=SCENARIO.sensors.gnss.model_copy(
+        update={"sigma_m": 1.5, "rate_hz": 1.0}))
+    errors, _ = replay(frames, each=sample)
+    ellipse, tread_ratio = np.asarray(limits_seen).T
+    assert np.all(np.isfinite(errors))
+    assert np.all(ellipse <= 1.0 + 1e-9)
+    assert np.all((tread_ratio >= 0.5 - 1e-9) & (tread_ratio <= 4.0 + 1e-9))
+
+
+def test_the_estimator_starts_where_it_is_told() -> None:
+    est = make_estimator("filter", SCENARIO, CONFIG, 0.0, Pose(1.0, 2.0, 0.5))
+    assert (est.x[0], est.x[1], est.x[2]) == (1.0, 2.0, 0.5)
+    assert est.model.tread_m == pytest.approx(SCENARIO.vehicle.tread_m)
