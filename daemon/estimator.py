@@ -135,6 +135,7 @@ class VirtualModelFilter:
         self._slots.append((t0, self.P, self._eye))
         self._consecutive = 0
         self._fixes: deque[GnssFix] = deque()
+        self._t_gnss = -math.inf
         self._covariances()
         self.model = self._model()
         self.gnss_accepted = 0
@@ -162,7 +163,8 @@ class VirtualModelFilter:
             self._gyro(imu, track)
         elif self._fixes:
             self._flush(t)
-            self._gnss(self._fixes.popleft())
+            if self._gnss(self._fixes.popleft()):
+                self._t_gnss = t
             self._slot(t)
         elif t - self._slots[-1][0] >= SLOT_EVERY_S - 1e-9:
             self._flush(t)
@@ -291,29 +293,35 @@ class VirtualModelFilter:
         ph = delta * P[:, A] + P[:, BG]
         return ph, float(delta * ph[A] + ph[BG]) + r
 
-    def _gnss(self, fix: GnssFix) -> None:
-        """Larsen's delayed update: innovation at the fix's time, gain through M P_s."""
+    def _gnss(self, fix: GnssFix) -> bool:
+        """Larsen's delayed update: innovation at the fix's time, gain through M P_s.
+        True when the state was corrected."""
         t_v = fix.t_s
         slots = self._slots
+        # The covariance of the fix's time, but never from before the last GNSS update: M
+        # holds the gyro updates since, not a GNSS one (fixes overlap when the latency is
+        # not below the period); the prediction still comes from the row at t_v itself.
+        t_s = max(t_v, self._t_gnss)
         j = len(slots) - 1
-        while j >= 0 and slots[j][0] > t_v + 1e-9:
+        while j >= 0 and slots[j][0] > t_s + 1e-9:
             j -= 1
         row = self._row_at(t_v)
         if j < 0 or row is None or not _finite_fix(fix):
             self.gnss_stale += 1
-            return
+            return False
         M = self._T
         for i in range(len(slots) - 1, j, -1):
             M = M @ slots[i][2]
         P_s = slots[j][1]
         H, y = self._gnss_model(fix, row)
+        resets = self.gnss_resets
         HP = H @ P_s
         S = HP @ H.T
         sp, sv = fix.sigma_m ** 2, fix.sigma_vel_mps ** 2
         S.reshape(-1)[::5] += (sp, sp, sv, sv)
         keep = self._gate(S, y, fix)
         if keep is None:
-            return
+            return self.gnss_resets > resets
         y, S = y[keep], S[keep, keep]
         cross = M @ HP[keep].T
         gain = cross @ np.linalg.inv(S)
@@ -328,6 +336,7 @@ class VirtualModelFilter:
         P = self.P - gain @ cross.T
         self.P = 0.5 * (P + P.T)
         self._bound()
+        return True
 
     def _row_at(self, t_v: float) -> tuple[float, ...] | None:
         """The last history row at or before t_v (rows are one loop period apart)."""

@@ -4,6 +4,7 @@ direct method against the filter at GNSS 1, 5 and 10 Hz.
     python -m tests.bench_estimator            # estimator_step_p99_us (what `make bench` reads)
     python -m tests.bench_estimator --ukf      # EKF vs filterpy's UKF: cost and accuracy
     python -m tests.bench_estimator --table    # direct vs filter, GNSS 1/5/10 Hz (closed loop)
+    python -m tests.bench_estimator --targets  # the RMS targets, scenarios × soils
 
 The step benchmark replays a recorded sensor stream (encoders at 1 kHz, IMU, delayed RTK
 fixes) from a turning run, so it times the estimator alone: one call per loop cycle, the
@@ -60,13 +61,20 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ukf", action="store_true", help="EKF vs UKF, cost and accuracy")
     parser.add_argument("--table", action="store_true", help="direct vs filter table")
+    parser.add_argument("--targets", action="store_true",
+                        help="the issue's RMS targets per scenario and soil")
+    parser.add_argument("--scenario", action="append",
+                        help="with --table/--targets: only this shipped scenario (repeatable)")
     args = parser.parse_args()
     if args.ukf:
         from tests.compare_ukf import compare
         print(json.dumps(compare(), indent=2))
     elif args.table:
         from tests.estimator_table import print_table
-        print_table()
+        print_table(args.scenario)
+    elif args.targets:
+        from tests.estimator_table import print_targets
+        print_targets(args.scenario)
     else:
         print(json.dumps(estimator_step_cost(), indent=2))
 

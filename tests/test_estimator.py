@@ -160,6 +160,18 @@ def test_a_100_ms_late_fix_improves_the_estimate_and_is_not_mistaken_for_now(
     assert e_late <= 1.1 * e_on_time
 
 
+def test_fixes_as_late_as_their_period_still_help(turning_truth) -> None:
+    """10 Hz fixes, 100 ms late: each arrives when the next one is taken. Twice the fixes
+    must give a better estimate than 5 Hz, not a filter that double-counts them."""
+    truth = turning_truth[:12_000]
+    scores = {}
+    for rate in (5.0, 10.0):
+        gnss = SCENARIO.sensors.gnss.model_copy(update={"rate_hz": rate})
+        scores[rate] = np.mean([rms(replay(draw(truth, seed, gnss=gnss), seed)[0][3000:])
+                                for seed in range(3)])
+    assert scores[10.0] < scores[5.0]
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_dead_reckoning_through_a_10_s_outage_drifts_under_1_percent(turning_truth,
                                                                      seed: int) -> None:
