@@ -25,8 +25,22 @@ Rates:
 
 Fixes are χ²-gated (position and velocity separately); each rejection is counted, and after
 `max_consecutive_rejections` position rejections in a row the filter re-anchors on the fix
-(a real jump of the GNSS solution, not an outlier). Without fixes the filter dead-reckons
-with the learned parameters. The output model is limited by §4.3 (ModelLimits.apply).
+(a real jump of the GNSS solution, not an outlier). The gyro is not gated: an innovation
+beyond `gyro_inflation_probability` means the slip changed (a turn began), so the variance of
+a (or of the bias, when not turning) grows until it fits; a hard gate there locked the gyro
+out after one confident wrong tread. Without fixes the filter dead-reckons with the learned
+parameters.
+
+Outputs: the body velocity follows from the state and this cycle's track speeds; the model
+is (x_ō, y_ō, T̄) = (−c, b, 1)/a within the §4.3 limits, with its first-order covariance.
+y_ō leaves out eq. 6's straight-slip term (k − 1) V̄/ω, which divides the small, poorly known
+k − 1 by ω and made the closed loop worse; the accelerometer is not fused (its centripetal
+term ω v_x carries less about v_x than the fixes do, against a 0.05 m/s² bias).
+
+Why an EKF, and a hand-written one: on the same model and data filterpy's UKF gives the same
+accuracy (the model is close to linear over a cycle) at 30 times the cost per cycle, and
+filterpy's generic predict would spend more on the 1 kHz step than the whole budget; see
+tests/compare_ukf.py. filterpy serves as that reference.
 """
 
 from __future__ import annotations

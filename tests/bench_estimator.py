@@ -5,6 +5,7 @@ direct method against the filter at GNSS 1, 5 and 10 Hz.
     python -m tests.bench_estimator --ukf      # EKF vs filterpy's UKF: cost and accuracy
     python -m tests.bench_estimator --table    # direct vs filter, GNSS 1/5/10 Hz (closed loop)
     python -m tests.bench_estimator --targets  # the RMS targets, scenarios × soils
+    python -m tests.bench_estimator --outages  # drift through a 10 s GNSS outage, per scenario
 
 The step benchmark replays a recorded sensor stream (encoders at 1 kHz, IMU, delayed RTK
 fixes) from a turning run, so it times the estimator alone: one call per loop cycle, the
@@ -63,8 +64,11 @@ def main() -> None:
     parser.add_argument("--table", action="store_true", help="direct vs filter table")
     parser.add_argument("--targets", action="store_true",
                         help="the issue's RMS targets per scenario and soil")
+    parser.add_argument("--outages", action="store_true",
+                        help="dead-reckoning drift through a 10 s GNSS outage per scenario")
     parser.add_argument("--scenario", action="append",
-                        help="with --table/--targets: only this shipped scenario (repeatable)")
+                        help="with --table/--targets/--outages: only this shipped scenario "
+                             "(repeatable)")
     args = parser.parse_args()
     if args.ukf:
         from tests.compare_ukf import compare
@@ -75,6 +79,9 @@ def main() -> None:
     elif args.targets:
         from tests.estimator_table import print_targets
         print_targets(args.scenario)
+    elif args.outages:
+        from tests.estimator_table import print_outages
+        print_outages(args.scenario)
     else:
         print(json.dumps(estimator_step_cost(), indent=2))
 

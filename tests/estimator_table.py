@@ -73,3 +73,26 @@ def print_targets(names: list[str] | None = None,
                        state="estimated").rms_position_error_m
             print(f"{path.stem:<14}{soil:<16}{100 * truth:>9.2f}{100 * est:>8.2f}"
                   f"{100 * conv:>12.2f}{est / truth:>10.1f}{est / conv:>9.2f}", flush=True)
+
+
+def print_outages(names: list[str] | None = None, outage_s: float = 10.0,
+                  margin_s: float = 2.0) -> None:
+    """Dead reckoning through a GNSS outage of `outage_s`, the latest one that ends
+    `margin_s` before each shipped scenario does (so the filter learned for longest)."""
+    config = load_config()
+    head = (f"{'scenario':<14}{'outage s':>14}{'distance m':>11}{'drift cm':>9}{'drift %':>8}"
+            f"{'track cm':>9}")
+    print(head)
+    print("-" * len(head))
+    for path in shipped_scenarios():
+        if names and path.stem not in names:
+            continue
+        base = load_scenario(path)
+        end = base.trajectory.start_s + base.duration_s - margin_s
+        window = (round(end - outage_s, 1), round(end, 1))
+        scenario = base.with_sensors(base.sensors.model_copy(update={"gnss_outages": (window,)}))
+        m = run(scenario, "proposed", config, state="estimated").metrics()
+        drift, dist = m["outage_drift_m"], m["outage_distance_m"]
+        print(f"{path.stem:<14}{f'{window[0]}–{window[1]}':>14}{dist:>11.2f}"
+              f"{100 * drift:>9.2f}{100 * drift / dist:>8.2f}"
+              f"{100 * m['rms_position_error_m']:>9.2f}", flush=True)
