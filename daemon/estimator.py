@@ -433,11 +433,6 @@ class VirtualModelFilter:
         a = x[A]
         return self.limits.apply(VirtualModel(-x[C] / a, x[B] / a, 1.0 / a))
 
-    @property
-    def covariance(self) -> np.ndarray:
-        """Full state covariance as of the last propagation."""
-        return self.P
-
 
 def _nis2(S: np.ndarray, y: np.ndarray) -> float:
     """yᵀ S⁻¹ y for a 2-vector, closed form."""
