@@ -30,6 +30,17 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sim(args: argparse.Namespace) -> int:
+    import logging
+
+    from sim.service import run_sim
+    from sim.sim_config import load_sim_config
+
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
+                        format="%(name)s %(levelname)s: %(message)s")
+    return run_sim(load_sim_config(args.config), args.scenario)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="crawlerd",
@@ -52,6 +63,16 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
     ev.set_defaults(func=_evaluate)
+    sim = sub.add_parser(
+        "sim", help="run the simulated vehicle in real time, as hardware on CAN and MAVLink",
+        description="Run the simulated vehicle as its own process: one emulated CiA 402 drive "
+                    "per track on the CAN bus of the config's sim: section, GPS/IMU over "
+                    "MAVLink, until SIGTERM or SIGINT (exit 0).")
+    sim.add_argument("--config", type=Path, required=True, metavar="FILE",
+                     help="YAML file with a sim: section (config/sim.yaml is an example)")
+    sim.add_argument("--scenario", type=Path, metavar="FILE",
+                     help="scenario YAML (default: sim.scenario, else the shipped s_curve)")
+    sim.set_defaults(func=_sim)
     return parser
 
 
