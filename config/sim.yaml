@@ -16,8 +16,8 @@ sim:
   mavlink_system_id: 1
   imu_message: highres_imu           # highres_imu | scaled_imu | raw_imu
   attitude_rate_hz: 0                # > 0: also ATTITUDE from the true heading
-  origin_lat_deg: 0.0                # ENU origin of the simulated world
-  origin_lon_deg: 0.0
+  origin_lat_deg: 45.5017            # ENU origin of the simulated world (as default.yaml's)
+  origin_lon_deg: -73.5673
   origin_alt_m: 0.0
   seed: 7                            # sensor noise; omit for the scenario's own seed
   rate_hz: 1000                      # real-time step rate

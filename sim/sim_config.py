@@ -19,12 +19,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import Field, model_validator
+import can
+from pydantic import Field, field_validator, model_validator
 
 from daemon.yamlconf import ConfigError, Strict, parse_yaml, validate
 
 NodeId = Annotated[int, Field(ge=1, le=127)]
-Finite = Annotated[float, Field(allow_inf_nan=False)]
 
 
 class CanBusSettings(Strict):
@@ -32,7 +32,14 @@ class CanBusSettings(Strict):
 
     interface: str = "virtual"
     channel: str = "crawlerd"
-    bitrate: Annotated[int, Field(gt=0, le=1_000_000)] = 1_000_000
+    bitrate: Annotated[int, Field(ge=10_000, le=1_000_000)] = 1_000_000
+
+    @field_validator("interface")
+    @classmethod
+    def _known(cls, v: str) -> str:
+        if v not in can.VALID_INTERFACES:
+            raise ValueError(f"not a python-can interface; one of {sorted(can.VALID_INTERFACES)}")
+        return v
 
 
 class SimSection(Strict):
@@ -46,9 +53,10 @@ class SimSection(Strict):
     mavlink_system_id: Annotated[int, Field(ge=1, le=255)] = 1
     imu_message: Literal["highres_imu", "scaled_imu", "raw_imu"] = "highres_imu"
     attitude_rate_hz: Annotated[float, Field(ge=0, le=1000, allow_inf_nan=False)] = 0.0
-    origin_lat_deg: Annotated[float, Field(ge=-90, le=90, allow_inf_nan=False)] = 0.0
-    origin_lon_deg: Annotated[float, Field(ge=-180, le=180, allow_inf_nan=False)] = 0.0
-    origin_alt_m: Finite = 0.0
+    # Where the simulated world's ENU origin is on the globe (config/default.yaml's origin).
+    origin_lat_deg: Annotated[float, Field(ge=-90, le=90, allow_inf_nan=False)] = 45.5017
+    origin_lon_deg: Annotated[float, Field(ge=-180, le=180, allow_inf_nan=False)] = -73.5673
+    origin_alt_m: Annotated[float, Field(ge=-500, le=9000, allow_inf_nan=False)] = 0.0
     seed: Annotated[int, Field(ge=0)] | None = None  # None: the scenario's sensor seed
     rate_hz: Annotated[float, Field(gt=0, le=10_000, allow_inf_nan=False)] = 1000.0
     status_period_s: Annotated[float, Field(gt=0, allow_inf_nan=False)] = 10.0
