@@ -90,6 +90,13 @@ class HardwareCounters:
     skipped_s: float = 0.0  # world time frozen because a step came too late (MAX_CATCH_UP_S)
 
 
+def _compile(plant: TrackedVehicle) -> None:
+    """Step a throwaway copy of the plant once: numba compiles its kernel on first use,
+    seconds on a cold cache, which must not happen in the first real-time step (the drives
+    would miss the daemon's SDO requests meanwhile)."""
+    TrackedVehicle(plant.vehicle, plant.soil).step(MAX_SUBSTEP_S, CrawlerSetpoint(0.0, 0.0))
+
+
 class SimulatedVehicle:
     """Plant, two drive emulators and a MAVLink flight controller on one injected clock.
 
@@ -118,6 +125,7 @@ class SimulatedVehicle:
         self._frozen: set[Side] = set()
         self._lock = threading.Lock()  # truth() may be read from another thread
         self._report()
+        _compile(plant)
 
     @property
     def t_s(self) -> float:
