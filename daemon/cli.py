@@ -38,6 +38,7 @@ def _sim(args: argparse.Namespace) -> int:
 
     logging.basicConfig(level=logging.INFO, stream=sys.stderr,
                         format="%(name)s %(levelname)s: %(message)s")
+    logging.getLogger("canopen").setLevel(logging.WARNING)  # a line per SDO transfer
     return run_sim(load_sim_config(args.config), args.scenario)
 
 

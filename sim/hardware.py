@@ -1,12 +1,14 @@
 """The simulated vehicle as the daemon sees hardware: two CiA 402 drives and a flight controller.
 
 One object ties the track–soil plant to the protocol emulators. `step(now)` advances the
-plant to `now` in substeps of at most 1 ms (the step the plant is validated at), each with
-the belt speed the two DriveEmulators currently demand; after each substep the drives get
-their belt's actual speed and position (TPDO1 quantises them to encoder counts) and process
-their frames and timers at the substep's time (SYNC → TPDO1, heartbeats, the consumer
-heartbeat timeout, profile and quick-stop ramps). The IMU and GNSS models sample the plant
-every substep; what they emit goes out over MAVLink, stamped with its time of validity.
+plant to `now` in substeps of at most 1 ms (the step the plant is validated at) with the
+belt speed the two DriveEmulators demand; the IMU and GNSS models sample the plant every
+substep, and what they emit goes out over MAVLink, stamped with its time of validity. Then
+the drives get their belt's actual speed and position (TPDO1 quantises them to encoder
+counts) and process their frames and timers at `now` (SYNC → TPDO1, heartbeats, the
+consumer heartbeat timeout, profile and quick-stop ramps). At the 1 kHz rate a step is one
+substep; a late step holds the drives' demand over its substeps (a zero-order hold of at
+most MAX_CATCH_UP_S), which keeps a starved simulator from spending its time on the bus.
 
 The clock is injected (`step(now)`), so a test runs it in lockstep with the daemon; the
 noise comes from the sensor models' seeded generators, so a run is reproducible from its
@@ -32,9 +34,10 @@ Side = Literal["left", "right"]
 
 MAX_SUBSTEP_S = 0.001
 """The plant's step: its linearly implicit integrator is validated at the 1 ms period."""
-MAX_CATCH_UP_S = 0.25
+MAX_CATCH_UP_S = 0.05
 """A step longer than this (the process was stopped or starved) freezes the world for the
-excess instead of computing it in one burst that would stall the bus for seconds."""
+excess: catching up more at once would keep the drives off the bus for longer, so the
+simulator would fall further behind each step."""
 
 
 class ImuModel(Protocol):
@@ -152,20 +155,17 @@ class SimulatedVehicle:
                 span = MAX_CATCH_UP_S
             n = math.ceil(span / MAX_SUBSTEP_S - 1e-9)
             start, h = self._t, span / n
+            left, right = self._drives["left"], self._drives["right"]
+            demand = CrawlerSetpoint(right.target_speed_mps, left.target_speed_mps)
             for k in range(1, n + 1):
-                t = now_s if k == n else start + k * h
-                self._substep(t, h)
+                self.plant.step(h, demand)
+                self._sense(now_s if k == n else start + k * h)
+            self.counters.substeps += n
             self._t = now_s
+            self._report()
+            self._serve(now_s)
             if self._emitter is not None:
                 self._emitter.heartbeat(now_s)
-
-    def _substep(self, t: float, h: float) -> None:
-        left, right = self._drives["left"], self._drives["right"]
-        self.plant.step(h, CrawlerSetpoint(right.target_speed_mps, left.target_speed_mps))
-        self.counters.substeps += 1
-        self._sense(t)
-        self._report()
-        self._serve(t)
 
     def _report(self) -> None:
         right_v, left_v = self.plant.track_speeds

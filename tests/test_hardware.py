@@ -31,7 +31,7 @@ from drivers.drive_interface import DriveEnableError
 from drivers.mavlink_decode import DecoderConfig
 from drivers.mavlink_source import MavlinkSensors
 from sim.drive_emulator import DriveEmulator
-from sim.hardware import EncoderGeometry, SimulatedVehicle, drive_units
+from sim.hardware import MAX_CATCH_UP_S, EncoderGeometry, SimulatedVehicle, drive_units
 from sim.mavlink_emitter import MavlinkEmitter
 from sim.realtime import run_realtime
 from sim.scenario import load_scenario
@@ -288,6 +288,16 @@ def test_imu_and_gnss_from_the_sensor_models_arrive_through_mavlink():
     finally:
         for close in rig.closers:
             close()
+
+
+def test_a_stalled_step_catches_up_a_bounded_span_and_freezes_the_rest(rig):
+    vehicle = rig.vehicle
+    vehicle.step(T0 + 0.0105)  # on time: whole substeps of at most 1 ms
+    assert vehicle.counters.substeps == 11
+    vehicle.step(T0 + 2.0105)  # two seconds late
+    assert vehicle.counters.substeps == 11 + round(MAX_CATCH_UP_S / 0.001)
+    assert vehicle.counters.skipped_s == pytest.approx(2.0 - MAX_CATCH_UP_S)
+    assert vehicle.truth().t_s == T0 + 2.0105
 
 
 def test_realtime_runner_measures_lateness_and_skips_overrun_deadlines():
