@@ -28,7 +28,8 @@ from daemon.samples import BodyVelocity, CrawlerSetpoint, GnssFix, ImuSample, Po
 from drivers.cia402 import DriveUnits
 from sim.drive_emulator import EMCY_OVERCURRENT, DriveEmulator
 from sim.mavlink_emitter import MavlinkEmitter
-from sim.vehicle import TrackedVehicle
+from sim.soil import Soil
+from sim.vehicle import TrackedVehicle, VehicleParams
 
 Side = Literal["left", "right"]
 
@@ -93,11 +94,11 @@ class HardwareCounters:
     skipped_s: float = 0.0  # world time frozen because a step came too late (MAX_CATCH_UP_S)
 
 
-def _compile(plant: TrackedVehicle) -> None:
-    """Step a throwaway copy of the plant once: numba compiles its kernel on first use,
+def compile_plant(vehicle: VehicleParams, soil: Soil) -> None:
+    """Step a throwaway plant once: numba compiles (or loads) its kernel on first use, up to
     seconds on a cold cache, which must not happen in the first real-time step (the drives
-    would miss the daemon's SDO requests meanwhile)."""
-    TrackedVehicle(plant.vehicle, plant.soil).step(MAX_SUBSTEP_S, CrawlerSetpoint(0.0, 0.0))
+    would miss the daemon's SDO requests meanwhile). Cheap once done in this process."""
+    TrackedVehicle(vehicle, soil).step(MAX_SUBSTEP_S, CrawlerSetpoint(0.0, 0.0))
 
 
 class SimulatedVehicle:
@@ -128,7 +129,7 @@ class SimulatedVehicle:
         self._frozen: set[Side] = set()
         self._lock = threading.Lock()  # truth() may be read from another thread
         self._report()
-        _compile(plant)
+        compile_plant(plant.vehicle, plant.soil)
 
     @property
     def t_s(self) -> float:

@@ -23,7 +23,7 @@ from daemon.stats import LoopStats
 from daemon.yamlconf import ConfigError
 from drivers.can_bus import UnconfinedTransportError, open_can_bus
 from sim.drive_emulator import DriveEmulator
-from sim.hardware import SimulatedVehicle, drive_units
+from sim.hardware import SimulatedVehicle, compile_plant, drive_units
 from sim.mavlink_emitter import MavlinkEmitter
 from sim.realtime import run_realtime
 from sim.scenario import Scenario, load_scenario
@@ -88,6 +88,7 @@ def run_sim(section: SimSection, scenario_path: Path | None = None,
         log.error("cannot open CAN bus %s %s: %s", bus_settings.interface,
                   bus_settings.channel, exc)
         return EXIT_FAILED
+    compile_plant(scenario.vehicle, scenario.soil)  # before t0: the first step is on time
     t0 = clock()
     emitter = MavlinkEmitter(
         section.mavlink_connection, section.mavlink_system_id,
