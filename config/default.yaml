@@ -76,3 +76,8 @@ estimator:                # when the state is estimated, not given (crawlerd eva
     heading_gain: 0.3
     gyro_bias_gain: 0.02
     min_course_speed_mps: 0.1
+  imu:                    # the fitted gyro's datasheet figures (consumer MEMS)
+    rate_hz: 200
+    gyro_noise_density_radps_per_rthz: 2.4e-4
+    gyro_bias_sigma_radps: 1.7e-3
+    gyro_bias_walk_radps_per_rts: 2.0e-5

@@ -4,14 +4,19 @@
 from __future__ import annotations
 
 import argparse
+import json
+import logging
 import sys
+import threading
 from pathlib import Path
 
 from daemon.controllers import CONTROLLER_NAMES
 from daemon.estimate import ESTIMATORS
+from daemon.logs import setup_logging
 from daemon.yamlconf import ConfigError
 
 EXIT_FAILED = 1
+EXIT_UNAVAILABLE = 69
 EXIT_CONFIG = 78
 
 
@@ -33,15 +38,47 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _sim(args: argparse.Namespace) -> int:
-    import logging
-
     from sim.service import run_sim
     from sim.sim_config import load_sim_config
 
-    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
-                        format="%(name)s %(levelname)s: %(message)s")
-    logging.getLogger("canopen").setLevel(logging.WARNING)  # a line per SDO transfer
+    setup_logging()
     return run_sim(load_sim_config(args.config), args.scenario)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from daemon.config import load_config
+    from daemon.service import Daemon, StartError, install_signal_handlers, resolve_scenario_path
+    from sim.scenario import load_scenario
+
+    setup_logging()
+    config = load_config(args.config)
+    trajectory = load_scenario(resolve_scenario_path(config, args.config)).trajectory
+    daemon = Daemon(config, trajectory)
+    install_signal_handlers(daemon)
+    try:
+        daemon.bring_up()
+        daemon.wait_for_sensors()
+        if args.duration:
+            threading.Timer(args.duration, daemon.stop_requested.set).start()
+        stats = daemon.run()
+    except StartError as exc:
+        logging.getLogger("crawlerd").error("%s", exc)
+        return EXIT_UNAVAILABLE
+    finally:
+        daemon.close()
+    if args.json:
+        args.json.write_text(json.dumps(stats.summary(), indent=2) + "\n")
+    return 0
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from daemon.config import load_config
+    from daemon.demo import run_demo
+    from daemon.paths import config_dir
+
+    setup_logging("WARNING" if args.quiet else "INFO")
+    path = args.config or config_dir() / "default.yaml"
+    return run_demo(load_config(path), path, args.duration, args.json, args.out)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -83,6 +120,31 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--scenario", type=Path, metavar="FILE",
                      help="scenario YAML (default: sim.scenario, else the shipped s_curve)")
     sim.set_defaults(func=_sim)
+    run = sub.add_parser(
+        "run", help="the daemon: track the configured trajectory on the real drives",
+        description="Bring both drives up over CAN (CiA 402), wait for GPS/IMU over MAVLink, "
+                    "track the config's trajectory at the loop rate, and on SIGTERM/SIGINT or "
+                    "at the trajectory's end ramp to zero and disable the drives (exit 0). "
+                    "Exit 69 if the drives would not enable or the sensors stayed silent.")
+    run.add_argument("--config", type=Path, required=True, metavar="FILE",
+                     help="vehicle config (config/vehicle.example.yaml, config/hil.yaml)")
+    run.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    run.add_argument("--json", type=Path, metavar="FILE", help="write loop statistics here")
+    run.set_defaults(func=_run)
+    demo = sub.add_parser(
+        "demo", help="the daemon and the simulated vehicle together, in real time",
+        description="Run the daemon against the simulated vehicle in one process: CANopen "
+                    "over a python-can virtual bus, MAVLink over UDP on 127.0.0.1, the "
+                    "config's scenario in real time; print and write a summary and a plot.")
+    demo.add_argument("--config", type=Path, metavar="FILE",
+                      help="daemon config (default: config/default.yaml)")
+    demo.add_argument("--duration", type=float, metavar="S",
+                      help="seconds to run (default: the whole trajectory)")
+    demo.add_argument("--json", type=Path, metavar="FILE", help="write the summary here")
+    demo.add_argument("--out", type=Path, default=Path("out/demo"), metavar="DIR",
+                      help="folder for the plot (default: out/demo)")
+    demo.add_argument("--quiet", action="store_true", help="warnings and errors only")
+    demo.set_defaults(func=_demo)
     return parser
 
 

@@ -16,7 +16,7 @@ from pydantic import Field, field_validator, model_validator
 from daemon.control import Gains
 from daemon.controllers import PurePursuitSettings
 from daemon.direct_state import ComplementaryGains
-from daemon.estimator import FilterSettings
+from daemon.estimator import FilterSettings, ImuNoise
 from daemon.kinematics import VirtualModel
 from daemon.limits import SetpointLimits
 from daemon.paths import config_dir
@@ -258,12 +258,25 @@ class DirectSection(Strict):
                                   self.min_course_speed_mps)
 
 
+class ImuNoiseSection(Strict):
+    """The fitted gyro's datasheet figures, as the filter assumes them (consumer MEMS)."""
+
+    rate_hz: Annotated[float, Field(gt=0, le=2000, allow_inf_nan=False)] = 200.0
+    gyro_noise_density_radps_per_rthz: Positive = 2.4e-4
+    gyro_bias_sigma_radps: Positive = 1.7e-3
+    gyro_bias_walk_radps_per_rts: Positive = 2.0e-5
+
+    def resolve(self) -> ImuNoise:
+        return ImuNoise(**self.model_dump())
+
+
 class EstimatorSection(Strict):
     """State estimation when the state is not given: the EKF or the paper's direct method."""
 
     kind: Literal["filter", "direct"] = "filter"
     filter: FilterSection = FilterSection()
     direct: DirectSection = DirectSection()
+    imu: ImuNoiseSection = ImuNoiseSection()
 
 
 class CrawlerdConfig(Strict):

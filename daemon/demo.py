@@ -1,0 +1,144 @@
+"""`crawlerd demo`: the daemon and the simulated vehicle in one process, in real time.
+
+The daemon speaks CANopen to the vehicle's emulated drives over a python-can `virtual` bus
+(in-process) and hears its GPS/IMU as MAVLink over UDP on 127.0.0.1; the vehicle moves by
+the track–soil model in its own thread. The vehicle's truth is sampled in its own thread, so
+scoring never takes a lock on the daemon's loop.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import sys
+import threading
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import can
+
+from daemon.config import CrawlerdConfig
+from daemon.loop import CycleRecord
+from daemon.service import Daemon, resolve_scenario_path
+from sim.hardware import SimulatedVehicle, VehicleTruth, compile_plant
+from sim.mavlink_emitter import MavlinkEmitter
+from sim.realtime import run_realtime
+from sim.scenario import Scenario, load_scenario
+from sim.service import make_vehicle
+
+log = logging.getLogger("crawlerd.demo")
+SAMPLE_EVERY = 10  # cycles between recorded samples (10 ms at 1 kHz)
+
+
+@dataclass
+class TruthRecorder:
+    """Steps the vehicle and keeps its truth every SAMPLE_EVERY steps (run in its thread)."""
+
+    vehicle: SimulatedVehicle
+    samples: list[VehicleTruth] = field(default_factory=list)
+    steps: int = 0
+
+    def step(self, now_s: float) -> None:
+        self.vehicle.step(now_s)
+        self.steps += 1
+        if self.steps % SAMPLE_EVERY == 0:
+            self.samples.append(self.vehicle.truth())
+
+
+def score(daemon: Daemon, truth: list[VehicleTruth], until_s: float) -> dict[str, float]:
+    """Position error |p_o − p_od| of the true vehicle over the tracking window."""
+    traj, start = daemon.trajectory, daemon.start_s
+    errors = []
+    for s in truth:
+        t = traj.start_s + s.t_s - start
+        if start <= s.t_s <= until_s and t <= traj.end_s:
+            d = traj.at(t)
+            errors.append(math.hypot(d.x_m - s.pose.x_m, d.y_m - s.pose.y_m))
+    if not errors:
+        return {"rms_position_error_m": math.nan, "max_position_error_m": math.nan}
+    return {"rms_position_error_m": math.sqrt(sum(e * e for e in errors) / len(errors)),
+            "max_position_error_m": max(errors)}
+
+
+def bus_counters(daemon: Daemon) -> dict[str, int]:
+    status = daemon.drives.status()
+    drives = (status.left, status.right)
+    return {"can_frames_rx": sum(d.frames_rx for d in drives),
+            "can_frames_tx": sum(d.frames_tx for d in drives),
+            "rejected_frames": sum(d.rejected for d in drives)}
+
+
+def demo_config(config: CrawlerdConfig) -> CrawlerdConfig:
+    """The config on a fresh in-process bus and a kernel-chosen UDP port."""
+    return config.model_copy(update={
+        "can": config.can.model_copy(update={"interface": "virtual",
+                                             "channel": f"crawlerd-demo-{uuid.uuid4()}"}),
+        "mavlink": config.mavlink.model_copy(update={"connection": "udpin:127.0.0.1:0"})})
+
+
+def start_vehicle(config: CrawlerdConfig, scenario: Scenario, port: int,
+                  stop: threading.Event) -> tuple[TruthRecorder, threading.Thread, list]:
+    buses = [can.Bus(interface="virtual", channel=config.can.channel) for _ in range(2)]
+    compile_plant(scenario.vehicle, scenario.soil)
+    t0 = time.monotonic()
+    origin = config.mavlink.origin() or (0.0, 0.0, 0.0)
+    emitter = MavlinkEmitter(f"udpout:127.0.0.1:{port}", origin=origin, boot_time_s=t0)
+    d = config.drives
+    vehicle = make_vehicle(scenario, scenario.sensors, buses[0], buses[1], t0,
+                           left_node_id=d.left_node_id, right_node_id=d.right_node_id,
+                           invert_left=d.invert_left, invert_right=d.invert_right,
+                           emitter=emitter)
+    recorder = TruthRecorder(vehicle)
+    thread = threading.Thread(target=run_realtime, args=(recorder, stop, 1000.0),
+                              name="simulated-vehicle", daemon=True)
+    thread.start()
+    return recorder, thread, [emitter.close, *(b.shutdown for b in buses)]
+
+
+def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None,
+             json_path: Path | None, out_dir: Path) -> int:
+    """Follow the config's scenario for `duration_s` (default: all of it); 0 if it ran."""
+    scenario = load_scenario(resolve_scenario_path(config, config_path))
+    config = demo_config(config)
+    sys.setswitchinterval(0.0005)  # two busy threads: hand the GIL over within 0.5 ms
+    daemon = Daemon(config, scenario.trajectory)
+    stop_vehicle = threading.Event()
+    recorder, thread, closers = start_vehicle(config, scenario, daemon.sensors.local_address[1],
+                                              stop_vehicle)
+    estimates: list[CycleRecord] = []
+    try:
+        daemon.bring_up()
+        daemon.wait_for_sensors()
+        span = scenario.trajectory.end_s - scenario.trajectory.start_s
+        duration = min(duration_s or span, span)
+        timer = threading.Timer(duration, daemon.stop_requested.set)
+        timer.start()
+
+        def on_cycle(record: CycleRecord) -> None:
+            if daemon.stats.cycles % SAMPLE_EVERY == 0:
+                estimates.append(record)
+
+        daemon.run(on_cycle)
+        timer.cancel()
+        until = time.monotonic()
+    finally:
+        stop_vehicle.set()
+        thread.join()
+        daemon.close()
+        for close in closers:
+            close()
+    summary = {"scenario": scenario.name, "duration_s": round(until - daemon.start_s, 3),
+               **score(daemon, recorder.samples, until), **daemon.stats.summary(),
+               **bus_counters(daemon)}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    from sim.plots import plot_demo
+
+    plot_demo(daemon, recorder.samples, estimates, out_dir / f"demo-{scenario.name}.png")
+    text = json.dumps(summary, indent=2) + "\n"
+    if json_path is not None:
+        json_path.write_text(text)
+    print(text, end="")
+    return 0

@@ -1,0 +1,150 @@
+"""`crawlerd run`: the daemon on the vehicle. The imperative shell around ControlLoop.
+
+Start: open the CAN bus, bring both drives to operation enabled, wait until the GPS/IMU link
+delivers, then track. Stop (SIGTERM/SIGINT, or the trajectory's end): ramp both tracks to
+zero within the configured deceleration, disable the drives, exit 0.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import can
+
+from daemon.config import CrawlerdConfig
+from daemon.controllers import build_controller
+from daemon.estimate import StateEstimator
+from daemon.estimator import VirtualModelFilter
+from daemon.kinematics import ModelLimits
+from daemon.limits import SetpointLimiter
+from daemon.loop import ZERO, ControlLoop, CycleRecord, run_fixed_rate
+from daemon.samples import GnssFix, ImuSample, Pose
+from daemon.stats import LoopStats
+from daemon.ticker import Ticker
+from daemon.trajectory import SplineTrajectory
+from drivers.can_bus import open_can_bus
+from drivers.canopen_drive import CanopenTrackDrives
+from drivers.drive_interface import DriveError
+from drivers.mavlink_decode import DecoderConfig
+from drivers.mavlink_source import MavlinkSensors
+
+log = logging.getLogger("crawlerd")
+
+EXIT_UNAVAILABLE = 69  # sysexits EX_UNAVAILABLE: drives would not enable, sensors silent
+
+
+class StartError(RuntimeError):
+    """The daemon could not start tracking; the vehicle has not moved."""
+
+
+def resolve_scenario_path(config: CrawlerdConfig, config_path: Path) -> Path:
+    """trajectory.scenario, relative to the config file's folder."""
+    path = Path(config.trajectory.scenario)
+    return path if path.is_absolute() else config_path.parent / path
+
+
+class Daemon:
+    """Owns the bus, the drives, the sensor link and the loop for one run."""
+
+    def __init__(self, config: CrawlerdConfig, trajectory: SplineTrajectory,
+                 clock: Callable[[], float] = time.monotonic,
+                 bus: can.BusABC | None = None) -> None:
+        self.config = config
+        self.trajectory = trajectory
+        self.clock = clock
+        self.bus = bus or open_can_bus(**config.can.bus_kwargs())
+        self.stats = LoopStats(config.loop.period_s)
+        d = config.drives
+        vmax = config.limits.max_speed_mps
+        self.drives = CanopenTrackDrives(
+            self.bus, d.left_node_id, d.right_node_id, d.units("left", vmax),
+            d.units("right", vmax), clock, heartbeat=d.heartbeat.resolve(),
+            ramps=d.ramps.resolve())
+        m = config.mavlink
+        self.sensors = MavlinkSensors(
+            m.connection, clock, source=m.gnss_source,
+            config=DecoderConfig(imu_message=m.imu_message, origin=m.origin()))
+        self.stop_requested = threading.Event()
+        self.start_s: float | None = None
+
+    def bring_up(self) -> None:
+        log.info("bringing up drives %d (left) and %d (right)", self.config.drives.left_node_id,
+                 self.config.drives.right_node_id)
+        try:
+            self.drives.bring_up(self.config.drives.bring_up_timeout_s)
+        except DriveError as exc:
+            raise StartError(f"drives did not enable: {exc}") from exc
+        self.drives.heartbeat(self.clock())
+        log.info("drives enabled")
+
+    def wait_for_sensors(self) -> tuple[GnssFix, ImuSample]:
+        """Block (keeping the drives' heartbeat alive) until a GNSS fix and an IMU sample came."""
+        deadline = self.clock() + self.config.mavlink.sensor_timeout_s
+        fix = imu = None
+        while fix is None or imu is None:
+            now = self.clock()
+            if now > deadline:
+                raise StartError(
+                    f"no {'GNSS fix' if fix is None else 'IMU sample'} on "
+                    f"{self.config.mavlink.connection} within "
+                    f"{self.config.mavlink.sensor_timeout_s} s")
+            for sample in self.sensors.poll():
+                if isinstance(sample, GnssFix):
+                    fix = sample
+                elif isinstance(sample, ImuSample):
+                    imu = sample
+            self.drives.poll()
+            self.drives.send(ZERO)
+            self.drives.heartbeat(now)
+            time.sleep(0.005)
+        log.info("sensors live: GNSS fix at (%.2f, %.2f) m, σ %.2f m", fix.east_m, fix.north_m,
+                 fix.sigma_m)
+        return fix, imu
+
+    def make_estimator(self, start_s: float) -> StateEstimator:
+        """The EKF, started at the trajectory's start pose (the vehicle is placed there)."""
+        d = self.trajectory.at(self.trajectory.start_s)
+        c = self.config
+        return VirtualModelFilter(c.estimator.filter.resolve(),
+                                  ModelLimits(c.vehicle.tread_m, c.vehicle.track_length_m),
+                                  c.estimator.imu.resolve(), c.loop.period_s, start_s,
+                                  Pose(d.x_m, d.y_m, d.theta_rad))
+
+    def run(self, on_cycle: Callable[[CycleRecord], None] | None = None) -> LoopStats:
+        """Track until stopped or the trajectory ends, then ramp to zero and disable."""
+        c = self.config
+        self.start_s = start_s = self.clock()
+        controller = build_controller(
+            c.controller.kind, c.controller.gains.resolve(), c.vehicle.tread_m,
+            self.trajectory, c.controller.pure_pursuit.resolve(), c.controller.fixed_icr.resolve())
+        loop = ControlLoop(
+            self.drives, self.sensors, self.make_estimator(start_s), controller,
+            self.trajectory, SetpointLimiter(c.limits.resolve(), c.loop.period_s),
+            self.stats, start_s)
+        log.info("tracking at %.0f Hz", self.config.loop.rate_hz)
+        try:
+            run_fixed_rate(loop, Ticker(self.config.loop.period_s, self.clock),
+                           self.stop_requested.is_set, on_cycle, self.clock)
+        finally:
+            self.drives.disable()
+            log.info("stopped: %s", self.stats.summary())
+        return self.stats
+
+    def close(self) -> None:
+        self.sensors.close()
+        self.bus.shutdown()
+
+
+def install_signal_handlers(daemon: Daemon) -> None:
+    """SIGTERM and SIGINT request the controlled stop; the loop finishes it."""
+    def request(signum: int, _frame: object) -> None:
+        log.info("%s received: stopping", signal.Signals(signum).name)
+        daemon.stop_requested.set()
+
+    signal.signal(signal.SIGTERM, request)
+    signal.signal(signal.SIGINT, request)
