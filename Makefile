@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: venv
-	$(BIN)/crawlerd evaluate --out out/evaluation
+	$(BIN)/crawlerd demo --out out/demo --json out/demo/summary.json
 
 test: venv hil-setup
 	$(BIN)/ruff check .

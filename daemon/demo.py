@@ -116,6 +116,7 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
         duration = min(duration_s or span, span)
         timer = threading.Timer(duration, daemon.stop_requested.set)
         timer.start()
+        until = time.monotonic() + duration  # scored up to the stop, not through the ramp
 
         def on_cycle(record: CycleRecord) -> None:
             if daemon.stats.cycles % SAMPLE_EVERY == 0:
@@ -123,14 +124,13 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
 
         daemon.run(on_cycle)
         timer.cancel()
-        until = time.monotonic()
     finally:
         stop_vehicle.set()
         thread.join()
         daemon.close()
         for close in closers:
             close()
-    summary = {"scenario": scenario.name, "duration_s": round(until - daemon.start_s, 3),
+    summary = {"scenario": scenario.name, "duration_s": round(duration, 3),
                **score(daemon, recorder.samples, until), **daemon.stats.summary(),
                **bus_counters(daemon)}
     out_dir.mkdir(parents=True, exist_ok=True)
