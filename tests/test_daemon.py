@@ -1,0 +1,87 @@
+"""The daemon against the simulated vehicle in one process, in real time: CANopen over a
+python-can virtual bus, MAVLink over UDP on 127.0.0.1."""
+
+import json
+import math
+import threading
+
+import pytest
+
+from daemon.cli import EXIT_UNAVAILABLE, main
+from daemon.config import load_config
+from daemon.demo import demo_config, start_vehicle
+from daemon.paths import config_dir
+from daemon.service import Daemon, StartError
+from sim.scenario import load_scenario
+
+CONFIG_PATH = config_dir() / "default.yaml"
+SCENARIO = load_scenario(config_dir() / "scenarios" / "s_curve.yaml")
+
+
+def test_demo_tracks_the_scenario_and_stops(tmp_path):
+    out = tmp_path / "summary.json"
+    assert main(["demo", "--duration", "6", "--json", str(out), "--out", str(tmp_path),
+                 "--quiet"]) == 0
+    s = json.loads(out.read_text())
+    assert s["rms_position_error_m"] < 0.03
+    assert s["cycles"] > 5500  # 6 s at 1 kHz, plus the ramp down
+    assert s["rejected_frames"] == 0
+    assert s["can_frames_rx"] > 2 * 5500  # a TPDO1 per drive per cycle
+    assert (tmp_path / "demo-s_curve.png").exists()
+
+
+@pytest.fixture
+def rig():
+    config = demo_config(load_config(CONFIG_PATH))
+    daemon = Daemon(config, SCENARIO.trajectory)
+    stop = threading.Event()
+    recorder, thread, closers = start_vehicle(config, SCENARIO, daemon.sensors.local_address[1],
+                                              stop)
+    yield daemon, recorder
+    stop.set()
+    thread.join()
+    daemon.close()
+    for close in closers:
+        close()
+
+
+def test_a_drive_that_refuses_to_enable_stops_the_start_and_nothing_moves(rig):
+    daemon, recorder = rig
+    recorder.vehicle.refuse_enable("right")
+    with pytest.raises(StartError, match=r"drive node 2 .*"):
+        daemon.bring_up()
+    truth = recorder.vehicle.truth()
+    assert math.hypot(truth.pose.x_m, truth.pose.y_m) < 1e-6
+    assert recorder.vehicle.drive("left").peak_target_counts == 0
+    assert recorder.vehicle.drive("right").peak_target_counts == 0
+
+
+def test_silent_sensors_stop_the_start_with_the_link_named():
+    config = demo_config(load_config(CONFIG_PATH))
+    config = config.model_copy(update={
+        "mavlink": config.mavlink.model_copy(update={"sensor_timeout_s": 0.5})})
+    daemon = Daemon(config, SCENARIO.trajectory)
+    stop = threading.Event()
+    # the vehicle's MAVLink goes to a port nobody listens on
+    _, thread, closers = start_vehicle(config, SCENARIO, 9, stop)
+    try:
+        daemon.bring_up()
+        with pytest.raises(StartError, match=r"no GNSS fix on udpin:127.0.0.1:0 within 0.5 s"):
+            daemon.wait_for_sensors()
+    finally:
+        stop.set()
+        thread.join()
+        daemon.close()
+        for close in closers:
+            close()
+
+
+def test_run_exits_69_when_no_drive_answers(tmp_path, capsys):
+    config = tmp_path / "c.yaml"
+    config.write_text(CONFIG_PATH.read_text().replace(
+        "sensor_timeout_s: 10.0", "sensor_timeout_s: 0.2").replace(
+        "bring_up_timeout_s: 5.0", "bring_up_timeout_s: 0.3").replace(
+        "scenario: scenarios/s_curve.yaml", f"scenario: {config_dir()}/scenarios/s_curve.yaml"))
+    # nobody on the bus: the drives do not answer
+    assert main(["run", "--config", str(config)]) == EXIT_UNAVAILABLE
+    assert "drives did not enable" in capsys.readouterr().err
