@@ -71,6 +71,31 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_config(args: argparse.Namespace) -> int:
+    import yaml
+
+    from daemon.budget import derived_figures
+    from daemon.config import DynamicsGains, load_config
+    from daemon.service import resolve_scenario_path
+    from sim.scenario import load_scenario
+
+    config = load_config(args.config)
+    trajectory = load_scenario(resolve_scenario_path(config, args.config)).trajectory
+    gains = config.controller.gains
+    if isinstance(gains, DynamicsGains):
+        speed = gains.nominal_speed_mps
+    else:
+        span = trajectory.end_s - trajectory.start_s
+        speed = sum(trajectory.at(trajectory.start_s + span * i / 100).speed_mps
+                    for i in range(101)) / 101
+    print(f"# {args.config}: valid")
+    print(yaml.safe_dump(config.model_dump(mode="json"), sort_keys=False), end="")
+    print("# derived (at the trajectory's mean speed unless the gains name one):")
+    for key, value in derived_figures(config, round(speed, 3)).items():
+        print(f"#   {key}: {value}")
+    return 0
+
+
 def _demo(args: argparse.Namespace) -> int:
     from daemon.config import load_config
     from daemon.demo import run_demo
@@ -78,7 +103,8 @@ def _demo(args: argparse.Namespace) -> int:
 
     setup_logging("WARNING" if args.quiet else "INFO")
     path = args.config or config_dir() / "default.yaml"
-    return run_demo(load_config(path), path, args.duration, args.json, args.out)
+    run_demo(load_config(path), path, args.duration, args.json, args.out, args.monitor_bus)
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -131,6 +157,14 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
     run.add_argument("--json", type=Path, metavar="FILE", help="write loop statistics here")
     run.set_defaults(func=_run)
+    check = sub.add_parser(
+        "check-config", help="validate a config and print it resolved, with derived figures",
+        description="Validate FILE (and the scenario it names), print the resolved config and "
+                    "what a tuner wants from it: the law's time constant, damping and natural "
+                    "frequency at the nominal speed, the CAN bus load at the loop rate, the "
+                    "loop period. Exit 78 with the file, line and key if it is refused.")
+    check.add_argument("config", type=Path, metavar="FILE")
+    check.set_defaults(func=_check_config)
     demo = sub.add_parser(
         "demo", help="the daemon and the simulated vehicle together, in real time",
         description="Run the daemon against the simulated vehicle in one process: CANopen "
@@ -144,6 +178,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", type=Path, default=Path("out/demo"), metavar="DIR",
                       help="folder for the plot (default: out/demo)")
     demo.add_argument("--quiet", action="store_true", help="warnings and errors only")
+    demo.add_argument("--monitor-bus", action="store_true",
+                      help="measure bus load and feedback-to-setpoint latency on the wire")
     demo.set_defaults(func=_demo)
     return parser
 

@@ -23,6 +23,7 @@ import can
 from daemon.config import CrawlerdConfig
 from daemon.loop import CycleRecord
 from daemon.service import Daemon, resolve_scenario_path
+from drivers.bus_monitor import BusMonitor
 from sim.hardware import SimulatedVehicle, VehicleTruth, compile_plant
 from sim.mavlink_emitter import MavlinkEmitter
 from sim.realtime import run_realtime
@@ -99,10 +100,20 @@ def start_vehicle(config: CrawlerdConfig, scenario: Scenario, port: int,
 
 
 def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None,
-             json_path: Path | None, out_dir: Path) -> int:
-    """Follow the config's scenario for `duration_s` (default: all of it); 0 if it ran."""
+             json_path: Path | None, out_dir: Path, monitor_bus: bool = False,
+             quiet: bool = False) -> dict:
+    """Follow the config's scenario for `duration_s` (default: all of it); the summary.
+
+    `monitor_bus`: a listening node measures bus load and feedback-to-setpoint latency on
+    the wire (it costs the process a thread, so it is for benchmarks).
+    """
     scenario = load_scenario(resolve_scenario_path(config, config_path))
     config = demo_config(config)
+    monitor = notifier = None
+    if monitor_bus:
+        monitor_handle = can.Bus(interface="virtual", channel=config.can.channel)
+        monitor = BusMonitor((config.drives.left_node_id, config.drives.right_node_id))
+        notifier = can.Notifier(monitor_handle, [monitor], timeout=0.1)
     sys.setswitchinterval(0.0005)  # two busy threads: hand the GIL over within 0.5 ms
     daemon = Daemon(config, scenario.trajectory)
     stop_vehicle = threading.Event()
@@ -130,9 +141,14 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
         daemon.close()
         for close in closers:
             close()
+        if notifier is not None:
+            notifier.stop()
+            monitor_handle.shutdown()
     summary = {"scenario": scenario.name, "duration_s": round(duration, 3),
                **score(daemon, recorder.samples, until), **daemon.stats.summary(),
                **bus_counters(daemon)}
+    if monitor is not None:
+        summary.update(monitor.summary(config.can.bitrate))
     out_dir.mkdir(parents=True, exist_ok=True)
     from sim.plots import plot_demo
 
@@ -140,5 +156,6 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
     text = json.dumps(summary, indent=2) + "\n"
     if json_path is not None:
         json_path.write_text(text)
-    print(text, end="")
-    return 0
+    if not quiet:
+        print(text, end="")
+    return summary

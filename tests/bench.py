@@ -8,14 +8,20 @@ from __future__ import annotations
 import json
 import math
 import platform
+import signal
+import subprocess
+import tempfile
 import time
 from pathlib import Path
 
 from daemon.config import load_config
+from daemon.demo import run_demo
 from daemon.trajectory import SplineTrajectory
 from sim.lockstep import run
 from sim.scenario import Scenario, load_soils
 from sim.vehicle import VehicleParams
+from tests.bench_estimator import estimator_step_cost
+from tests.netns import NetnsUnavailable, in_netns, private_netns
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -48,11 +54,84 @@ def sim_realtime_factor(repeats: int = 3) -> dict[str, float]:
             "sim_60s_rms_position_error_m": round(result.rms_position_error_m, 5)}
 
 
+def sixty_second_config(folder: Path) -> Path:
+    """config/default.yaml following the 60 s figure-eight, as files a daemon reads."""
+    scenario = sixty_second_scenario()
+    lines = [f"name: {scenario.name}", "soil: dry_clay", "trajectory:", "  waypoints:"]
+    for t in range(121):
+        d = scenario.trajectory.derivatives(0.5 * t)
+        lines.append(f"    - [{0.5 * t}, {d[0]:.6f}, {d[4]:.6f}]")
+    (folder / "bench_60s.yaml").write_text("\n".join(lines) + "\n")
+    text = (ROOT / "config" / "default.yaml").read_text().replace(
+        "scenario: scenarios/s_curve.yaml", f"scenario: {folder / 'bench_60s.yaml'}")
+    path = folder / "bench.yaml"
+    path.write_text(text)
+    return path
+
+
+def loop_in_process(config_path: Path, folder: Path) -> dict[str, object]:
+    """crawlerd demo for 60 s (daemon and simulated vehicle share the interpreter), then a
+    15 s run with a listening node on the bus for load and feedback-to-setpoint latency."""
+    config = load_config(config_path)
+    s = run_demo(config, config_path, 60.0, None, folder, quiet=True)
+    m = run_demo(config, config_path, 15.0, None, folder, monitor_bus=True, quiet=True)
+    return {
+        "loop_period_jitter_p99_us": s["period_jitter_p99_us"],
+        "loop_deadline_miss_ratio": round(s["deadline_misses"] / s["cycles"], 5),
+        "cycle_compute_p99_us": s["cycle_compute_p99_us"],
+        "demo_60s_rms_position_error_m": round(s["rms_position_error_m"], 5),
+        "can_bus_load_pct": m["can_bus_load_pct"],
+        "encoder_to_setpoint_p99_us": m["encoder_to_setpoint_p99_us"],
+    }
+
+
+MULTICAST_BUS = "{interface: udp_multicast, channel: 239.74.163.2, bitrate: 1000000}"
+
+
+def loop_cross_process(config_path: Path, folder: Path) -> dict[str, object]:
+    """The daemon (`crawlerd run`) and the simulated vehicle (`crawlerd sim`) as two processes,
+    CAN over python-can udp_multicast inside a private network namespace holding only
+    loopback (outside one it would go onto the LAN), 60 s."""
+    daemon_cfg = folder / "cross.yaml"
+    text = config_path.read_text()
+    daemon_cfg.write_text(text.replace("interface: virtual", "interface: udp_multicast")
+                          .replace("channel: crawlerd", "channel: 239.74.163.2"))
+    scenario = load_config(config_path).trajectory.scenario
+    sim_cfg = folder / "cross-sim.yaml"
+    sim_cfg.write_text(f"sim:\n  scenario: {scenario}\n  can: {MULTICAST_BUS}\n"
+                       "  mavlink_connection: udpout:127.0.0.1:14550\n")
+    stats = folder / "cross.json"
+    crawlerd = str(ROOT / ".venv" / "bin" / "crawlerd")
+    try:
+        with private_netns("crawlerd-bench") as ns:
+            sim = subprocess.Popen(in_netns(ns, [crawlerd, "sim", "--config", str(sim_cfg)]),
+                                   stderr=subprocess.DEVNULL)
+            try:
+                subprocess.run(in_netns(ns, [crawlerd, "run", "--config", str(daemon_cfg),
+                                             "--duration", "60", "--json", str(stats)]),
+                               check=True, stderr=subprocess.DEVNULL, timeout=180)
+            finally:
+                sim.send_signal(signal.SIGTERM)
+                sim.wait(timeout=30)
+    except NetnsUnavailable as exc:
+        return {"cross_process": f"not measured: {exc}"}
+    s = json.loads(stats.read_text())
+    return {"cross_process_loop_period_jitter_p99_us": s["period_jitter_p99_us"],
+            "cross_process_loop_deadline_miss_ratio": round(s["deadline_misses"] / s["cycles"], 5),
+            "cross_process_cycle_compute_p99_us": s["cycle_compute_p99_us"]}
+
+
 def main() -> None:
     started = time.perf_counter()
     results: dict[str, object] = {"python": platform.python_version(),
                                   "machine": platform.machine()}
     results.update(sim_realtime_factor())
+    results["estimator_step_p99_us"] = estimator_step_cost()["estimator_step_p99_us"]
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        config_path = sixty_second_config(folder)
+        results.update(loop_in_process(config_path, folder))
+        results.update(loop_cross_process(config_path, folder))
     results["bench_wall_s"] = round(time.perf_counter() - started, 1)
     path = ROOT / "bench-results.json"
     path.write_text(json.dumps(results, indent=2) + "\n")

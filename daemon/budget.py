@@ -1,0 +1,38 @@
+"""Figures a tuner wants from a config, derived without running anything: the law's
+dynamics at the nominal speed, the CAN bus load the loop will cause, the loop's time budget."""
+
+from __future__ import annotations
+
+from daemon.config import CrawlerdConfig
+from drivers.bus_load import Traffic, load_pct
+
+#: CanopenTrackDrives' statusword (TPDO2) inhibit time: the most often it can come.
+STATUS_INHIBIT_S = 0.01
+
+
+def planned_traffic(config: CrawlerdConfig) -> list[Traffic]:
+    """Every frame the daemon and the two drives put on the bus per second, at worst."""
+    rate = config.loop.rate_hz
+    hb = config.drives.heartbeat
+    return [
+        Traffic("SYNC", rate, 0),
+        Traffic("RPDO1 controlword + target velocity (2 drives)", 2 * rate, 6),
+        Traffic("TPDO1 velocity + position actual (2 drives)", 2 * rate, 8),
+        Traffic("TPDO2 statusword (2 drives, at most)", 2 / STATUS_INHIBIT_S, 2),
+        Traffic("daemon heartbeat", 1 / hb.producer_period_s, 1),
+        Traffic("drive heartbeats (2 drives)", 2 / hb.drive_period_s, 1),
+    ]
+
+
+def derived_figures(config: CrawlerdConfig, nominal_speed_mps: float) -> dict[str, object]:
+    gains = config.controller.gains.resolve()
+    tau, damping, wn = gains.dynamics(nominal_speed_mps)
+    return {
+        "nominal_speed_mps": nominal_speed_mps,
+        "gains_kx_ky_ktheta": (gains.kx, gains.ky, gains.ktheta),
+        "along_track_time_constant_s": round(tau, 4),
+        "damping": round(damping, 4),
+        "natural_frequency_radps": round(wn, 4),
+        "can_bus_load_pct": round(load_pct(planned_traffic(config), config.can.bitrate), 2),
+        "loop_period_us": round(config.loop.period_s * 1e6, 1),
+    }
