@@ -31,7 +31,7 @@ from daemon.estimator import ImuNoise, VirtualModelFilter
 from daemon.kinematics import ModelLimits, VirtualModel
 from daemon.limits import SetpointLimiter
 from daemon.samples import BodyVelocity, CrawlerSetpoint, GnssFix, ImuSample, Pose, TrackSample
-from sim.lockstep import RECORD_EVERY, RunResult, Trace, _row, make_controller
+from sim.lockstep import RECORD_EVERY, RunResult, Trace, TrackingScore, _row, make_controller
 from sim.scenario import Scenario
 from sim.sensors import SensorSetup, SensorSuite
 from sim.vehicle import TrackedVehicle
@@ -214,17 +214,13 @@ def run_estimated(scenario: Scenario, controller_name: str, config: CrawlerdConf
     scores = _Scores(tuple(sorted(scenario.sensors.gnss_outages)))
     steps = round(scenario.duration_s / dt)
     trace = Trace(columns=(*Trace().columns, "est_x", "est_y", "est_theta"))
-    sum_e2 = sum_h2 = max_e = e = 0.0
+    score = TrackingScore()
     started = time.perf_counter()
     for k in range(steps + 1):
         t = t0 + k * dt
         pose = plant.pose
         desired = traj.at(t)
-        e = math.hypot(desired.x_m - pose.x_m, desired.y_m - pose.y_m)
-        h = math.remainder(desired.theta_rad - pose.theta_rad, math.tau)
-        sum_e2 += e * e
-        sum_h2 += h * h
-        max_e = max(max_e, e)
+        e = score.add(desired, pose)
         if k == steps:
             break
         body = plant.body_velocity
@@ -242,7 +238,5 @@ def run_estimated(scenario: Scenario, controller_name: str, config: CrawlerdConf
                 progress(t - t0)
         plant.step(dt, setpoint)
     wall = time.perf_counter() - started
-    n = steps + 1
-    return RunResult(scenario.name, controller_name, math.sqrt(sum_e2 / n), max_e,
-                     math.sqrt(sum_h2 / n), e, scenario.duration_s / wall, trace,
-                     scores.record(estimator_name, estimator))
+    return score.result(scenario.name, controller_name, scenario.duration_s / wall, trace,
+                        scores.record(estimator_name, estimator))

@@ -19,7 +19,8 @@ from daemon.controllers import build_controller
 from daemon.direct_estimator import DirectModelEstimator
 from daemon.kinematics import ModelLimits, VirtualModel
 from daemon.limits import SetpointLimiter
-from daemon.samples import CrawlerSetpoint
+from daemon.samples import CrawlerSetpoint, Pose
+from daemon.trajectory import DesiredState
 from sim.scenario import Scenario, load_soils
 from sim.soil import Soil
 from sim.vehicle import TrackedVehicle, VehicleParams
@@ -57,6 +58,30 @@ class RunResult:
             "scenario", "controller", "rms_position_error_m", "max_position_error_m",
             "rms_heading_error_rad", "final_position_error_m", "realtime_factor")}
         return record | (self.estimation or {})
+
+
+class TrackingScore:
+    """Position error |p_o − p_od| and heading error θ_od − θ at each step of a run."""
+
+    def __init__(self) -> None:
+        self.sum_e2 = self.sum_h2 = self.max_e = self.last_e = 0.0
+        self.n = 0
+
+    def add(self, desired: DesiredState, pose: Pose) -> float:
+        e = math.hypot(desired.x_m - pose.x_m, desired.y_m - pose.y_m)
+        h = math.remainder(desired.theta_rad - pose.theta_rad, math.tau)
+        self.sum_e2 += e * e
+        self.sum_h2 += h * h
+        self.max_e = max(self.max_e, e)
+        self.last_e = e
+        self.n += 1
+        return e
+
+    def result(self, scenario: str, controller: str, realtime_factor: float, trace: Trace,
+               estimation: dict | None = None) -> RunResult:
+        return RunResult(scenario, controller, math.sqrt(self.sum_e2 / self.n), self.max_e,
+                         math.sqrt(self.sum_h2 / self.n), self.last_e, realtime_factor, trace,
+                         estimation)
 
 
 @lru_cache(maxsize=16)
@@ -120,17 +145,13 @@ def _run_truth(scenario: Scenario, controller_name: str, config: CrawlerdConfig,
     traj = scenario.trajectory
     steps = round(scenario.duration_s / dt)
     trace = Trace()
-    sum_e2 = sum_h2 = max_e = e = 0.0
+    score = TrackingScore()
     started = time.perf_counter()
     for k in range(steps + 1):
         t = traj.start_s + k * dt
         pose = plant.pose
         desired = traj.at(t)
-        e = math.hypot(desired.x_m - pose.x_m, desired.y_m - pose.y_m)
-        h = math.remainder(desired.theta_rad - pose.theta_rad, math.tau)
-        sum_e2 += e * e
-        sum_h2 += h * h
-        max_e = max(max_e, e)
+        e = score.add(desired, pose)
         if k == steps:
             break
         right, left = plant.track_speeds
@@ -142,9 +163,7 @@ def _run_truth(scenario: Scenario, controller_name: str, config: CrawlerdConfig,
                 progress(t - traj.start_s)
         plant.step(dt, setpoint)
     wall = time.perf_counter() - started
-    n = steps + 1
-    return RunResult(scenario.name, controller_name, math.sqrt(sum_e2 / n), max_e,
-                     math.sqrt(sum_h2 / n), e, scenario.duration_s / wall, trace)
+    return score.result(scenario.name, controller_name, scenario.duration_s / wall, trace)
 
 
 def _row(t, desired, pose, e, controller, model, plant, setpoint) -> tuple[float, ...]:

@@ -19,32 +19,17 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Literal
 
-import can
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, model_validator
 
+from daemon.config import CanSection
 from daemon.yamlconf import ConfigError, Strict, parse_yaml, validate
 
 NodeId = Annotated[int, Field(ge=1, le=127)]
 
 
-class CanBusSettings(Strict):
-    """python-can bus settings, passed to can.Bus as they are."""
-
-    interface: str = "virtual"
-    channel: str = "crawlerd"
-    bitrate: Annotated[int, Field(ge=10_000, le=1_000_000)] = 1_000_000
-
-    @field_validator("interface")
-    @classmethod
-    def _known(cls, v: str) -> str:
-        if v not in can.VALID_INTERFACES:
-            raise ValueError(f"not a python-can interface; one of {sorted(can.VALID_INTERFACES)}")
-        return v
-
-
 class SimSection(Strict):
     scenario: Path | None = None  # None: the shipped s_curve
-    can: CanBusSettings = CanBusSettings()
+    can: CanSection = CanSection()
     left_node_id: NodeId = 1
     right_node_id: NodeId = 2
     invert_left: bool = False  # motor mounted mirrored: counts run against the belt
