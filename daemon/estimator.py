@@ -17,7 +17,9 @@ Rates:
 - the covariance is propagated with that accumulated transition when a measurement comes or
   every `flush_every_steps` cycles: P ← Φ P Φᵀ + Q;
 - each gyro sample corrects with z = a Δ̄ + b_g, Δ̄ the mean track speed difference over the
-  IMU's own output interval (the IMU averages over that interval too);
+  IMU's own output interval (the IMU averages over that interval too): the mean of the drives'
+  samples whose time of validity lies in it, so a late IMU sample or a late, missing or
+  repeated drive sample does not change which motion it is compared with;
 - each GNSS fix corrects the state of its time of validity (Larsen et al. 1998): the
   innovation is formed against the estimate stored for that time, and the gain uses the
   cross-covariance M P_s of now and then, M the product of the stored transitions, measurement
@@ -140,10 +142,16 @@ class VirtualModelFilter:
         self._steps = 0
         self._t_flush = t0
         self._track: tuple[float, float] | None = None
-        self._imu_ref: tuple[float, float, float] | None = None
+        self._imu_ref: tuple[float, int] | None = None
         self._corr = [0.0, 0.0, 0.0]
         rows = max(2, round(s.history_s / period_s))
         self._rows: deque[tuple[float, ...]] = deque(maxlen=rows)
+        # (t_s, Σ (v_r − v_l), count) over the drives' samples by their time of validity, one
+        # row per new sample: the gyro's Δ̄ is the mean over the samples inside the IMU's
+        # interval, not the belt travel of whatever samples the cycle that processes the IMU
+        # sample holds (it arrives ms late; a drive sample can be stale or sampled up to a
+        # period off its SYNC, which on a 5 ms interval was a 20-100 % error in Δ̄).
+        self._speeds: deque[tuple[float, float, int]] = deque(maxlen=rows)
         self._slots: deque[tuple[float, np.ndarray, np.ndarray]] = deque(
             maxlen=max(2, round(s.history_s / SLOT_EVERY_S)))
         self._slots.append((t0, self.P, self._eye))
@@ -174,7 +182,7 @@ class VirtualModelFilter:
             self._fixes.append(fix)
         if imu is not None:
             self._flush(t)
-            self._gyro(imu, track)
+            self._gyro(imu)
         elif self._fixes:
             self._flush(t)
             if self._gnss(self._fixes.popleft()):
@@ -194,6 +202,13 @@ class VirtualModelFilter:
         sr, sl = track.right_position_m, track.left_position_m
         last = self._track
         self._track = (sr, sl)
+        speeds = self._speeds
+        if not speeds:
+            speeds.append((track.t_s, 0.0, 0))
+        elif track.t_s > speeds[-1][0]:  # a repeated (stale) sample adds no row
+            _, total, count = speeds[-1]
+            speeds.append((track.t_s, total + track.right_speed_mps - track.left_speed_mps,
+                           count + 1))
         if last is None:
             return
         dr, dl = sr - last[0], sl - last[1]
@@ -265,14 +280,15 @@ class VirtualModelFilter:
         self._model_cov = jac @ P[A:C + 1, A:C + 1] @ jac.T
 
     # -- measurements ---------------------------------------------------------------------
-    def _gyro(self, imu: ImuSample, track: TrackSample) -> None:
-        """z = a Δ̄ + b_g with Δ̄ over the IMU's output interval."""
+    def _gyro(self, imu: ImuSample) -> None:
+        """z = a Δ̄ + b_g with Δ̄ the mean of the drives' speed differences sampled in the
+        IMU's output interval, by their time of validity."""
         ref = self._imu_ref
-        now = (imu.t_s, track.right_position_m, track.left_position_m)
+        now = self._speed_sum_at(imu.t_s)
         self._imu_ref = now
-        if ref is None or now[0] <= ref[0]:
+        if ref is None or now[1] <= ref[1]:
             return
-        delta = ((now[1] - ref[1]) - (now[2] - ref[2])) / (now[0] - ref[0])
+        delta = (now[0] - ref[0]) / (now[1] - ref[1])
         x = self.x
         P = self.P
         ph = delta * P[:, A] + P[:, BG]
@@ -292,6 +308,14 @@ class VirtualModelFilter:
         T = self._T
         self._T = T - np.outer(gain, delta * T[A] + T[BG])
         self._bound()
+
+    def _speed_sum_at(self, t: float) -> tuple[float, int]:
+        """Running sum of v_r − v_l, and the count of samples, up to time t."""
+        speeds = self._speeds
+        i = len(speeds) - 1
+        while i > 0 and speeds[i][0] > t:
+            i -= 1
+        return speeds[i][1], speeds[i][2]
 
     def _inflate(self, delta: float, extra: float, r: float) -> tuple[np.ndarray, float]:
         """A gyro innovation beyond the gate: the slip changed (a turn began, the soil

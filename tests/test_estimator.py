@@ -17,7 +17,7 @@ import pytest
 from scipy.stats import chi2
 
 from daemon.config import load_config
-from daemon.samples import CrawlerSetpoint, GnssFix, Pose
+from daemon.samples import CrawlerSetpoint, GnssFix, ImuSample, Pose
 from sim.estimated import SensorFrame, initial_guess, make_estimator, record_truth, sense
 from sim.scenario import load_scenario, shipped_scenarios
 from tests.bench_estimator import turning_setpoints
@@ -217,3 +217,35 @@ def test_the_estimator_starts_where_it_is_told() -> None:
     est = make_estimator("filter", SCENARIO, CONFIG, 0.0, Pose(1.0, 2.0, 0.5))
     assert (est.x[0], est.x[1], est.x[2]) == (1.0, 2.0, 0.5)
     assert est.model.tread_m == pytest.approx(SCENARIO.vehicle.tread_m)
+
+
+def _real_time(frames: list[SensorFrame], seed: int = 0) -> list[SensorFrame]:
+    """The stream as the daemon's loop hands it over (daemon/loop.py on the virtual bus and
+    UDP, measured in `crawlerd demo`): the drive sample of cycle k answers the SYNC of cycle
+    k − 1 and carries that time, but the drive emulator latched it up to a period later;
+    3 % of cycles have none and get the previous sample again; each IMU sample arrives
+    1–4 ms after its time of validity, and of several arriving in one cycle the loop keeps
+    the last. Frames keep the truth of their cycle."""
+    rng = np.random.default_rng(seed)
+    arrival: dict[int, ImuSample] = {}
+    for k, f in enumerate(frames):
+        if f.imu is not None:
+            arrival[k + int(rng.integers(1, 5))] = f.imu
+    out, track = [], frames[0].track
+    for k, f in enumerate(frames):
+        if k > 0 and rng.random() >= 0.03:
+            latched = frames[k - 1 + int(rng.integers(0, 2))].track
+            track = dataclasses.replace(latched, t_s=frames[k - 1].t_s)
+        out.append(dataclasses.replace(f, track=track, imu=arrival.get(k)))
+    return out
+
+
+def test_real_time_delivery_of_the_samples_does_not_derail_the_filter(turning_truth) -> None:
+    """Fed the same draw as the real-time loop delivers it (late IMU, stale and off-label drive
+    samples), the filter tracks as well as in lockstep: RMS position error over 3…20 s
+    within 1.5 times lockstep's, and the gyro does not keep blowing up the slip variance."""
+    frames = draw(turning_truth[:20_000])
+    errors, lockstep = replay(frames)
+    rt_errors, rt = replay(_real_time(frames))
+    assert rms(rt_errors[3000:]) <= 1.5 * rms(errors[3000:])
+    assert rt.gyro_inflations <= lockstep.gyro_inflations + 10
