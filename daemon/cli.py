@@ -68,7 +68,7 @@ def _run(args: argparse.Namespace) -> int:
         daemon.close()
     if args.json:
         args.json.write_text(json.dumps(stats.summary(), indent=2) + "\n")
-    return 0
+    return EXIT_FAILED if daemon.failure else 0
 
 
 def _check_config(args: argparse.Namespace) -> int:

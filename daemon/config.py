@@ -137,7 +137,7 @@ class HeartbeatSection(Strict):
 
     daemon_node_id: Annotated[int, Field(ge=1, le=127)] = 127
     producer_period_s: Positive = 0.01
-    consumer_timeout_s: Positive = 0.05
+    consumer_timeout_s: Positive = 0.1
     drive_period_s: Annotated[float, Field(ge=0.001, le=65.535, allow_inf_nan=False)] = 0.1
 
     @model_validator(mode="after")

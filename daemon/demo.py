@@ -146,7 +146,7 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
             monitor_handle.shutdown()
     summary = {"scenario": scenario.name, "duration_s": round(duration, 3),
                **score(daemon, recorder.samples, until), **daemon.stats.summary(),
-               **bus_counters(daemon)}
+               **bus_counters(daemon), "failure": daemon.failure}
     if monitor is not None:
         summary.update(monitor.summary(config.can.bitrate))
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -7,6 +7,7 @@ zero within the configured deceleration, disable the drives, exit 0.
 
 from __future__ import annotations
 
+import gc
 import logging
 import signal
 import threading
@@ -36,6 +37,7 @@ from drivers.mavlink_source import MavlinkSensors
 log = logging.getLogger("crawlerd")
 
 EXIT_UNAVAILABLE = 69  # sysexits EX_UNAVAILABLE: drives would not enable, sensors silent
+DRIVE_CHECK_EVERY = 20  # cycles between checks that both drives are still enabled
 
 
 class StartError(RuntimeError):
@@ -71,6 +73,7 @@ class Daemon:
             config=DecoderConfig(imu_message=m.imu_message, origin=m.origin()))
         self.stop_requested = threading.Event()
         self.start_s: float | None = None
+        self.failure: str | None = None
 
     def bring_up(self) -> None:
         log.info("bringing up drives %d (left) and %d (right)", self.config.drives.left_node_id,
@@ -126,14 +129,39 @@ class Daemon:
             self.drives, self.sensors, self.make_estimator(start_s), controller,
             self.trajectory, SetpointLimiter(c.limits.resolve(), c.loop.period_s),
             self.stats, start_s)
+        # Everything allocated so far (libraries, config, the estimator's buffers) lives for the
+        # run: out of the collector's sight, a full collection no longer walks it. Measured in
+        # the demo: 7 gen-2 collections took up to 477 ms each without this, longer than the
+        # drives' heartbeat timeout.
+        gc.collect()
+        gc.freeze()
         log.info("tracking at %.0f Hz", self.config.loop.rate_hz)
+
+        def each_cycle(record: CycleRecord) -> None:
+            if self.stats.cycles % DRIVE_CHECK_EVERY == 0 and self.failure is None:
+                self.check_drives()
+            if on_cycle is not None:
+                on_cycle(record)
+
         try:
             run_fixed_rate(loop, Ticker(self.config.loop.period_s, self.clock),
-                           self.stop_requested.is_set, on_cycle, self.clock)
+                           self.stop_requested.is_set, each_cycle, self.clock)
         finally:
             self.drives.disable()
             log.info("stopped: %s", self.stats.summary())
         return self.stats
+
+    def check_drives(self) -> None:
+        """A drive that left operation enabled (its fault, its heartbeat timeout) ends the
+        run: the vehicle is no longer following the trajectory, so say so and stop."""
+        for d in (self.drives.status().left, self.drives.status().right):
+            if d.state != "operation enabled":
+                self.failure = (f"drive node {d.node_id} left operation enabled: now "
+                                f"{d.state!r}" + (f", EMCY 0x{d.last_emcy_code:04X}"
+                                                  if d.last_emcy_code else ""))
+                log.error("%s: stopping", self.failure)
+                self.stop_requested.set()
+                return
 
     def close(self) -> None:
         self.sensors.close()
