@@ -7,7 +7,6 @@ import argparse
 import json
 import logging
 import sys
-import threading
 from pathlib import Path
 
 from daemon.controllers import CONTROLLER_NAMES
@@ -47,25 +46,24 @@ def _sim(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from daemon.config import load_config
-    from daemon.service import Daemon, StartError, install_signal_handlers, resolve_scenario_path
+    from daemon.notify import SdNotify
+    from daemon.service import Daemon, StartError, resolve_scenario_path
+    from daemon.supervise import serve
     from sim.scenario import load_scenario
 
     setup_logging()
     config = load_config(args.config)
     trajectory = load_scenario(resolve_scenario_path(config, args.config)).trajectory
     daemon = Daemon(config, trajectory)
-    install_signal_handlers(daemon)
+    notify = SdNotify()  # a no-op unless systemd set $NOTIFY_SOCKET
     try:
-        daemon.bring_up()
-        daemon.wait_for_sensors()
-        if args.duration:
-            threading.Timer(args.duration, daemon.stop_requested.set).start()
-        stats = daemon.run()
+        stats = serve(daemon, notify, args.duration)
     except StartError as exc:
         logging.getLogger("crawlerd").error("%s", exc)
         return EXIT_UNAVAILABLE
     finally:
         daemon.close()
+        notify.close()
     if args.json:
         args.json.write_text(json.dumps(stats.summary(), indent=2) + "\n")
     return 0
