@@ -1,0 +1,220 @@
+"""The shipped crawlerd.service under a real systemd: `make systemd-test`.
+
+Boots a throw-away systemd-nspawn container from this machine's own tree (recipe:
+../shared/reference/systemd-test.md) with a private network (loopback only, so CAN runs on
+python-can's udp_multicast), the unit as shipped at /etc/systemd/system/crawlerd.service and
+this checkout bound at /opt/crawlerd, where the unit's ExecStart looks. tests/systemd/runner.sh
+runs the scenario inside and leaves its results in the output folder; this side checks them.
+Exit 0 when every check passed, 1 when one failed, 2 when the container could not be run.
+
+One addition to the unit, only where the venv's Python lives under a home folder (pyenv in
+/root): a drop-in with ProtectHome=tmpfs and BindReadOnlyPaths= of that Python, since
+ProtectHome=yes hides it. On a vehicle the venv is made from /usr/bin/python3.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+HERE = REPO / "tests" / "systemd"
+UNITS = "/etc/systemd/system"
+EXIT_FAILED, EXIT_UNRUNNABLE = 1, 2
+
+
+class ContainerUnavailable(RuntimeError):
+    """systemd-nspawn (or root, or the venv) is missing here."""
+
+
+@dataclass
+class Outcome:
+    returncode: int
+    wall_s: float
+    failures: list[str] = field(default_factory=list)
+    figures: dict[str, float] = field(default_factory=dict)
+
+
+def venv_python_prefix() -> Path:
+    python = REPO / ".venv" / "bin" / "python"
+    if not python.exists():
+        raise ContainerUnavailable(f"{python} is missing: run make venv")
+    out = subprocess.run([str(python), "-c", "import sys; print(sys.base_prefix)"],
+                         capture_output=True, text=True, check=True)
+    return Path(out.stdout.strip())
+
+
+def require_nspawn() -> str:
+    nspawn = shutil.which("systemd-nspawn")
+    if nspawn is None:
+        raise ContainerUnavailable("systemd-nspawn is not installed (apt-get install "
+                                   "systemd-container; make systemd-setup does it)")
+    if not Path("/usr/lib/systemd/systemd").exists():
+        raise ContainerUnavailable("no systemd in /usr/lib/systemd to boot")
+    if os.geteuid() != 0:
+        raise ContainerUnavailable("systemd-nspawn needs root")
+    return nspawn
+
+
+def _template(name: str, dest: Path) -> Path:
+    dest.write_text((HERE / name).read_text().replace("@REPO@", str(REPO)))
+    return dest
+
+
+def nspawn_command(nspawn: str, out: Path, units: Path) -> list[str]:
+    binds = [
+        f"--bind={out}:/out",
+        f"--bind-ro={REPO}",  # the venv's scripts and the editable install name this path
+        f"--bind-ro={REPO}:/opt/crawlerd",
+        f"--bind-ro={REPO / 'systemd' / 'crawlerd.service'}:{UNITS}/crawlerd.service",
+        f"--bind-ro={_template('crawlerd-sim.service', units / 'crawlerd-sim.service')}:"
+        f"{UNITS}/crawlerd-sim.service",
+        f"--bind-ro={_template('runner.service', units / 'runner.service')}:"
+        f"{UNITS}/runner.service",
+        f"--bind-ro={HERE / 'crawlerd.yaml'}:/etc/crawlerd/crawlerd.yaml",
+        f"--bind-ro={REPO / 'config' / 'scenarios'}:/etc/crawlerd/scenarios",
+        f"--bind-ro={REPO / 'systemd' / 'crawlerd.sysusers'}:/etc/sysusers.d/crawlerd.conf",
+    ]
+    prefix = venv_python_prefix()
+    if not prefix.is_relative_to("/usr"):
+        binds.append(f"--bind-ro={prefix}")
+    if prefix.is_relative_to("/root") or prefix.is_relative_to("/home"):
+        dropin = units / "python-under-home.conf"
+        dropin.write_text("# test only: the venv's Python is under a home folder\n"
+                          f"[Service]\nProtectHome=tmpfs\nBindReadOnlyPaths={prefix}\n")
+        binds.append(f"--bind-ro={dropin}:{UNITS}/crawlerd.service.d/python-under-home.conf")
+    return [nspawn, "--quiet", "--register=no", "--keep-unit", "-D", "/", "--volatile=yes",
+            "--private-network", *binds, "--boot", "systemd.unit=runner.service",
+            "systemd.firstboot=off"]
+
+
+def read_marks(out: Path) -> dict[str, float]:
+    path = out / "marks"
+    if not path.exists():
+        return {}
+    return {k: float(v) for k, v in (line.split() for line in path.read_text().splitlines())}
+
+
+def read_props(path: Path) -> dict[str, str]:
+    if not path.exists():
+        return {}
+    return dict(line.split("=", 1) for line in path.read_text().splitlines() if "=" in line)
+
+
+def first_activation(out: Path) -> tuple[list[dict[str, str]], dict[str, str] | None]:
+    """The unit's properties in each timeline sample before the first `active`, and in
+    that first active one."""
+    before: list[dict[str, str]] = []
+    path = out / "timeline"
+    for line in path.read_text().splitlines() if path.exists() else []:
+        sample = dict(kv.split("=", 1) for kv in line.split(" ", 1)[1].split("\t"))
+        if sample.get("ActiveState") == "active":
+            return before, sample
+        before.append(sample)
+    return before, None
+
+
+def check(out: Path, launched_s: float) -> tuple[list[str], dict[str, float]]:
+    failures: list[str] = []
+    marks = read_marks(out)
+    for mark in ("runner_started", "crawlerd_active", "restarted", "active_again", "stopped",
+                 "done"):
+        if mark not in marks:
+            failures.append(f"runner never reached {mark!r}")
+    before, active = first_activation(out)
+    if not any(s["ActiveState"] == "activating" and s["MainPID"] != "0" and s["StatusText"]
+               for s in before):
+        failures.append("crawlerd was never seen running-but-activating (before READY=1) "
+                        f"before it became active: {before[-3:]}")
+    if active is None or not active["StatusText"].startswith("tracking"):
+        failures.append(f"first active state without READY's STATUS=tracking: {active}")
+    journal = (out / "journal").read_text() if (out / "journal").exists() else ""
+    for line in ("Watchdog timeout", "Failed with result 'watchdog'", "Scheduled restart job",
+                 "test hook (SIGUSR1)", "sensors live"):
+        if line not in journal:
+            failures.append(f"journal -u crawlerd lacks {line!r}")
+    if journal.count("stopped: ") < 1 or "SIGTERM received" not in journal:
+        failures.append("no controlled stop (SIGTERM received ... stopped:) in the journal")
+    after = read_props(out / "after_stop")
+    want = {"Result": "success", "ExecMainStatus": "0", "ActiveState": "inactive"}
+    got = {k: after.get(k) for k in want}
+    if got != want:
+        failures.append(f"after systemctl stop: {got}, expected {want}")
+    if int(after.get("NRestarts", "0")) < 1:
+        failures.append("the watchdog did not restart the service (NRestarts 0)")
+    first = read_props(out / "first_start")
+    if first.get("NRestarts") != "0":
+        failures.append(f"the first start was not the first attempt: {first}")
+    figures: dict[str, float] = {}
+    if "runner_started" in marks:
+        figures["container_boot_s"] = marks["runner_started"] - launched_s
+    enter, start = first.get("ActiveEnterTimestampMonotonic"), first.get(
+        "ExecMainStartTimestampMonotonic")
+    if enter and start and int(enter) and int(start):
+        figures["ready_after_exec_s"] = (int(enter) - int(start)) / 1e6
+    if {"stall", "restarted"} <= marks.keys():
+        figures["stall_to_restart_s"] = marks["restarted"] - marks["stall"]
+    if {"stall", "active_again"} <= marks.keys():
+        figures["stall_to_active_again_s"] = marks["active_again"] - marks["stall"]
+    if {"stop", "stopped"} <= marks.keys():
+        figures["stop_s"] = marks["stopped"] - marks["stop"]
+    return failures, {k: round(v, 3) for k, v in figures.items()}
+
+
+def run(out: Path, timeout_s: float = 120.0) -> Outcome:
+    """Boot the container, run the scenario, check what it left in `out`."""
+    nspawn = require_nspawn()
+    out.mkdir(parents=True, exist_ok=True)
+    for stale in out.iterdir():
+        if stale.is_file():
+            stale.unlink()
+    with tempfile.TemporaryDirectory(prefix="crawlerd-units-") as units:
+        cmd = nspawn_command(nspawn, out, Path(units))
+        launched = time.time()
+        with (out / "console.log").open("w") as console:
+            try:
+                proc = subprocess.run(cmd, stdin=subprocess.DEVNULL, stdout=console,
+                                      stderr=subprocess.STDOUT, timeout=timeout_s)
+                code = proc.returncode
+            except subprocess.TimeoutExpired:
+                code = -1
+        wall = time.time() - launched
+    outcome = Outcome(code, wall)
+    outcome.failures, outcome.figures = check(out, launched)
+    if code != 0:
+        outcome.failures.insert(0, f"systemd-nspawn exited {code} after {wall:.1f} s "
+                                   f"(timeout {timeout_s} s); see {out / 'console.log'}")
+    outcome.figures["container_wall_s"] = round(wall, 3)
+    return outcome
+
+
+def report(outcome: Outcome, out: Path) -> str:
+    lines = [f"systemd-test: {'PASS' if not outcome.failures else 'FAIL'} (results in {out})"]
+    lines += [f"  {k}: {v}" for k, v in outcome.figures.items()]
+    lines += [f"  FAILED: {f}" for f in outcome.failures]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=REPO / "out" / "systemd-test")
+    parser.add_argument("--timeout", type=float, default=120.0)
+    args = parser.parse_args(argv)
+    try:
+        outcome = run(args.out.resolve(), args.timeout)
+    except ContainerUnavailable as exc:
+        print(f"systemd-test: cannot run: {exc}", file=sys.stderr)
+        return EXIT_UNRUNNABLE
+    print(report(outcome, args.out))
+    return EXIT_FAILED if outcome.failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
