@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test lint bench clean hil-setup
+.PHONY: venv demo test lint bench clean hil-setup systemd-setup systemd-test install
 
 venv: $(STAMP)
 
@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 demo: venv
 	$(BIN)/crawlerd demo --out out/demo --json out/demo/summary.json
 
-test: venv hil-setup
+test: venv hil-setup systemd-setup
 	$(BIN)/ruff check .
 	$(BIN)/pytest -q
 
@@ -30,6 +30,38 @@ bench: venv
 # HIL: qemu, a stock Debian kernel with vcan (into .hil-cache/) and virtme-ng; idempotent.
 hil-setup: venv
 	bash tests/hil/setup_vm.sh
+
+# systemd-analyze (Debian: systemd) and systemd-nspawn (systemd-container) for the unit tests.
+systemd-setup:
+	@command -v systemd-analyze >/dev/null && command -v systemd-nspawn >/dev/null || \
+	  { apt-get update -qq && apt-get install -y -qq systemd systemd-container; }
+
+# The shipped unit under a real systemd in a throw-away container (tests/systemd/).
+systemd-test: venv systemd-setup
+	$(BIN)/python -m tests.systemd.run_container --out out/systemd-test
+
+# On the vehicle, as root: the source and a venv in $(PREFIX), the unit, the can0 .network,
+# the crawlerd user, and $(SYSCONFDIR)/crawlerd/crawlerd.yaml unless one is there already.
+PREFIX ?= /opt/crawlerd
+SYSCONFDIR ?= /etc
+INSTALL_PYTHON ?= /usr/bin/python3
+CREATE_USER ?= yes
+install:
+	install -d $(PREFIX) $(SYSCONFDIR)/crawlerd $(SYSCONFDIR)/systemd/system \
+	  $(SYSCONFDIR)/systemd/network $(SYSCONFDIR)/sysusers.d
+	cp -r pyproject.toml README.md daemon drivers sim config systemd $(PREFIX)/
+	$(INSTALL_PYTHON) -m venv $(PREFIX)/.venv
+	$(PREFIX)/.venv/bin/pip install --quiet -e $(PREFIX)
+	sed -e 's#/opt/crawlerd#$(PREFIX)#g' -e 's#/etc/crawlerd#$(SYSCONFDIR)/crawlerd#g' \
+	  systemd/crawlerd.service > $(SYSCONFDIR)/systemd/system/crawlerd.service
+	install -m 0644 systemd/80-can0.network $(SYSCONFDIR)/systemd/network/80-can0.network
+	install -m 0644 systemd/crawlerd.sysusers $(SYSCONFDIR)/sysusers.d/crawlerd.conf
+	test -e $(SYSCONFDIR)/crawlerd/crawlerd.yaml || \
+	  install -m 0644 config/vehicle.example.yaml $(SYSCONFDIR)/crawlerd/crawlerd.yaml
+	test -e $(SYSCONFDIR)/crawlerd/scenarios || cp -r config/scenarios $(SYSCONFDIR)/crawlerd/
+	if [ "$(CREATE_USER)" = yes ]; then systemd-sysusers $(SYSCONFDIR)/sysusers.d/crawlerd.conf; fi
+	if [ -d /run/systemd/system ]; then systemctl daemon-reload; fi
+	$(PREFIX)/.venv/bin/crawlerd check-config $(SYSCONFDIR)/crawlerd/crawlerd.yaml >/dev/null
 
 clean:
 	rm -rf $(VENV) out bench-results.json
