@@ -29,7 +29,8 @@ from drivers.cia402 import DriveUnits
 from sim.drive_emulator import EMCY_OVERCURRENT, DriveEmulator
 from sim.mavlink_emitter import MavlinkEmitter
 from sim.soil import Soil
-from sim.vehicle import TrackedVehicle, VehicleParams
+from sim.vehicle import TrackedVehicle
+from sim.vehicle_params import VehicleParams
 
 Side = Literal["left", "right"]
 

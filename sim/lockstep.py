@@ -23,7 +23,8 @@ from daemon.samples import CrawlerSetpoint, Pose
 from daemon.trajectory import DesiredState
 from sim.scenario import Scenario, load_soils
 from sim.soil import Soil
-from sim.vehicle import TrackedVehicle, VehicleParams
+from sim.vehicle import TrackedVehicle
+from sim.vehicle_params import VehicleParams
 
 RECORD_EVERY = 10  # steps between recorded samples (10 ms at 1 kHz) for plots and logs
 

@@ -25,7 +25,7 @@ from sim.sensors import (
     load_sensor_presets,
 )
 from sim.soil import Soil
-from sim.vehicle import VehicleParams
+from sim.vehicle_params import VehicleParams
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 

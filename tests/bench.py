@@ -19,7 +19,7 @@ from daemon.demo import run_demo
 from daemon.trajectory import SplineTrajectory
 from sim.lockstep import run
 from sim.scenario import Scenario, load_soils
-from sim.vehicle import VehicleParams
+from sim.vehicle_params import VehicleParams
 from tests.bench_estimator import estimator_step_cost
 from tests.netns import NetnsUnavailable, in_netns, private_netns
 

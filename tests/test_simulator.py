@@ -9,7 +9,8 @@ import pytest
 from daemon.samples import CrawlerSetpoint
 from sim import terramechanics as tm
 from sim.scenario import load_soils
-from sim.vehicle import TrackedVehicle, VehicleParams
+from sim.vehicle import TrackedVehicle
+from sim.vehicle_params import VehicleParams
 
 SOILS = load_soils()
 PAPER = VehicleParams()
