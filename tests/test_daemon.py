@@ -23,6 +23,7 @@ def test_demo_tracks_the_scenario_and_stops(tmp_path):
     assert main(["demo", "--duration", "6", "--json", str(out), "--out", str(tmp_path),
                  "--quiet"]) == 0
     s = json.loads(out.read_text())
+    assert s["failure"] is None
     assert s["rms_position_error_m"] < 0.03
     assert s["cycles"] > 5500  # 6 s at 1 kHz, plus the ramp down
     assert s["rejected_frames"] == 0

@@ -127,6 +127,11 @@ def test_manager_gone_does_not_raise(tmp_path):
 @pytest.fixture
 def supervised_rig():
     config = demo_config(load_config(config_dir() / "default.yaml"))
+    # The drives must outlast the injected stall: with their usual 0.1 s heartbeat timeout
+    # they quick-stop during it (as they should) and the daemon ends the run.
+    heartbeat = config.drives.heartbeat.model_copy(update={"consumer_timeout_s": 3 * STALL_S})
+    config = config.model_copy(update={
+        "drives": config.drives.model_copy(update={"heartbeat": heartbeat})})
     daemon = Daemon(config, SCENARIO.trajectory)
     stop = threading.Event()
     recorder, thread, closers = start_vehicle(config, SCENARIO, daemon.sensors.local_address[1],
@@ -166,12 +171,14 @@ def test_ready_after_enable_pings_at_half_the_interval_none_while_stalled_stoppi
         os.kill(os.getpid(), signal.SIGUSR1)  # the test hook: the loop sleeps STALL_S once
         time.sleep(STALL_S + 1.0)
         marks["term"] = time.monotonic()
-        os.kill(os.getpid(), signal.SIGTERM)
+        if not daemon.stop_requested.is_set():  # serve() still has its handler installed
+            os.kill(os.getpid(), signal.SIGTERM)
 
     side = threading.Thread(target=systemd_side, daemon=True)
     side.start()
     serve(daemon, notify, stall_s=STALL_S)
     side.join()
+    assert daemon.failure is None
     m = manager.messages
 
     enabled = (State.OPERATION_ENABLED, State.OPERATION_ENABLED)
