@@ -76,6 +76,12 @@ class Daemon:
         self.failure: str | None = None
 
     def bring_up(self) -> None:
+        # Everything allocated so far (libraries, config, buffers) lives for the run: out of the
+        # collector's sight, a full collection no longer walks it (gen-2 collections of up to
+        # 0.5 s were measured in the demo without). Done here because no drive watches the
+        # daemon's heartbeat yet: a collection later would starve it.
+        gc.collect()
+        gc.freeze()
         log.info("bringing up drives %d (left) and %d (right)", self.config.drives.left_node_id,
                  self.config.drives.right_node_id)
         try:
@@ -129,12 +135,6 @@ class Daemon:
             self.drives, self.sensors, self.make_estimator(start_s), controller,
             self.trajectory, SetpointLimiter(c.limits.resolve(), c.loop.period_s),
             self.stats, start_s)
-        # Everything allocated so far (libraries, config, the estimator's buffers) lives for the
-        # run: out of the collector's sight, a full collection no longer walks it. Measured in
-        # the demo: 7 gen-2 collections took up to 477 ms each without this, longer than the
-        # drives' heartbeat timeout.
-        gc.collect()
-        gc.freeze()
         log.info("tracking at %.0f Hz", self.config.loop.rate_hz)
 
         def each_cycle(record: CycleRecord) -> None:
