@@ -63,16 +63,23 @@ def require_nspawn() -> str:
     return nspawn
 
 
+#: Where the container sees this checkout. The checkout's own path may be under /tmp (a CI
+#: clone), which the container's tmp.mount and the unit's PrivateTmp hide; so the test runs
+#: everything from here, with python -m (the venv's scripts' shebangs name the real path).
+MOUNT = "/opt/crawlerd"
+PYTHON_M = f"{MOUNT}/.venv/bin/python -m daemon.cli"
+
+
 def _template(name: str, dest: Path) -> Path:
-    dest.write_text((HERE / name).read_text().replace("@REPO@", str(REPO)))
+    dest.write_text((HERE / name).read_text().replace("@REPO@", MOUNT)
+                    .replace("@CRAWLERD@", PYTHON_M))
     return dest
 
 
 def nspawn_command(nspawn: str, out: Path, units: Path) -> list[str]:
     binds = [
         f"--bind={out}:/out",
-        f"--bind-ro={REPO}",  # the venv's scripts and the editable install name this path
-        f"--bind-ro={REPO}:/opt/crawlerd",
+        f"--bind-ro={REPO}:{MOUNT}",
         f"--bind-ro={REPO / 'systemd' / 'crawlerd.service'}:{UNITS}/crawlerd.service",
         f"--bind-ro={_template('crawlerd-sim.service', units / 'crawlerd-sim.service')}:"
         f"{UNITS}/crawlerd-sim.service",
@@ -83,13 +90,17 @@ def nspawn_command(nspawn: str, out: Path, units: Path) -> list[str]:
         f"--bind-ro={REPO / 'systemd' / 'crawlerd.sysusers'}:/etc/sysusers.d/crawlerd.conf",
     ]
     prefix = venv_python_prefix()
+    dropin_text = ("# test only: run from the checkout's mount (see MOUNT), sources first\n"
+                   f"[Service]\nEnvironment=PYTHONPATH={MOUNT}\nExecStart=\n"
+                   f"ExecStart={PYTHON_M} run --config /etc/crawlerd/crawlerd.yaml\n")
     if not prefix.is_relative_to("/usr"):
         binds.append(f"--bind-ro={prefix}")
     if prefix.is_relative_to("/root") or prefix.is_relative_to("/home"):
-        dropin = units / "python-under-home.conf"
-        dropin.write_text("# test only: the venv's Python is under a home folder\n"
-                          f"[Service]\nProtectHome=tmpfs\nBindReadOnlyPaths={prefix}\n")
-        binds.append(f"--bind-ro={dropin}:{UNITS}/crawlerd.service.d/python-under-home.conf")
+        # the venv's Python is under a home folder, which ProtectHome hides
+        dropin_text += f"ProtectHome=tmpfs\nBindReadOnlyPaths={prefix}\n"
+    dropin = units / "test-paths.conf"
+    dropin.write_text(dropin_text)
+    binds.append(f"--bind-ro={dropin}:{UNITS}/crawlerd.service.d/test-paths.conf")
     return [nspawn, "--quiet", "--register=no", "--keep-unit", "-D", "/", "--volatile=yes",
             "--private-network", *binds, "--boot", "systemd.unit=runner.service",
             "systemd.firstboot=off"]
