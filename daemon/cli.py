@@ -42,7 +42,7 @@ def _sim(args: argparse.Namespace) -> int:
     from sim.sim_config import load_sim_config
 
     setup_logging()
-    return run_sim(load_sim_config(args.config), args.scenario)
+    return run_sim(load_sim_config(args.config), args.scenario, truth_path=args.truth)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -60,14 +60,14 @@ def _run(args: argparse.Namespace) -> int:
         daemon.wait_for_sensors()
         if args.duration:
             threading.Timer(args.duration, daemon.stop_requested.set).start()
-        stats = daemon.run()
+        daemon.run()
     except StartError as exc:
         logging.getLogger("crawlerd").error("%s", exc)
         return EXIT_UNAVAILABLE
     finally:
         daemon.close()
     if args.json:
-        args.json.write_text(json.dumps(stats.summary(), indent=2) + "\n")
+        args.json.write_text(json.dumps(daemon.summary(), indent=2) + "\n")
     return 0
 
 
@@ -119,6 +119,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="YAML file with a sim: section (config/sim.yaml is an example)")
     sim.add_argument("--scenario", type=Path, metavar="FILE",
                      help="scenario YAML (default: sim.scenario, else the shipped s_curve)")
+    sim.add_argument("--truth", type=Path, metavar="FILE",
+                     help="write the vehicle's true pose, belt speeds and drive states here "
+                          "as CSV, every 10 ms of its clock (time.monotonic)")
     sim.set_defaults(func=_sim)
     run = sub.add_parser(
         "run", help="the daemon: track the configured trajectory on the real drives",
@@ -129,7 +132,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--config", type=Path, required=True, metavar="FILE",
                      help="vehicle config (config/vehicle.example.yaml, config/hil.yaml)")
     run.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
-    run.add_argument("--json", type=Path, metavar="FILE", help="write loop statistics here")
+    run.add_argument("--json", type=Path, metavar="FILE",
+                     help="write loop statistics, frame counters and start_s (when tracking "
+                          "began, on time.monotonic) here")
     run.set_defaults(func=_run)
     demo = sub.add_parser(
         "demo", help="the daemon and the simulated vehicle together, in real time",

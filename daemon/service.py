@@ -135,6 +135,18 @@ class Daemon:
             log.info("stopped: %s", self.stats.summary())
         return self.stats
 
+    def summary(self) -> dict[str, float | int | None]:
+        """Loop statistics, the drives' frame counters, and `start_s`: when tracking began on
+        the daemon's clock (time.monotonic for `crawlerd run`, which the processes of one
+        machine share, so another process's record of the vehicle scores against it)."""
+        status = self.drives.status()
+        drives = (status.left, status.right)
+        return {**self.stats.summary(),
+                "can_frames_rx": sum(d.frames_rx for d in drives),
+                "can_frames_tx": sum(d.frames_tx for d in drives),
+                "rejected_frames": sum(d.rejected for d in drives),
+                "start_s": self.start_s}
+
     def close(self) -> None:
         self.sensors.close()
         self.bus.shutdown()

@@ -3,7 +3,8 @@
 The imperative shell around sim/hardware.py: open the two drives' bus handles and the
 MAVLink connection from the `sim:` config section, build the vehicle from a scenario and
 its sensor setup, pace it with sim/realtime.py in a worker thread, log a status line every
-`status_period_s`, and stop on SIGTERM or SIGINT (exit 0).
+`status_period_s`, and stop on SIGTERM or SIGINT (exit 0). With a truth file, the vehicle's
+true pose, belt speeds and drive states go there as CSV (sim/truth_trace.py).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from sim.realtime import run_realtime
 from sim.scenario import Scenario, load_scenario
 from sim.sensors import SensorSetup, SensorSuite
 from sim.sim_config import SimSection
+from sim.truth_trace import TruthTrace
 from sim.vehicle import TrackedVehicle
 
 log = logging.getLogger("crawlerd.sim")
@@ -70,8 +72,9 @@ def status_line(vehicle: SimulatedVehicle, stats: LoopStats) -> str:
 
 
 def run_sim(section: SimSection, scenario_path: Path | None = None,
-            clock: Callable[[], float] = time.monotonic) -> int:
-    """Run until SIGTERM / SIGINT; 0 on a clean stop, 1 if a bus could not be opened."""
+            clock: Callable[[], float] = time.monotonic, truth_path: Path | None = None) -> int:
+    """Run until SIGTERM / SIGINT; 0 on a clean stop, 1 if a bus could not be opened.
+    `truth_path`: write the vehicle's truth there every 10 ms (sim/truth_trace.py)."""
     path = scenario_path or section.scenario or config_dir() / DEFAULT_SCENARIO
     scenario = load_scenario(path)
     bus_settings = section.can
@@ -106,10 +109,12 @@ def run_sim(section: SimSection, scenario_path: Path | None = None,
     stop = threading.Event()
     stats = LoopStats(1.0 / section.rate_hz)
     failed: list[BaseException] = []
+    truth_file = truth_path.open("w", encoding="utf-8") if truth_path else None
+    stepped = TruthTrace(vehicle, truth_file) if truth_file else vehicle
 
     def pace() -> None:
         try:
-            run_realtime(vehicle, stop, section.rate_hz, clock, stats=stats)
+            run_realtime(stepped, stop, section.rate_hz, clock, stats=stats)
         except Exception as exc:  # the vehicle is dead: say why and end the process
             failed.append(exc)
             log.exception("simulation stopped by an error")
@@ -131,6 +136,8 @@ def run_sim(section: SimSection, scenario_path: Path | None = None,
             signal.signal(sig, handler)
         emitter.close()
         _shutdown(buses)
+        if truth_file:
+            truth_file.close()
     log.info("stopped: %s", status_line(vehicle, stats))
     return EXIT_FAILED if failed else EXIT_OK
 
