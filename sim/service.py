@@ -1,7 +1,8 @@
 """`crawlerd sim`: the simulated vehicle as its own process, on a CAN bus and a MAVLink link.
 
-The imperative shell around sim/hardware.py: open the two drives' bus handles and the
-MAVLink connection from the `sim:` config section, build the vehicle from a scenario and
+The imperative shell around sim/hardware.py: open the CAN bus (one handle, shared by the two
+drives so that both see each frame in the same step: sim/shared_bus.py) and the MAVLink
+connection from the `sim:` config section, build the vehicle from a scenario and
 its sensor setup, pace it with sim/realtime.py in a worker thread, log a status line every
 `status_period_s`, and stop on SIGTERM or SIGINT (exit 0). With a truth file, the vehicle's
 true pose, belt speeds and drive states go there as CSV (sim/truth_trace.py).
@@ -29,6 +30,7 @@ from sim.mavlink_emitter import MavlinkEmitter
 from sim.realtime import run_realtime
 from sim.scenario import Scenario, load_scenario
 from sim.sensors import SensorSetup, SensorSuite
+from sim.shared_bus import split_bus
 from sim.sim_config import SimSection
 from sim.truth_trace import TruthTrace
 from sim.vehicle import TrackedVehicle
@@ -78,19 +80,15 @@ def run_sim(section: SimSection, scenario_path: Path | None = None,
     path = scenario_path or section.scenario or config_dir() / DEFAULT_SCENARIO
     scenario = load_scenario(path)
     bus_settings = section.can
-    buses: list[can.BusABC] = []
     try:
-        for _ in range(2):  # one handle per drive: each drains its own receive queue
-            buses.append(open_can_bus(bus_settings.interface, bus_settings.channel,
-                                      bus_settings.bitrate))
+        bus = open_can_bus(bus_settings.interface, bus_settings.channel, bus_settings.bitrate)
     except UnconfinedTransportError as exc:
-        _shutdown(buses)
         raise ConfigError(f"sim.can.interface: {exc}") from None
     except (can.CanError, OSError, ValueError, ImportError) as exc:
-        _shutdown(buses)
         log.error("cannot open CAN bus %s %s: %s", bus_settings.interface,
                   bus_settings.channel, exc)
         return EXIT_FAILED
+    buses = [*split_bus(bus, 2), bus]  # left's view, right's view; shut down in this order
     compile_plant(scenario.vehicle, scenario.soil)  # before t0: the first step is on time
     t0 = clock()
     emitter = MavlinkEmitter(
