@@ -2,7 +2,7 @@
 # config/sim.yaml, but stepped at a rate the emulated HIL guest sustains: the plant still
 # integrates in 1 ms substeps (sim/hardware.py); the drives answer SYNC once per step.
 sim:
-  scenario: scenarios/s_curve.yaml   # as hil.yaml's trajectory.scenario
+  scenario: hil-scenario.yaml
   can:
     interface: socketcan
     channel: vcan0
@@ -13,5 +13,5 @@ sim:
   origin_lat_deg: 45.5017
   origin_lon_deg: -73.5673
   seed: 7
-  rate_hz: 200
+  rate_hz: 100
   status_period_s: 5

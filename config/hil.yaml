@@ -26,4 +26,7 @@ mavlink:
   origin_lon_deg: -73.5673
   sensor_timeout_s: 60.0              # the simulator may still be starting
 trajectory:
-  scenario: scenarios/s_curve.yaml    # the simulator's scenario; the run stops after --duration
+  scenario: hil-scenario.yaml         # the simulator's; the run stops after --duration
+estimator:
+  imu:
+    rate_hz: 25           # the HIL scenario's IMU (config/hil-scenario.yaml says why)

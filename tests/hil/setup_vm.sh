@@ -6,7 +6,9 @@
 #      into the cache (it has the vcan, can and can-raw modules our CI kernel lacks);
 #   3. a check that virtme-ng (`vng`, a dev extra in pyproject.toml) runs from the venv;
 #   4. ext4 images of the venv's Python trees (tests/hil/pyimage.py): imports in the guest
-#      read them instead of the 9p root, several times faster under emulation.
+#      read them instead of the 9p root, several times faster under emulation;
+#   5. numba's cache of the plant's kernels, compiled in a guest (tests/hil/numba_cache.py):
+#      ~100 s under emulation, so each HIL run loads it instead (~5 s).
 # Idempotent: each step is skipped when its result is already there. Prints each step's time.
 # Env: HIL_CACHE (default <repo>/.hil-cache), VENV (default <repo>/.venv).
 set -euo pipefail
@@ -97,6 +99,22 @@ python_images() {
     took "python images" "$t"
 }
 
+numba_cache() {
+    local t dir=$CACHE/numba key; t=$(now)
+    key=$(cd "$ROOT" && "$VENV/bin/python" tests/hil/numba_cache.py --stamp) \
+        || die "tests/hil/numba_cache.py --stamp failed"
+    if [[ -f $dir/stamp && $(cat "$dir/stamp") == "$key" ]]; then
+        took "numba cache (cached)" "$t"; return
+    fi
+    rm -rf "$dir"; mkdir -p "$dir"
+    (cd "$ROOT" && "$VENV/bin/python" tests/hil/run_in_vm.py --outdir "$dir" \
+        --env "NUMBA_CACHE_DIR=$dir/cache" -- \
+        "$VENV/bin/python" tests/hil/numba_cache.py --build "$dir/cache" >/dev/null) \
+        || die "building the numba cache in the guest failed (logs in $dir)"
+    echo "$key" >"$dir/stamp"
+    took "numba cache ($(tail -n1 "$dir/stdout.log"))" "$t"
+}
+
 main() {
     local t; t=$(now)
     mkdir -p "$CACHE"
@@ -104,6 +122,7 @@ main() {
     fetch_kernel
     check_vng
     python_images
+    numba_cache
     took "total" "$t"
 }
 

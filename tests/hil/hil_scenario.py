@@ -1,0 +1,393 @@
+"""The HIL run: `crawlerd run` and `crawlerd sim` as separate processes on one CAN bus.
+
+Run where the daemon config's bus exists: SocketCAN vcan0 inside the VM of run_in_vm.py
+(or on a host with vcan), or, with configs naming `udp_multicast`, inside a loopback-only
+network namespace (tests/netns.py). python-can's logger records the bus for the whole run
+(candump format, OUT/can.log).
+
+Phase "track": crawlerd sim (truth into OUT/truth-track.csv), then crawlerd run for
+--duration s, which stops on its own: ramp to zero, drives disabled, exit 0. Checks: the
+daemon's exit status; the tracks at rest and both drives disabled at the end, with no quick
+stop or fault on the way; the RMS of |truth − trajectory(t − start_s)| over the tracking
+window (the daemon's start_s, on CLOCK_MONOTONIC, which the processes share) at most
+--max-rms.
+
+Phase "kill": a fresh simulator and daemon; --kill-after s into tracking, SIGKILL the
+daemon. The truth (OUT/truth-kill.csv) must show both tracks moving at the kill, then at
+rest, in quick stop, within the drives' consumer heartbeat timeout + the quick-stop ramp
+from the speed at the kill + --kill-margin; kill_stop_after_ms is the figure.
+
+At the end the candump log must replay with can.LogReader and hold the RPDOs, TPDO1s,
+SYNC and the daemon's heartbeat of the configured nodes (and, after a kill, the drives'
+heartbeat-lost EMCY). The last stdout line is the summary as JSON; exit 0 only if all passed.
+
+Under emulation a process needs ~20 s for its imports, so each phase starts the simulator
+and the daemon together: the daemon is `crawlerd run` (daemon.cli.main, what the console
+script calls) in an interpreter that has done its imports and waits for a go line on stdin,
+given once the simulator is up (``--daemon`` below). The plant's numba kernels load from the
+cache `make hil-setup` built in a guest (tests/hil/numba_cache.py).
+
+    python tests/hil/hil_scenario.py --out DIR [--config config/hil.yaml]
+        [--sim-config config/hil-sim.yaml] [--duration 12] [--phase all|track|kill]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+if not __package__:  # run as a script: make the `tests.hil` package importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+import can
+
+from daemon.config import CrawlerdConfig, load_config
+from tests.hil import numba_cache
+from tests.hil.can_pingpong import wait_drained
+
+REPO = Path(__file__).resolve().parents[2]
+CRAWLERD = str(Path(sys.executable).parent / "crawlerd")
+START_TIMEOUT_S = 240.0  # a process importing numpy/scipy/numba takes 10-20 s under TCG
+STOP_TIMEOUT_S = 60.0
+POLL_S = 0.05
+AT_REST_MPS = 1e-3  # belt speed below this is standing (an encoder count is 4.6 µm)
+REST_HELD_S = 0.5  # "at rest" must hold this long to the end of the trace
+SIM_READY = "crawlerd.sim: running"
+DAEMON_ROLE = "--daemon"  # argv[1] of the preloaded daemon process
+PRELOADED = "hil: daemon preloaded"
+DAEMON_TRACKING = "tracking at"
+LOGGER_READY = "Can Logger"
+DISABLED = "switch on disabled"
+QUICK_STOP = "quick stop active"
+EMCY_HEARTBEAT_LOST = bytes((0x30, 0x81))  # 0x8130, little-endian in the EMCY frame
+
+
+class PhaseError(RuntimeError):
+    """A process did not start, stop or report as it should."""
+
+
+@dataclass
+class Child:
+    """A process of the run, its stdout and stderr in OUT/<name>.log."""
+
+    name: str
+    proc: subprocess.Popen
+    log: Path
+
+    def wait_for(self, needle: str, timeout_s: float = START_TIMEOUT_S) -> None:
+        deadline = time.monotonic() + timeout_s
+        while needle not in self.log.read_text(errors="replace"):
+            if self.proc.poll() is not None:
+                raise PhaseError(f"{self.name} exited {self.proc.returncode} before "
+                                 f"{needle!r} (see {self.log})")
+            if time.monotonic() > deadline:
+                raise PhaseError(f"{self.name}: no {needle!r} within {timeout_s:g} s")
+            time.sleep(POLL_S)
+
+    def go(self) -> None:
+        """Let a preloaded daemon start (it waits for this line on stdin)."""
+        self.proc.stdin.write(b"go\n")
+        self.proc.stdin.close()
+
+    def stop(self, sig: int = signal.SIGTERM, timeout_s: float = STOP_TIMEOUT_S) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+        try:
+            return self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            raise PhaseError(f"{self.name} did not stop within {timeout_s:g} s") from None
+
+
+def spawn(name: str, argv: list[str], out: Path, env: dict[str, str], stdin: int | None = None
+          ) -> Child:
+    log = out / f"{name}.log"
+    with log.open("wb") as f:
+        proc = subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT, env=env, cwd=REPO,
+                                stdin=subprocess.DEVNULL if stdin is None else stdin)
+    return Child(name, proc, log)
+
+
+def preloaded_daemon(argv: list[str]) -> int:
+    """`crawlerd ARGV`, with the modules `crawlerd run` imports loaded before the go line."""
+    from daemon import cli, service  # noqa: F401
+    from sim import scenario  # noqa: F401
+
+    print(PRELOADED, flush=True)
+    if sys.stdin.readline().strip() != "go":
+        return 2
+    return cli.main(argv)
+
+
+@dataclass(frozen=True)
+class Setup:
+    out: Path
+    config_path: Path
+    config: CrawlerdConfig
+    sim_config: Path
+    duration_s: float
+    env: dict[str, str]
+
+    def start(self, phase: str, *daemon_args: str) -> tuple[Child, Child]:
+        """The simulator and a preloaded daemon of one phase, importing side by side."""
+        truth = self.out / f"truth-{phase}.csv"
+        sim = spawn(f"sim-{phase}", [CRAWLERD, "sim", "--config", str(self.sim_config),
+                                     "--truth", str(truth)], self.out, self.env)
+        daemon = spawn(f"daemon-{phase}",
+                       [sys.executable, "-u", str(Path(__file__).resolve()), DAEMON_ROLE, "run",
+                        "--config", str(self.config_path), *daemon_args],
+                       self.out, self.env, stdin=subprocess.PIPE)
+        return sim, daemon
+
+    def logger(self) -> Child:
+        c = self.config.can
+        return spawn("can-logger", [sys.executable, "-u", "-m", "can.logger", "-i", c.interface,
+                                    "-c", c.channel, "-f", str(self.out / "can.log")],
+                     self.out, self.env)
+
+
+def go_when_ready(sim: Child, daemon: Child) -> None:
+    sim.wait_for(SIM_READY)
+    daemon.wait_for(PRELOADED)
+    daemon.go()
+
+
+# ---- phase "track" ------------------------------------------------------------------------
+
+def tracking_errors(trajectory, truth: list, start_s: float, until_s: float) -> list[float]:
+    """|p_o − p_od(t − start_s)| at each truth row of the tracking window (as crawlerd demo)."""
+    errors = []
+    for row in truth:
+        t = trajectory.start_s + row.t_s - start_s
+        if start_s <= row.t_s <= until_s and t <= trajectory.end_s:
+            d = trajectory.at(t)
+            errors.append(math.hypot(d.x_m - row.x_m, d.y_m - row.y_m))
+    return errors
+
+
+def track_args(setup: Setup) -> tuple[str, ...]:
+    return "--duration", f"{setup.duration_s:g}", "--json", str(setup.out / "daemon.json")
+
+
+def run_track(setup: Setup, sim: Child, daemon: Child, trajectory, max_rms_m: float
+              ) -> tuple[dict, list]:
+    from sim.truth_trace import read_truth
+
+    go_when_ready(sim, daemon)
+    report = setup.out / "daemon.json"
+    status = daemon.proc.wait(timeout=setup.duration_s + 2 * START_TIMEOUT_S)
+    time.sleep(0.3)  # the truth records the tracks standing after the daemon's exit
+    sim_status = sim.stop()
+    failures = [] if status == 0 else [f"daemon exited {status} (see {daemon.log})"]
+    if sim_status != 0:
+        failures.append(f"simulator exited {sim_status} (see {sim.log})")
+    if status != 0:
+        return {}, failures
+    stats = json.loads(report.read_text())
+    truth = read_truth(setup.out / "truth-track.csv")
+    start = stats["start_s"]
+    errors = tracking_errors(trajectory, truth, start, start + setup.duration_s)
+    rms = math.sqrt(sum(e * e for e in errors) / len(errors)) if errors else math.nan
+    if not rms <= max_rms_m:
+        failures.append(f"RMS position error {rms:.4f} m over {len(errors)} samples, "
+                        f"bound {max_rms_m} m")
+    failures += clean_stop_problems(truth)
+    rate = stats["loop_rate_hz"]
+    achieved = rate * stats["cycles"] / max(1, stats["cycles"] + stats["deadline_misses"])
+    return {"rms_position_error_m": round(rms, 4),
+            "max_position_error_m": round(max(errors, default=math.nan), 4),
+            "rms_bound_m": max_rms_m,
+            **{k: stats[k] for k in ("loop_rate_hz", "period_jitter_p99_us", "deadline_misses",
+                                     "cycles", "can_frames_rx", "can_frames_tx",
+                                     "rejected_frames", "cycle_compute_p99_us")},
+            "loop_rate_achieved_hz": round(achieved, 2)}, failures
+
+
+def clean_stop_problems(truth: list) -> list[str]:
+    """The daemon's own stop: both tracks at rest and disabled at the end, and the drives
+    never quick-stopped or faulted (that would be the heartbeat consumer or a fault)."""
+    if not truth:
+        return ["the simulator wrote no truth"]
+    last = truth[-1]
+    problems = []
+    if max(abs(last.left_mps), abs(last.right_mps)) >= AT_REST_MPS:
+        problems.append(f"tracks still moving at the end: {last}")
+    if (last.left_state, last.right_state) != (DISABLED, DISABLED):
+        problems.append(f"drives not disabled at the end: {last.left_state}, "
+                        f"{last.right_state}")
+    states = {s for row in truth for s in (row.left_state, row.right_state)}
+    if "operation enabled" not in states:
+        problems.append("the drives were never enabled")
+    if states & {QUICK_STOP, "fault", "fault reaction active"}:
+        problems.append(f"drive states seen during the tracking run: {sorted(states)}")
+    return problems
+
+
+# ---- phase "kill" -------------------------------------------------------------------------
+
+def kill_bound_s(config: CrawlerdConfig, speed_mps: float, margin_s: float) -> float:
+    """Heartbeat consumer timeout, then the quick-stop ramp (0x6085) from `speed_mps`."""
+    d = config.drives
+    return d.heartbeat.consumer_timeout_s + speed_mps / d.ramps.quick_stop_decel_mps2 + margin_s
+
+
+def run_kill(setup: Setup, sim: Child, daemon: Child, kill_after_s: float, margin_s: float
+             ) -> tuple[dict, list]:
+    from sim.truth_trace import read_truth
+
+    go_when_ready(sim, daemon)
+    daemon.wait_for(DAEMON_TRACKING)
+    time.sleep(kill_after_s)
+    killed_s = time.monotonic()
+    daemon.proc.kill()
+    daemon.proc.wait(timeout=STOP_TIMEOUT_S)
+    time.sleep(kill_bound_s(setup.config, setup.config.limits.max_speed_mps, margin_s)
+               + REST_HELD_S + 0.5)
+    sim_status = sim.stop()
+    failures = [] if sim_status == 0 else [f"simulator exited {sim_status} (see {sim.log})"]
+    truth = read_truth(setup.out / "truth-kill.csv")
+    figures, problems = stop_after_kill(truth, killed_s, setup.config, margin_s)
+    return figures, failures + problems
+
+
+def stop_after_kill(truth: list, killed_s: float, config: CrawlerdConfig, margin_s: float
+                    ) -> tuple[dict, list]:
+    """How long after the kill both tracks came to rest for good, against the bound."""
+    before = [r for r in truth if r.t_s <= killed_s]
+    if not before or truth[-1].t_s <= killed_s:
+        return {}, ["the truth does not cover the kill"]
+    speed = max(abs(before[-1].left_mps), abs(before[-1].right_mps))
+    rest_s = None
+    for row in reversed(truth):  # back from the end, to the last row still moving
+        if max(abs(row.left_mps), abs(row.right_mps)) >= AT_REST_MPS:
+            break
+        rest_s = row.t_s
+    bound = kill_bound_s(config, speed, margin_s)
+    figures = {"kill_speed_mps": round(speed, 3), "kill_stop_bound_ms": round(bound * 1e3, 1)}
+    problems = []
+    if speed < 0.1:
+        problems.append(f"the tracks were not moving at the kill ({speed:.3f} m/s)")
+    if rest_s is None or truth[-1].t_s - rest_s < REST_HELD_S:
+        return figures, [*problems, "the tracks did not come to rest after the kill"]
+    figures["kill_stop_after_ms"] = round((rest_s - killed_s) * 1e3, 1)
+    if rest_s - killed_s > bound:
+        problems.append(f"tracks at rest {rest_s - killed_s:.3f} s after the kill, bound "
+                        f"{bound:.3f} s")
+    last = truth[-1]
+    if (last.left_state, last.right_state) != (QUICK_STOP, QUICK_STOP):
+        problems.append(f"drives not in quick stop after the kill: {last.left_state}, "
+                        f"{last.right_state}")
+    return figures, problems
+
+
+# ---- the candump log ----------------------------------------------------------------------
+
+def log_problems(path: Path, config: CrawlerdConfig, min_sync: int, killed: bool
+                 ) -> tuple[dict, list]:
+    """Replay the candump log; count the frames the run must have put on the bus."""
+    counts: Counter[int] = Counter()
+    emcy_lost: set[int] = set()
+    d = config.drives
+    nodes = (d.left_node_id, d.right_node_id)
+    for msg in can.LogReader(path):
+        counts[msg.arbitration_id] += 1
+        if msg.arbitration_id - 0x80 in nodes and bytes(msg.data[:2]) == EMCY_HEARTBEAT_LOST:
+            emcy_lost.add(msg.arbitration_id - 0x80)
+    wanted = {"sync": 0x080, "heartbeat": 0x700 + d.heartbeat.daemon_node_id}
+    for side, node in zip(("left", "right"), nodes, strict=True):
+        wanted[f"rpdo_{side}"] = 0x200 + node
+        wanted[f"tpdo1_{side}"] = 0x180 + node
+    found = {f"{name}_0x{cob:03X}": counts[cob] for name, cob in wanted.items()}
+    problems = [f"no {name} frames in {path}" for name, n in found.items() if n == 0]
+    if counts[0x080] < min_sync:
+        problems.append(f"{counts[0x080]} SYNC frames in the log, the daemon sent {min_sync}")
+    if killed and emcy_lost != set(nodes):
+        problems.append(f"heartbeat-lost EMCY (0x8130) from nodes {sorted(emcy_lost)}, "
+                        f"expected {list(nodes)}")
+    return {"log_frames": sum(counts.values()), **found}, problems
+
+
+# ---- the run ------------------------------------------------------------------------------
+
+def run(args: argparse.Namespace) -> dict:
+    out = args.out.resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    config = load_config(args.config)
+    env = numba_cache.seed(dict(os.environ))
+    setup = Setup(out, args.config.resolve(), config, args.sim_config.resolve(), args.duration,
+                  env)
+    phases = ("track", "kill") if args.phase == "all" else (args.phase,)
+    began = time.monotonic()
+    logger = setup.logger()
+    sim, daemon = setup.start(phases[0], *(track_args(setup) if phases[0] == "track" else ()))
+    summary: dict = {"phases": list(phases)}
+    failures: list[str] = []
+    try:
+        from daemon.service import resolve_scenario_path  # while the children import
+        from sim.scenario import load_scenario
+
+        logger.wait_for(LOGGER_READY)
+        if "track" in phases:
+            trajectory = load_scenario(resolve_scenario_path(config, setup.config_path))
+            figures, problems = run_track(setup, sim, daemon, trajectory.trajectory,
+                                          args.max_rms)
+            summary.update(figures)
+            failures += problems
+            summary["track_phase_s"] = round(time.monotonic() - began, 1)
+        if "kill" in phases:
+            if "track" in phases:
+                sim, daemon = setup.start("kill")
+            figures, problems = run_kill(setup, sim, daemon, args.kill_after, args.kill_margin)
+            summary.update(figures)
+            failures += problems
+        wait_drained(logger.proc, STOP_TIMEOUT_S)
+        logger.stop(signal.SIGINT)  # the logger closes its file on Ctrl-C
+        figures, problems = log_problems(out / "can.log", config, summary.get("cycles", 1),
+                                         "kill" in phases)
+        summary.update(figures)
+        failures += problems
+    except (PhaseError, subprocess.TimeoutExpired) as exc:
+        failures.append(str(exc))
+    finally:
+        for child in (logger, sim, daemon):
+            if child.proc.poll() is None:
+                child.proc.kill()
+    summary["total_s"] = round(time.monotonic() - began, 1)
+    summary["failures"] = failures
+    summary["passed"] = not failures
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == [DAEMON_ROLE]:
+        return preloaded_daemon(argv[1:])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, required=True, help="folder for logs and traces")
+    parser.add_argument("--config", type=Path, default=REPO / "config" / "hil.yaml")
+    parser.add_argument("--sim-config", type=Path, default=REPO / "config" / "hil-sim.yaml")
+    parser.add_argument("--phase", choices=("all", "track", "kill"), default="all")
+    parser.add_argument("--duration", type=float, default=12.0, help="tracking run, s")
+    parser.add_argument("--max-rms", type=float, default=0.08, help="RMS error bound, m")
+    parser.add_argument("--kill-after", type=float, default=3.0,
+                        help="s of tracking before the kill (the s-curve is at speed by 2 s)")
+    parser.add_argument("--kill-margin", type=float, default=0.3,
+                        help="s allowed beyond heartbeat timeout + quick-stop ramp")
+    summary = run(parser.parse_args(argv))
+    for failure in summary["failures"]:
+        print(f"FAIL: {failure}")
+    print("hil: PASSED" if summary["passed"] else "hil: FAILED")
+    print(json.dumps(summary))
+    return 0 if summary["passed"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
