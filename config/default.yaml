@@ -34,6 +34,8 @@ drives:                   # CANopen CiA 402, profile velocity mode
   invert_left: false      # true where the motor is mounted mirrored
   invert_right: false
   bring_up_timeout_s: 5.0
+  sdo_timeout_s: 0.3      # per SDO answer during bring-up
+  step_timeout_s: 0.5     # per CiA 402 state change during bring-up
   heartbeat:
     daemon_node_id: 127
     producer_period_s: 0.01    # the daemon's heartbeat

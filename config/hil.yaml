@@ -12,7 +12,9 @@ can:
 drives:
   left_node_id: 1         # as config/hil-sim.yaml
   right_node_id: 2
-  bring_up_timeout_s: 30.0     # SDO round trips take tens of ms in the guest
+  bring_up_timeout_s: 60.0     # the simulator, standing, serves its bus every 0.1-0.6 s
+  sdo_timeout_s: 3.0           # in the guest (its plant steps are slowest at rest)
+  step_timeout_s: 5.0
   heartbeat:
     daemon_node_id: 127        # heartbeat COB-ID 0x77F
     producer_period_s: 0.1

@@ -176,6 +176,8 @@ class DrivesSection(Strict):
     invert_left: bool = False
     invert_right: bool = False
     bring_up_timeout_s: Positive = 5.0
+    sdo_timeout_s: Positive = 0.3   # per SDO answer during bring-up
+    step_timeout_s: Positive = 0.5  # per CiA 402 state change during bring-up
     heartbeat: HeartbeatSection = HeartbeatSection()
     ramps: RampsSection = RampsSection()
 

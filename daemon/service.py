@@ -64,7 +64,8 @@ class Daemon:
         self.drives = CanopenTrackDrives(
             self.bus, d.left_node_id, d.right_node_id, d.units("left", vmax),
             d.units("right", vmax), clock, heartbeat=d.heartbeat.resolve(),
-            ramps=d.ramps.resolve())
+            ramps=d.ramps.resolve(), sdo_timeout_s=d.sdo_timeout_s,
+            step_timeout_s=d.step_timeout_s)
         m = config.mavlink
         self.sensors = MavlinkSensors(
             m.connection, clock, source=m.gnss_source,
