@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test lint bench clean hil-setup
+.PHONY: venv demo test lint bench clean hil-setup hil
 
 venv: $(STAMP)
 
@@ -30,6 +30,13 @@ bench: venv
 # HIL: qemu, a stock Debian kernel with vcan (into .hil-cache/) and virtme-ng; idempotent.
 hil-setup: venv
 	bash tests/hil/setup_vm.sh
+
+# HIL run: crawlerd run and crawlerd sim as processes on vcan0 (in a VM where the host has no
+# CAN): tracking, then kill -9 (tests/hil/hil_scenario.py). Last line: the summary as JSON.
+hil: hil-setup
+	@status=0; $(BIN)/python tests/hil/run_in_vm.py --outdir out/hil --timeout 420 -- \
+		$(BIN)/python tests/hil/hil_scenario.py --out out/hil || status=$$?; \
+		tail -n1 out/hil/stdout.log; exit $$status
 
 clean:
 	rm -rf $(VENV) out bench-results.json

@@ -37,6 +37,7 @@ import argparse
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -60,6 +61,9 @@ STOP_TIMEOUT_S = 60.0
 POLL_S = 0.05
 AT_REST_MPS = 1e-3  # belt speed below this is standing (an encoder count is 4.6 µm)
 REST_HELD_S = 0.5  # "at rest" must hold this long to the end of the trace
+SETTLE_S = 1.5  # the simulator's steps, standing, take up to ~0.6 s in the guest
+SIM_STOPPED = re.compile(r"crawlerd\.sim: stopped: .* cycles=(\d+) .* misses=(\d+) "
+                         r"skipped_s=([0-9.]+)")
 SIM_READY = "crawlerd.sim: running"
 DAEMON_ROLE = "--daemon"  # argv[1] of the preloaded daemon process
 PRELOADED = "hil: daemon preloaded"
@@ -184,7 +188,7 @@ def run_track(setup: Setup, sim: Child, daemon: Child, trajectory, max_rms_m: fl
     go_when_ready(sim, daemon)
     report = setup.out / "daemon.json"
     status = daemon.proc.wait(timeout=setup.duration_s + 2 * START_TIMEOUT_S)
-    time.sleep(0.3)  # the truth records the tracks standing after the daemon's exit
+    time.sleep(SETTLE_S)  # the truth records the tracks standing after the daemon's exit
     sim_status = sim.stop()
     failures = [] if status == 0 else [f"daemon exited {status} (see {daemon.log})"]
     if sim_status != 0:
@@ -202,13 +206,24 @@ def run_track(setup: Setup, sim: Child, daemon: Child, trajectory, max_rms_m: fl
     failures += clean_stop_problems(truth)
     rate = stats["loop_rate_hz"]
     achieved = rate * stats["cycles"] / max(1, stats["cycles"] + stats["deadline_misses"])
-    return {"rms_position_error_m": round(rms, 4),
+    return {**sim_realtime(sim),"rms_position_error_m": round(rms, 4),
             "max_position_error_m": round(max(errors, default=math.nan), 4),
             "rms_bound_m": max_rms_m,
             **{k: stats[k] for k in ("loop_rate_hz", "period_jitter_p99_us", "deadline_misses",
                                      "cycles", "can_frames_rx", "can_frames_tx",
                                      "rejected_frames", "cycle_compute_p99_us")},
             "loop_rate_achieved_hz": round(achieved, 2)}, failures
+
+
+def sim_realtime(sim: Child) -> dict:
+    """How far the simulator fell behind real time (from its last status line): world time
+    it froze because a step came more than 50 ms late (sim/hardware.py MAX_CATCH_UP_S)."""
+    found = SIM_STOPPED.findall(sim.log.read_text(errors="replace"))
+    if not found:
+        return {}
+    steps, misses, skipped = found[-1]
+    return {"sim_steps": int(steps), "sim_missed_steps": int(misses),
+            "sim_frozen_s": float(skipped)}
 
 
 def clean_stop_problems(truth: list) -> list[str]:
@@ -250,7 +265,7 @@ def run_kill(setup: Setup, sim: Child, daemon: Child, kill_after_s: float, margi
     daemon.proc.kill()
     daemon.proc.wait(timeout=STOP_TIMEOUT_S)
     time.sleep(kill_bound_s(setup.config, setup.config.limits.max_speed_mps, margin_s)
-               + REST_HELD_S + 0.5)
+               + REST_HELD_S + SETTLE_S)
     sim_status = sim.stop()
     failures = [] if sim_status == 0 else [f"simulator exited {sim_status} (see {sim.log})"]
     truth = read_truth(setup.out / "truth-kill.csv")
