@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test lint bench clean hil-setup systemd-setup systemd-test install
+.PHONY: venv demo test lint bench clean hil-setup hil systemd-setup systemd-test install
 
 venv: $(STAMP)
 
@@ -62,6 +62,13 @@ install:
 	if [ "$(CREATE_USER)" = yes ]; then systemd-sysusers $(SYSCONFDIR)/sysusers.d/crawlerd.conf; fi
 	if [ -d /run/systemd/system ]; then systemctl daemon-reload; fi
 	$(PREFIX)/.venv/bin/crawlerd check-config $(SYSCONFDIR)/crawlerd/crawlerd.yaml >/dev/null
+
+# HIL run: crawlerd run and crawlerd sim as processes on vcan0 (in a VM where the host has no
+# CAN): tracking, then kill -9 (tests/hil/hil_scenario.py). Last line: the summary as JSON.
+hil: hil-setup
+	@status=0; $(BIN)/python tests/hil/run_in_vm.py --outdir out/hil --timeout 420 -- \
+		$(BIN)/python tests/hil/hil_scenario.py --out out/hil || status=$$?; \
+		tail -n1 out/hil/stdout.log; exit $$status
 
 clean:
 	rm -rf $(VENV) out bench-results.json

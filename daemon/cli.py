@@ -41,7 +41,7 @@ def _sim(args: argparse.Namespace) -> int:
     from sim.sim_config import load_sim_config
 
     setup_logging()
-    return run_sim(load_sim_config(args.config), args.scenario)
+    return run_sim(load_sim_config(args.config), args.scenario, truth_path=args.truth)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -57,7 +57,7 @@ def _run(args: argparse.Namespace) -> int:
     daemon = Daemon(config, trajectory)
     notify = SdNotify()  # a no-op unless systemd set $NOTIFY_SOCKET
     try:
-        stats = serve(daemon, notify, args.duration)
+        serve(daemon, notify, args.duration)
     except StartError as exc:
         logging.getLogger("crawlerd").error("%s", exc)
         return EXIT_UNAVAILABLE
@@ -65,7 +65,7 @@ def _run(args: argparse.Namespace) -> int:
         daemon.close()
         notify.close()
     if args.json:
-        args.json.write_text(json.dumps(stats.summary(), indent=2) + "\n")
+        args.json.write_text(json.dumps(daemon.summary(), indent=2) + "\n")
     return EXIT_FAILED if daemon.failure else 0
 
 
@@ -143,6 +143,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="YAML file with a sim: section (config/sim.yaml is an example)")
     sim.add_argument("--scenario", type=Path, metavar="FILE",
                      help="scenario YAML (default: sim.scenario, else the shipped s_curve)")
+    sim.add_argument("--truth", type=Path, metavar="FILE",
+                     help="write the vehicle's true pose, belt speeds and drive states here "
+                          "as CSV, every 10 ms of its clock (time.monotonic)")
     sim.set_defaults(func=_sim)
     run = sub.add_parser(
         "run", help="the daemon: track the configured trajectory on the real drives",
@@ -153,7 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--config", type=Path, required=True, metavar="FILE",
                      help="vehicle config (config/vehicle.example.yaml, config/hil.yaml)")
     run.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
-    run.add_argument("--json", type=Path, metavar="FILE", help="write loop statistics here")
+    run.add_argument("--json", type=Path, metavar="FILE",
+                     help="write loop statistics, frame counters and start_s (when tracking "
+                          "began, on time.monotonic) here")
     run.set_defaults(func=_run)
     check = sub.add_parser(
         "check-config", help="validate a config and print it resolved, with derived figures",

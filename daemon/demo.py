@@ -64,14 +64,6 @@ def score(daemon: Daemon, truth: list[VehicleTruth], until_s: float) -> dict[str
             "max_position_error_m": max(errors)}
 
 
-def bus_counters(daemon: Daemon) -> dict[str, int]:
-    status = daemon.drives.status()
-    drives = (status.left, status.right)
-    return {"can_frames_rx": sum(d.frames_rx for d in drives),
-            "can_frames_tx": sum(d.frames_tx for d in drives),
-            "rejected_frames": sum(d.rejected for d in drives)}
-
-
 def demo_config(config: CrawlerdConfig) -> CrawlerdConfig:
     """The config on a fresh in-process bus and a kernel-chosen UDP port."""
     return config.model_copy(update={
@@ -145,8 +137,8 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
             notifier.stop()
             monitor_handle.shutdown()
     summary = {"scenario": scenario.name, "duration_s": round(duration, 3),
-               **score(daemon, recorder.samples, until), **daemon.stats.summary(),
-               **bus_counters(daemon), "failure": daemon.failure}
+               **score(daemon, recorder.samples, until), **daemon.summary(),
+               "failure": daemon.failure}
     if monitor is not None:
         summary.update(monitor.summary(config.can.bitrate))
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -66,7 +66,8 @@ class Daemon:
         self.drives = CanopenTrackDrives(
             self.bus, d.left_node_id, d.right_node_id, d.units("left", vmax),
             d.units("right", vmax), clock, heartbeat=d.heartbeat.resolve(),
-            ramps=d.ramps.resolve())
+            ramps=d.ramps.resolve(), sdo_timeout_s=d.sdo_timeout_s,
+            step_timeout_s=d.step_timeout_s)
         m = config.mavlink
         self.sensors = MavlinkSensors(
             m.connection, clock, source=m.gnss_source,
@@ -162,6 +163,18 @@ class Daemon:
                 log.error("%s: stopping", self.failure)
                 self.stop_requested.set()
                 return
+
+    def summary(self) -> dict[str, float | int | None]:
+        """Loop statistics, the drives' frame counters, and `start_s`: when tracking began on
+        the daemon's clock (time.monotonic for `crawlerd run`, which the processes of one
+        machine share, so another process's record of the vehicle scores against it)."""
+        status = self.drives.status()
+        drives = (status.left, status.right)
+        return {**self.stats.summary(),
+                "can_frames_rx": sum(d.frames_rx for d in drives),
+                "can_frames_tx": sum(d.frames_tx for d in drives),
+                "rejected_frames": sum(d.rejected for d in drives),
+                "start_s": self.start_s}
 
     def close(self) -> None:
         self.sensors.close()
