@@ -122,7 +122,8 @@ main() {
     fetch_kernel
     check_vng
     python_images
-    numba_cache
+    # Only the HIL scenario runs the simulator in the guest; compiling it there takes minutes.
+    if [[ ${1:-} == --with-numba-cache ]]; then numba_cache; fi
     took "total" "$t"
 }
 
