@@ -28,7 +28,7 @@ def _require_vm() -> None:
     except run_in_vm.HilSetupError as exc:
         if os.environ.get("CI"):
             pytest.fail(f"CI must run the HIL tests: {exc}")
-        pytest.skip(f"no vcan on this host and no HIL VM provisioned (make hil-setup): {exc}")
+        pytest.skip(reason=f"no vcan here and no HIL VM provisioned (make hil-setup): {exc}")
 
 
 @pytest.fixture(scope="module")

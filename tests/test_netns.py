@@ -32,7 +32,7 @@ def netns():
         with private_netns() as name:
             yield name
     except NetnsUnavailable as exc:
-        pytest.skip(f"cannot make a network namespace here: {exc}")
+        pytest.skip(reason=f"cannot make a network namespace here: {exc}")
 
 
 class Output:
@@ -88,7 +88,7 @@ def test_namespace_holds_only_loopback_and_nothing_can_leave(netns):
 
 def test_udp_multicast_is_refused_outside_a_loopback_only_namespace():
     if set(network_interfaces()) <= {"lo"}:
-        pytest.skip("this process already runs in a loopback-only namespace")
+        pytest.skip(reason="this process already runs in a loopback-only namespace")
     with pytest.raises(UnconfinedTransportError, match="private namespace"):
         ensure_loopback_only("udp_multicast")
 
@@ -141,7 +141,7 @@ def test_crawlerd_sim_process_answers_the_drives_and_stops_cleanly(netns, tmp_pa
 def test_crawlerd_sim_refuses_udp_multicast_outside_a_namespace(tmp_path):
     pytest.importorskip("sim.sensors")
     if set(network_interfaces()) <= {"lo"}:
-        pytest.skip("this process already runs in a loopback-only namespace")
+        pytest.skip(reason="this process already runs in a loopback-only namespace")
     config = tmp_path / "sim.yaml"
     config.write_text("sim:\n  can: {interface: udp_multicast, channel: 239.74.163.2}\n")
     run = subprocess.run([CRAWLERD, "sim", "--config", str(config)], cwd=ROOT,

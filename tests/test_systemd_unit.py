@@ -27,7 +27,7 @@ def _analyze() -> str:
     if tool is None:
         if os.environ.get("CI"):
             pytest.fail("CI must verify the unit: systemd-analyze missing (make systemd-setup)")
-        pytest.skip("systemd-analyze is not installed (Debian package systemd; "
+        pytest.skip(reason="systemd-analyze is not installed (Debian package systemd; "
                     "make systemd-setup installs it)")
     return tool
 
@@ -58,7 +58,7 @@ def test_under_a_real_systemd_ready_watchdog_restart_and_clean_stop(tmp_path):
     except run_container.ContainerUnavailable as exc:
         if os.environ.get("CI"):
             pytest.fail(f"CI must run the systemd container test: {exc}")
-        pytest.skip(f"cannot boot a systemd container here: {exc}")
+        pytest.skip(reason=f"cannot boot a systemd container here: {exc}")
     outcome = run_container.run(tmp_path / "out", timeout_s=120)
     print(run_container.report(outcome, tmp_path / "out"))
     assert outcome.failures == []
