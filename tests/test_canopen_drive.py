@@ -11,8 +11,6 @@ import itertools
 import math
 import time
 import uuid
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import can
@@ -25,6 +23,7 @@ from drivers.canopen_drive import CanopenTrackDrives, HeartbeatSettings, Profile
 from drivers.cia402 import DriveUnits, State
 from drivers.drive_interface import DriveConfigError, DriveEnableError
 from sim.drive_emulator import EMCY_HEARTBEAT_LOST, EMCY_OVERCURRENT, DriveEmulator, EmulatorPump
+from tests.manual_clock import ManualClock
 
 LEFT, RIGHT, DAEMON = 1, 2, 0x7F
 LEFT_UNITS = DriveUnits(4096, 20, 0.1)
@@ -38,29 +37,6 @@ STEP_TIMEOUT_S = 0.3
 SDO_TIMEOUT_S = 0.5  # generous: the test machine's two cores are shared
 CYCLE_S = 0.001
 STOP = CrawlerSetpoint(0.0, 0.0)
-
-
-class ManualClock:
-    """Stepped by the test, or following real time from where it stands (bring-up)."""
-
-    def __init__(self, start_s: float = 100.0) -> None:
-        self.now_s = start_s
-        self._real_from: tuple[float, float] | None = None
-
-    def __call__(self) -> float:
-        if self._real_from is None:
-            return self.now_s
-        real_s, sim_s = self._real_from
-        return sim_s + (time.monotonic() - real_s)
-
-    @contextmanager
-    def real_time(self) -> Iterator[None]:
-        self._real_from = (time.monotonic(), self.now_s)
-        try:
-            yield
-        finally:
-            self.now_s = round(self(), 6)
-            self._real_from = None
 
 
 @dataclass

@@ -12,10 +12,7 @@ from __future__ import annotations
 import math
 import select
 import threading
-import time
 import uuid
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,6 +33,7 @@ from sim.mavlink_emitter import MavlinkEmitter
 from sim.realtime import run_realtime
 from sim.scenario import load_scenario
 from sim.vehicle import TrackedVehicle
+from tests.manual_clock import ManualClock
 
 LEFT, RIGHT, DAEMON = 1, 2, 0x7F
 ORIGIN = (45.5017, -73.5673, 30.0)
@@ -58,29 +56,6 @@ class Encoder:
 
 ENCODER: EncoderGeometry = Encoder()
 QUANTUM_M = 1 / drive_units(ENCODER).counts_per_m
-
-
-class ManualClock:
-    """Stepped by the test, or following real time from where it stands (bring-up)."""
-
-    def __init__(self, start_s: float) -> None:
-        self.now_s = start_s
-        self._real_from: tuple[float, float] | None = None
-
-    def __call__(self) -> float:
-        if self._real_from is None:
-            return self.now_s
-        real_s, sim_s = self._real_from
-        return sim_s + (time.monotonic() - real_s)
-
-    @contextmanager
-    def real_time(self) -> Iterator[None]:
-        self._real_from = (time.monotonic(), self.now_s)
-        try:
-            yield
-        finally:
-            self.now_s = round(self(), 6)
-            self._real_from = None
 
 
 @dataclass
