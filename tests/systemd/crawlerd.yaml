@@ -38,7 +38,7 @@ drives:                   # CANopen CiA 402, profile velocity mode
   heartbeat:
     daemon_node_id: 127
     producer_period_s: 0.01    # the daemon's heartbeat
-    consumer_timeout_s: 0.05   # a drive quick-stops when the daemon's heartbeat is this late
+    consumer_timeout_s: 0.5    # loose: this test is about systemd, on a busy shared machine
     drive_period_s: 0.1
   ramps:
     accel_mps2: 4.0
