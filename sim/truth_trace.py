@@ -2,12 +2,14 @@
 
 `crawlerd sim --truth FILE` writes a row at most every `period_s` of the vehicle's time:
 
-    t_s,x_m,y_m,theta_rad,left_mps,right_mps,left_state,right_state
+    t_s,x_m,y_m,theta_rad,left_mps,right_mps,left_state,right_state,frozen_s
 
 `t_s` is the simulator's clock, time.monotonic (CLOCK_MONOTONIC), which all processes of
 one machine share: a daemon's tracking start, read on its own clock, scores against it.
 The states are the emulated drives' CiA 402 states, so the trace also shows how the drives
-stopped (disabled by the daemon, or quick-stopped by their heartbeat consumer).
+stopped (disabled by the daemon, or quick-stopped by their heartbeat consumer). `frozen_s`
+is the world time the simulator has skipped so far because it fell behind real time
+(sim/hardware.py MAX_CATCH_UP_S): over a window, how far it was from keeping real time.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ class TruthRow:
     right_mps: float
     left_state: str
     right_state: str
+    frozen_s: float
 
 
 COLUMNS = tuple(f.name for f in fields(TruthRow))
@@ -61,7 +64,7 @@ class TruthTrace:
         self._writer.writerow((
             f"{truth.t_s:.6f}", f"{p.x_m:.6f}", f"{p.y_m:.6f}", f"{p.theta_rad:.6f}",
             f"{truth.left_speed_mps:.6f}", f"{truth.right_speed_mps:.6f}",
-            v.drive("left").state, v.drive("right").state))
+            v.drive("left").state, v.drive("right").state, f"{v.counters.skipped_s:.3f}"))
         self._next_s = (math.floor(now_s / self.period_s) + 1) * self.period_s
 
 
@@ -69,5 +72,5 @@ def read_truth(path: Path) -> list[TruthRow]:
     """The rows of a trace written by TruthTrace."""
     with path.open(newline="") as f:
         reader = csv.DictReader(f)
-        return [TruthRow(*(float(r[c]) for c in COLUMNS[:6]), r["left_state"], r["right_state"])
-                for r in reader]
+        return [TruthRow(*(float(r[c]) for c in COLUMNS[:6]), r["left_state"], r["right_state"],
+                         float(r["frozen_s"])) for r in reader]
