@@ -1,0 +1,119 @@
+"""The HIL run (make hil): `crawlerd run` and `crawlerd sim` as separate processes on one bus.
+
+tests/hil/hil_scenario.py tracks the HIL scenario, then kills the daemon with SIGKILL
+mid-run; the simulated drives' heartbeat consumers must stop the tracks within the
+configured timeout plus the quick-stop ramp. Two transports:
+
+- SocketCAN vcan0, in a VM (virtme-ng, TCG) where the host kernel has no CAN: ~2 min.
+  Skipped with the fix when no VM is provisioned; fails instead when CI is set.
+- python-can udp_multicast inside a loopback-only network namespace (tests/netns.py), on
+  the host: ~45 s. Needs root and iproute2 (skipped, with the reason, without them).
+
+Marked hil.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import can
+import pytest
+import yaml
+
+from daemon.config import load_config
+from tests.hil import run_in_vm
+from tests.netns import MULTICAST_GROUP, NetnsUnavailable, in_netns, private_netns
+
+pytestmark = pytest.mark.hil
+REPO = Path(__file__).resolve().parents[1]
+PYTHON = str(REPO / ".venv" / "bin" / "python")
+SCENARIO = [PYTHON, "tests/hil/hil_scenario.py"]
+CONFIG = REPO / "config" / "hil.yaml"
+SIM_CONFIG = REPO / "config" / "hil-sim.yaml"
+TIMEOUT_S = 420
+KILL_MARGIN_S = 0.3  # hil_scenario's default: the guest's scheduling beyond timeout + ramp
+
+
+def kill_bound_ms(speed_mps: float) -> float:
+    """Consumer heartbeat timeout + quick-stop ramp from the speed at the kill, + margin."""
+    d = load_config(CONFIG).drives
+    return 1e3 * (d.heartbeat.consumer_timeout_s + speed_mps / d.ramps.quick_stop_decel_mps2
+                  + KILL_MARGIN_S)
+
+
+def assert_hil_summary(summary: dict, log: Path, max_rms_m: float) -> None:
+    """What a user of the HIL run reads: it passed, and the figures behind it hold."""
+    assert summary["passed"], summary["failures"]
+    assert summary["rms_position_error_m"] <= max_rms_m
+    assert summary["kill_stop_after_ms"] <= kill_bound_ms(summary["kill_speed_mps"])
+    assert summary["kill_speed_mps"] >= 0.1  # killed while the tracks were moving
+    assert summary["cycles"] >= 0.5 * 12.0 * summary["loop_rate_hz"]
+    assert summary["rejected_frames"] == 0
+    ids = {m.arbitration_id for m in can.LogReader(log)}  # the candump log replays
+    assert {0x080, 0x181, 0x182, 0x201, 0x202, 0x77F} <= ids
+
+
+def last_json(path: Path) -> dict:
+    return json.loads(path.read_text().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def vcan_somewhere() -> None:
+    """vcan0 on the host, or a provisioned VM to get it in."""
+    if run_in_vm.host_has_vcan():
+        return
+    try:
+        run_in_vm.find_kernel()
+        run_in_vm.find_vng()
+    except run_in_vm.HilSetupError as exc:
+        if os.environ.get("CI"):
+            pytest.fail(f"CI must run the HIL tests: {exc}")
+        pytest.skip(f"no vcan on this host and no HIL VM provisioned (make hil-setup): {exc}")
+
+
+def test_hil_run_on_vcan0_tracks_stops_cleanly_and_stops_on_its_own_after_kill_9(
+    vcan_somewhere: None, tmp_path: Path
+) -> None:
+    result = run_in_vm.run([*SCENARIO, "--out", str(tmp_path)], tmp_path, timeout_s=TIMEOUT_S,
+                           cwd=REPO)
+    print(run_in_vm.report(result))
+    assert result.status == 0, run_in_vm.explain(result, TIMEOUT_S, 180)
+    assert_hil_summary(last_json(tmp_path / "stdout.log"), tmp_path / "can.log", 0.5)
+
+
+def multicast_configs(folder: Path) -> tuple[Path, Path]:
+    """config/hil.yaml and config/hil-sim.yaml on udp_multicast, scenario paths absolute."""
+    bus = {"interface": "udp_multicast", "channel": MULTICAST_GROUP, "bitrate": 1_000_000}
+    daemon = yaml.safe_load(CONFIG.read_text())
+    daemon["can"] = bus
+    daemon["trajectory"]["scenario"] = str(CONFIG.parent / daemon["trajectory"]["scenario"])
+    sim = yaml.safe_load(SIM_CONFIG.read_text())
+    sim["sim"]["can"] = bus
+    sim["sim"]["scenario"] = str(SIM_CONFIG.parent / sim["sim"]["scenario"])
+    paths = folder / "hil.yaml", folder / "hil-sim.yaml"
+    for path, data in zip(paths, (daemon, sim), strict=True):
+        path.write_text(yaml.safe_dump(data))
+    return paths
+
+
+def test_hil_run_across_processes_on_the_host_in_a_loopback_only_namespace(tmp_path: Path
+                                                                           ) -> None:
+    """The same run where the simulator keeps real time: here the tracking bound is the
+    one the live loop meets on this machine (lockstep: 1.1 cm; live, shared host: 1-17 cm)."""
+    config, sim_config = multicast_configs(tmp_path)
+    cmd = [*SCENARIO, "--out", str(tmp_path), "--config", str(config), "--sim-config",
+           str(sim_config), "--max-rms", "0.3"]
+    try:
+        with private_netns() as netns:
+            done = subprocess.run(in_netns(netns, cmd), cwd=REPO, capture_output=True,
+                                  text=True, timeout=TIMEOUT_S)
+    except NetnsUnavailable as exc:
+        pytest.skip(f"no private network namespace here: {exc}")
+    print(done.stdout)
+    assert done.returncode == 0, done.stdout + done.stderr
+    summary = json.loads(done.stdout.splitlines()[-1])
+    assert_hil_summary(summary, tmp_path / "can.log", 0.3)
+    assert summary["sim_frozen_s"] < 0.5  # the simulator kept real time
