@@ -35,6 +35,7 @@ CONFIG = REPO / "config" / "hil.yaml"
 SIM_CONFIG = REPO / "config" / "hil-sim.yaml"
 TIMEOUT_S = 420
 KILL_MARGIN_S = 0.3  # hil_scenario's default: the guest's scheduling beyond timeout + ramp
+PATH_BOUND_M = 0.25  # hil_scenario's default (its module doc says why)
 
 
 def kill_bound_ms(speed_mps: float) -> float:
@@ -44,10 +45,10 @@ def kill_bound_ms(speed_mps: float) -> float:
                   + KILL_MARGIN_S)
 
 
-def assert_hil_summary(summary: dict, log: Path, max_rms_m: float) -> None:
+def assert_hil_summary(summary: dict, log: Path) -> None:
     """What a user of the HIL run reads: it passed, and the figures behind it hold."""
     assert summary["passed"], summary["failures"]
-    assert summary["rms_position_error_m"] <= max_rms_m
+    assert summary["path_error_rms_m"] <= PATH_BOUND_M
     assert summary["kill_stop_after_ms"] <= kill_bound_ms(summary["kill_speed_mps"])
     assert summary["kill_speed_mps"] >= 0.1  # killed while the tracks were moving
     assert summary["cycles"] >= 0.5 * 12.0 * summary["loop_rate_hz"]
@@ -81,7 +82,7 @@ def test_hil_run_on_vcan0_tracks_stops_cleanly_and_stops_on_its_own_after_kill_9
                            cwd=REPO)
     print(run_in_vm.report(result))
     assert result.status == 0, run_in_vm.explain(result, TIMEOUT_S, 180)
-    assert_hil_summary(last_json(tmp_path / "stdout.log"), tmp_path / "can.log", 0.5)
+    assert_hil_summary(last_json(tmp_path / "stdout.log"), tmp_path / "can.log")
 
 
 def multicast_configs(folder: Path) -> tuple[Path, Path]:
@@ -101,8 +102,9 @@ def multicast_configs(folder: Path) -> tuple[Path, Path]:
 
 def test_hil_run_across_processes_on_the_host_in_a_loopback_only_namespace(tmp_path: Path
                                                                            ) -> None:
-    """The same run where the simulator keeps real time: here the tracking bound is the
-    one the live loop meets on this machine (lockstep: 1.1 cm; live, shared host: 1-17 cm)."""
+    """The same run where the simulator keeps real time, so the error against the
+    trajectory in time is checked too: 0.3 m (lockstep evaluation of the config: 1.1 cm;
+    live on this shared 2-core host: 0.5-17 cm, the EKF drifting when the host is loaded)."""
     config, sim_config = multicast_configs(tmp_path)
     cmd = [*SCENARIO, "--out", str(tmp_path), "--config", str(config), "--sim-config",
            str(sim_config), "--max-rms", "0.3"]
@@ -115,5 +117,6 @@ def test_hil_run_across_processes_on_the_host_in_a_loopback_only_namespace(tmp_p
     print(done.stdout)
     assert done.returncode == 0, done.stdout + done.stderr
     summary = json.loads(done.stdout.splitlines()[-1])
-    assert_hil_summary(summary, tmp_path / "can.log", 0.3)
+    assert_hil_summary(summary, tmp_path / "can.log")
+    assert summary["rms_position_error_m"] <= 0.3
     assert summary["sim_frozen_s"] < 0.5  # the simulator kept real time

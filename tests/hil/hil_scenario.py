@@ -8,8 +8,10 @@ network namespace (tests/netns.py). python-can's logger records the bus for the 
 Phase "track": crawlerd sim (truth into OUT/truth-track.csv) and crawlerd run for --duration
 s, which stops on its own: ramp to zero, drives disabled, exit 0. Checks: the daemon's exit
 status; the tracks at rest and both drives disabled at the end, with no quick stop or fault
-on the way; the RMS of |truth − trajectory(t − start_s)| over the tracking window (the
-daemon's start_s, on CLOCK_MONOTONIC, which the processes share) at most --max-rms.
+on the way; over the tracking window, the RMS distance of the true position from the
+desired path at most --max-path-rms, and (if given) the RMS of |truth − trajectory(t −
+start_s)| at most --max-rms (the daemon's start_s is on CLOCK_MONOTONIC, which the
+processes share; that error is rms_position_error_m, scored as crawlerd demo scores).
 
 Phase "kill": a fresh simulator and daemon; --kill-after s into tracking, SIGKILL the
 daemon. The truth (OUT/truth-kill.csv) must show both tracks moving at the kill, then at
@@ -27,9 +29,12 @@ interpreter that has done its imports and waits for a go line on stdin, given on
 simulator is up (``--daemon`` below). The plant's numba kernels load from the cache
 `make hil-setup` built in a guest (tests/hil/numba_cache.py).
 
-The tracking bound is a check that the vehicle follows the path, not of accuracy: under
-TCG the plant steps several times slower than real time, so the simulator freezes its world
-for much of the run (sim_frozen_s) and the vehicle lags; accuracy is measured on the host.
+The path bound checks that the vehicle follows the path, not how accurately in time: under
+TCG the plant steps 1.5-5x slower than real time, so the simulator freezes its world for
+much of the run (sim_frozen_s) and the vehicle lags along the path (rms_position_error_m
+0.15-0.9 m in the guest) while staying on it (path error ~0.05 m). The default 0.25 m is
+above every host run of this config (0.005-0.17 m: the EKF drifts when the host is loaded)
+and below driving straight (0.39 m) or turning the wrong way (0.77 m).
 
     python tests/hil/hil_scenario.py --out DIR [--config config/hil.yaml]
         [--sim-config config/hil-sim.yaml] [--duration 12] [--phase all|track|kill]
@@ -187,6 +192,23 @@ def speed(row: TruthRow) -> float:
 
 # ---- phase "track" ------------------------------------------------------------------------
 
+def path_errors(trajectory: SplineTrajectory, window: list[TruthRow]) -> list[float]:
+    """Distance of each true position from the desired path (sampled every 20 ms, 8 mm
+    apart at 0.4 m/s): the cross-track error, whatever the vehicle's lag along the path."""
+    import numpy as np
+
+    times = np.arange(trajectory.start_s, trajectory.end_s, 0.02)
+    path = np.array([(d.x_m, d.y_m) for d in map(trajectory.at, times)])
+    errors = []
+    for row in window:
+        errors.append(float(np.hypot(path[:, 0] - row.x_m, path[:, 1] - row.y_m).min()))
+    return errors
+
+
+def rms(values: list[float]) -> float:
+    return math.sqrt(sum(v * v for v in values) / len(values)) if values else math.nan
+
+
 def tracking_errors(trajectory: SplineTrajectory, window: list[TruthRow], start_s: float
                     ) -> list[float]:
     """|p_o − p_od(t − start_s)| at each truth row of the window (as crawlerd demo scores)."""
@@ -200,7 +222,7 @@ def tracking_errors(trajectory: SplineTrajectory, window: list[TruthRow], start_
 
 
 def run_track(setup: Setup, sim: Child, daemon: Child, trajectory: SplineTrajectory,
-              max_rms_m: float) -> tuple[dict, list[str]]:
+              max_path_rms_m: float, max_rms_m: float | None) -> tuple[dict, list[str]]:
     from sim.truth_trace import read_truth
 
     go_when_ready(sim, daemon)
@@ -217,17 +239,22 @@ def run_track(setup: Setup, sim: Child, daemon: Child, trajectory: SplineTraject
     start = stats["start_s"]
     window = [r for r in truth if start <= r.t_s <= start + setup.duration_s]
     errors = tracking_errors(trajectory, window, start)
-    rms = math.sqrt(sum(e * e for e in errors) / len(errors)) if errors else math.nan
-    if not rms <= max_rms_m:
-        failures.append(f"RMS position error {rms:.4f} m over {len(errors)} samples, "
+    off_path = path_errors(trajectory, window)
+    if not rms(off_path) <= max_path_rms_m:
+        failures.append(f"RMS distance from the path {rms(off_path):.4f} m over "
+                        f"{len(off_path)} samples, bound {max_path_rms_m} m")
+    if max_rms_m is not None and not rms(errors) <= max_rms_m:
+        failures.append(f"RMS position error {rms(errors):.4f} m over {len(errors)} samples, "
                         f"bound {max_rms_m} m")
     failures += clean_stop_problems(truth)
     achieved = stats["loop_rate_hz"] * stats["cycles"] / max(
         1, stats["cycles"] + stats["deadline_misses"])
     frozen = window[-1].frozen_s - window[0].frozen_s if window else math.nan
-    return {"rms_position_error_m": round(rms, 4),
+    return {"rms_position_error_m": round(rms(errors), 4),
             "max_position_error_m": round(max(errors, default=math.nan), 4),
-            "rms_bound_m": max_rms_m, **{k: stats[k] for k in DAEMON_FIGURES},
+            "rms_bound_m": max_rms_m, "path_error_rms_m": round(rms(off_path), 4),
+            "path_error_max_m": round(max(off_path, default=math.nan), 4),
+            "path_bound_m": max_path_rms_m, **{k: stats[k] for k in DAEMON_FIGURES},
             "loop_rate_achieved_hz": round(achieved, 2), "sim_frozen_s": round(frozen, 3)
             }, failures
 
@@ -365,7 +392,7 @@ def run(args: argparse.Namespace) -> dict:
         if "track" in phases:
             trajectory = load_scenario(resolve_scenario_path(config, setup.config_path))
             figures, problems = run_track(setup, sim, daemon, trajectory.trajectory,
-                                          args.max_rms)
+                                          args.max_path_rms, args.max_rms)
             summary.update(figures)
             failures += problems
             summary["track_phase_s"] = round(time.monotonic() - began, 1)
@@ -404,8 +431,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sim-config", type=Path, default=REPO / "config" / "hil-sim.yaml")
     parser.add_argument("--phase", choices=("all", "track", "kill"), default="all")
     parser.add_argument("--duration", type=float, default=12.0, help="tracking run, s")
-    parser.add_argument("--max-rms", type=float, default=0.5,
-                        help="RMS position error bound, m (a path-following check: module doc)")
+    parser.add_argument("--max-path-rms", type=float, default=0.25,
+                        help="bound on the RMS distance from the path, m (module doc)")
+    parser.add_argument("--max-rms", type=float,
+                        help="bound on rms_position_error_m, m (default: not checked; "
+                             "meaningful where the simulator keeps real time)")
     parser.add_argument("--kill-after", type=float, default=3.0,
                         help="s of tracking before the kill (the s-curve is at speed by 2 s)")
     parser.add_argument("--kill-margin", type=float, default=0.3,
