@@ -35,7 +35,7 @@ CONFIG = REPO / "config" / "hil.yaml"
 SIM_CONFIG = REPO / "config" / "hil-sim.yaml"
 TIMEOUT_S = 420
 KILL_MARGIN_S = 0.3  # hil_scenario's default: the guest's scheduling beyond timeout + ramp
-PATH_BOUND_M = 0.25  # hil_scenario's default (its module doc says why)
+PATH_BOUND_M = 0.5  # hil_scenario's default (its module doc says why)
 
 
 def kill_bound_ms(speed_mps: float) -> float:
@@ -48,7 +48,7 @@ def kill_bound_ms(speed_mps: float) -> float:
 def assert_hil_summary(summary: dict, log: Path) -> None:
     """What a user of the HIL run reads: it passed, and the figures behind it hold."""
     assert summary["passed"], summary["failures"]
-    assert summary["path_error_rms_m"] <= PATH_BOUND_M
+    assert summary["path_error_max_m"] <= PATH_BOUND_M
     assert summary["kill_stop_after_ms"] <= kill_bound_ms(summary["kill_speed_mps"])
     assert summary["kill_speed_mps"] >= 0.1  # killed while the tracks were moving
     assert summary["cycles"] >= 0.5 * 12.0 * summary["loop_rate_hz"]

@@ -8,8 +8,8 @@ network namespace (tests/netns.py). python-can's logger records the bus for the 
 Phase "track": crawlerd sim (truth into OUT/truth-track.csv) and crawlerd run for --duration
 s, which stops on its own: ramp to zero, drives disabled, exit 0. Checks: the daemon's exit
 status; the tracks at rest and both drives disabled at the end, with no quick stop or fault
-on the way; over the tracking window, the RMS distance of the true position from the
-desired path at most --max-path-rms, and (if given) the RMS of |truth − trajectory(t −
+on the way; over the tracking window, the largest distance of the true position from the
+desired path at most --max-path-error, and (if given) the RMS of |truth − trajectory(t −
 start_s)| at most --max-rms (the daemon's start_s is on CLOCK_MONOTONIC, which the
 processes share; that error is rms_position_error_m, scored as crawlerd demo scores).
 
@@ -32,9 +32,10 @@ simulator is up (``--daemon`` below). The plant's numba kernels load from the ca
 The path bound checks that the vehicle follows the path, not how accurately in time: under
 TCG the plant steps 1.5-5x slower than real time, so the simulator freezes its world for
 much of the run (sim_frozen_s) and the vehicle lags along the path (rms_position_error_m
-0.15-0.9 m in the guest) while staying on it (path error ~0.05 m). The default 0.25 m is
-above every host run of this config (0.005-0.17 m: the EKF drifts when the host is loaded)
-and below driving straight (0.39 m) or turning the wrong way (0.77 m).
+0.15-0.9 m in the guest) while staying near it (path_error_max_m 0.13-0.28 m). The default
+bound, 0.5 m, is above every run of this config seen in the guest and on the host
+(0.01-0.28 m; on the host the EKF drifts when the machine is loaded) and below what a
+vehicle that drives straight (0.84 m) or turns the wrong way (1.63 m) reaches in 12 s.
 
     python tests/hil/hil_scenario.py --out DIR [--config config/hil.yaml]
         [--sim-config config/hil-sim.yaml] [--duration 12] [--phase all|track|kill]
@@ -222,7 +223,7 @@ def tracking_errors(trajectory: SplineTrajectory, window: list[TruthRow], start_
 
 
 def run_track(setup: Setup, sim: Child, daemon: Child, trajectory: SplineTrajectory,
-              max_path_rms_m: float, max_rms_m: float | None) -> tuple[dict, list[str]]:
+              max_path_error_m: float, max_rms_m: float | None) -> tuple[dict, list[str]]:
     from sim.truth_trace import read_truth
 
     go_when_ready(sim, daemon)
@@ -240,9 +241,9 @@ def run_track(setup: Setup, sim: Child, daemon: Child, trajectory: SplineTraject
     window = [r for r in truth if start <= r.t_s <= start + setup.duration_s]
     errors = tracking_errors(trajectory, window, start)
     off_path = path_errors(trajectory, window)
-    if not rms(off_path) <= max_path_rms_m:
-        failures.append(f"RMS distance from the path {rms(off_path):.4f} m over "
-                        f"{len(off_path)} samples, bound {max_path_rms_m} m")
+    if not max(off_path, default=math.nan) <= max_path_error_m:
+        failures.append(f"{max(off_path, default=math.nan):.4f} m from the path at most, over "
+                        f"{len(off_path)} samples, bound {max_path_error_m} m")
     if max_rms_m is not None and not rms(errors) <= max_rms_m:
         failures.append(f"RMS position error {rms(errors):.4f} m over {len(errors)} samples, "
                         f"bound {max_rms_m} m")
@@ -254,7 +255,7 @@ def run_track(setup: Setup, sim: Child, daemon: Child, trajectory: SplineTraject
             "max_position_error_m": round(max(errors, default=math.nan), 4),
             "rms_bound_m": max_rms_m, "path_error_rms_m": round(rms(off_path), 4),
             "path_error_max_m": round(max(off_path, default=math.nan), 4),
-            "path_bound_m": max_path_rms_m, **{k: stats[k] for k in DAEMON_FIGURES},
+            "path_bound_m": max_path_error_m, **{k: stats[k] for k in DAEMON_FIGURES},
             "loop_rate_achieved_hz": round(achieved, 2), "sim_frozen_s": round(frozen, 3)
             }, failures
 
@@ -392,7 +393,7 @@ def run(args: argparse.Namespace) -> dict:
         if "track" in phases:
             trajectory = load_scenario(resolve_scenario_path(config, setup.config_path))
             figures, problems = run_track(setup, sim, daemon, trajectory.trajectory,
-                                          args.max_path_rms, args.max_rms)
+                                          args.max_path_error, args.max_rms)
             summary.update(figures)
             failures += problems
             summary["track_phase_s"] = round(time.monotonic() - began, 1)
@@ -431,8 +432,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sim-config", type=Path, default=REPO / "config" / "hil-sim.yaml")
     parser.add_argument("--phase", choices=("all", "track", "kill"), default="all")
     parser.add_argument("--duration", type=float, default=12.0, help="tracking run, s")
-    parser.add_argument("--max-path-rms", type=float, default=0.25,
-                        help="bound on the RMS distance from the path, m (module doc)")
+    parser.add_argument("--max-path-error", type=float, default=0.5,
+                        help="bound on the largest distance from the path, m (module doc)")
     parser.add_argument("--max-rms", type=float,
                         help="bound on rms_position_error_m, m (default: not checked; "
                              "meaningful where the simulator keeps real time)")
