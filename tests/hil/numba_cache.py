@@ -3,8 +3,9 @@
 The plant's kernels (sim/terramechanics.py, ``@njit(cache=True)``) compile in ~100 s under
 TCG emulation and load from a cache in ~5 s. numba's cache is only good for the CPU it was
 built for (the guest's emulated CPU is not the host's) and for the source file's mtime and
-size, so ``make hil-setup`` builds it in a guest, into ``.hil-cache/numba/cache``, under a
-stamp of what it depends on; it is rebuilt when the stamp changes. The guest sees the repo
+size, so ``tests/hil/setup_vm.sh --with-numba-cache`` (``make hil``) builds it in a guest,
+into ``.hil-cache/numba/cache``, under a stamp of what it depends on; it is rebuilt when the
+stamp changes. The guest sees the repo
 read-only and numba only uses a writable cache folder, so a run copies the cache to its
 /tmp and points NUMBA_CACHE_DIR there (``seed``).
 
