@@ -33,9 +33,9 @@ the first simulator compiles them (~2 min under TCG) into the guest's HOME.
 The path bound checks that the vehicle follows the path, not how accurately in time: under
 TCG the plant steps 1.5-5x slower than real time, so the simulator freezes its world for
 much of the run (sim_frozen_s) and the vehicle lags along the path (rms_position_error_m
-0.15-0.9 m in the guest) while staying near it (path_error_max_m 0.13-0.28 m). The default
+0.15-0.9 m in the guest) while staying near it (path_error_max_m 0.13-0.31 m). The default
 bound, 0.5 m, is above every run of this config seen in the guest and on the host
-(0.01-0.28 m; on the host the EKF drifts when the machine is loaded) and below what a
+(0.01-0.31 m; on the host the EKF drifts when the machine is loaded) and below what a
 vehicle that drives straight (0.84 m) or turns the wrong way (1.63 m) reaches in 12 s.
 
     python tests/hil/hil_scenario.py --out DIR [--config config/hil.yaml]
