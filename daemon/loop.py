@@ -48,6 +48,7 @@ class CycleRecord:
     estimate: Estimate | None
     setpoint: CrawlerSetpoint
     track: TrackSample | None
+    state: str = "tracking"  # the daemon's state this cycle, for telemetry and STATUS=
 
 
 class ControlLoop:
@@ -104,7 +105,8 @@ class ControlLoop:
         self.drives.send(setpoint)
         self.drives.sync()
         self.drives.heartbeat(now)
-        return CycleRecord(now, desired, estimate, setpoint, track)
+        return CycleRecord(now, desired, estimate, setpoint, track,
+                           "stopping" if self.stopping else "tracking")
 
 
 def run_fixed_rate(loop: ControlLoop, ticker: Ticker, should_stop: Callable[[], bool],
