@@ -14,6 +14,7 @@ itself, and every callback runs inside poll().
 
 from __future__ import annotations
 
+import logging
 import math
 import struct
 import threading
@@ -55,6 +56,7 @@ TRANSMISSION_EVENT = 255  # PDO transmission type: on change / event timer
 CIA402_PROFILE = 402  # low 16 bits of 0x1000 device type
 
 _WALK_RESEND_S = 0.01  # resend the walk's controlword if no state change came back
+log = logging.getLogger("crawlerd.drives")
 _NOTIFIER_TIMEOUT_S = 0.005  # how long stopping bring_up's notifier may take
 
 
@@ -472,8 +474,7 @@ class CanopenTrackDrives(TrackDrives):
 
     def _configure(self, drive: _Drive, deadline: float) -> None:
         """NMT pre-operational, check it is a 402 drive, then the SDO downloads."""
-        drive.node.nmt.send_command(NMT_PRE_OPERATIONAL)
-        device_type = self._upload(drive, 0x1000, 0, "<L", deadline)
+        device_type = self._first_answer(drive, deadline)
         if device_type & 0xFFFF != CIA402_PROFILE:
             raise DriveConfigError(drive.node_id, str(drive.state),
                                    f"device type 0x{device_type:08X} is not a CiA 402 drive")
@@ -486,6 +487,24 @@ class CanopenTrackDrives(TrackDrives):
         if mode != cia402.MODE_PROFILE_VELOCITY:
             raise DriveConfigError(drive.node_id, str(drive.state),
                                    f"mode display 0x6061 = {mode}, wanted profile velocity")
+
+    def _first_answer(self, drive: _Drive, deadline: float) -> int:
+        """NMT pre-operational and the device type (0x1000), repeated until the drive answers
+        or the bring-up deadline passes: a daemon started with the vehicle may be up before
+        its drives have booted."""
+        told = False
+        while True:
+            drive.node.nmt.send_command(NMT_PRE_OPERATIONAL)
+            try:
+                return self._upload(drive, 0x1000, 0, "<L", deadline)
+            except DriveConfigError as exc:
+                retry_ends = time.monotonic() + drive.node.sdo.RESPONSE_TIMEOUT
+                if not isinstance(exc.__cause__, SdoCommunicationError) or retry_ends > deadline:
+                    raise
+                if not told:
+                    told = True
+                    log.info("drive node %d not answering yet; asking again until the "
+                             "bring-up timeout", drive.node_id)
 
     def _upload(self, drive: _Drive, index: int, subindex: int, fmt: str, deadline: float
                 ) -> int:

@@ -107,14 +107,17 @@ def loop_cross_process(config_path: Path, folder: Path) -> dict[str, object]:
             sim = subprocess.Popen(in_netns(ns, [crawlerd, "sim", "--config", str(sim_cfg)]),
                                    stderr=subprocess.DEVNULL)
             try:
-                subprocess.run(in_netns(ns, [crawlerd, "run", "--config", str(daemon_cfg),
-                                             "--duration", "60", "--json", str(stats)]),
-                               check=True, stderr=subprocess.DEVNULL, timeout=180)
+                run = subprocess.run(in_netns(ns, [crawlerd, "run", "--config", str(daemon_cfg),
+                                                   "--duration", "60", "--json", str(stats)]),
+                                     stderr=subprocess.PIPE, text=True, timeout=180)
             finally:
                 sim.send_signal(signal.SIGTERM)
                 sim.wait(timeout=30)
     except NetnsUnavailable as exc:
         return {"cross_process": f"not measured: {exc}"}
+    if run.returncode != 0:
+        tail = run.stderr.strip().splitlines()[-3:]
+        return {"cross_process": f"crawlerd run exited {run.returncode}: {' | '.join(tail)}"}
     s = json.loads(stats.read_text())
     return {"cross_process_loop_period_jitter_p99_us": s["period_jitter_p99_us"],
             "cross_process_loop_deadline_miss_ratio": round(s["deadline_misses"] / s["cycles"], 5),

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import threading
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -190,10 +191,36 @@ def test_absent_drive_fails_configuration_naming_it():
     try:
         started = time.monotonic()
         with pytest.raises(DriveConfigError) as caught:
-            rig.bring_up(timeout_s=5.0)
+            rig.bring_up(timeout_s=1.5)
         assert caught.value.node == RIGHT
         assert "no SDO answer" in str(caught.value)
-        assert time.monotonic() - started < 2.0  # one SDO timeout, not the bring-up's
+        assert time.monotonic() - started < 1.5 + 2 * SDO_TIMEOUT_S  # within the bring-up's
+    finally:
+        for bus in rig.buses:
+            bus.shutdown()
+
+
+def test_drive_that_boots_late_is_waited_for():
+    """The daemon may start before a drive has booted: bring-up keeps asking until its
+    timeout, so the drive that starts answering 1 s late is enabled."""
+    rig = make_rig()
+    try:
+        with rig.clock.real_time(), EmulatorPump([rig.left], rig.clock):
+            booted = threading.Event()
+
+            def boot_right() -> None:
+                with EmulatorPump([rig.right], rig.clock):
+                    booted.wait()
+
+            late = threading.Timer(1.0, boot_right)
+            late.start()
+            try:
+                rig.drives.bring_up(5.0)
+            finally:
+                booted.set()
+                late.join()
+        assert rig.left.state is State.OPERATION_ENABLED
+        assert rig.right.state is State.OPERATION_ENABLED
     finally:
         for bus in rig.buses:
             bus.shutdown()
