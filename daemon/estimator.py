@@ -157,6 +157,7 @@ class VirtualModelFilter:
         self._slots.append((t0, self.P, self._eye))
         self._consecutive = 0
         self._fixes: deque[GnssFix] = deque()
+        self._fix_waited = False
         self._t_gnss = -math.inf
         self._covariances()
         self.model = self._model()
@@ -183,20 +184,37 @@ class VirtualModelFilter:
         if imu is not None:
             self._flush(t)
             self._gyro(imu)
-        elif self._fixes:
-            self._flush(t)
-            if self._gnss(self._fixes.popleft()):
-                self._t_gnss = t
-            self._slot(t)
-        elif t - self._slots[-1][0] >= SLOT_EVERY_S - 1e-9:
-            self._flush(t)
-            self._slot(t)
-        elif self._steps >= self.settings.flush_every_steps:
-            self._flush(t)
+        if self._fixes:
+            self._fuse_or_wait(t, gyro_done=imu is not None)
+        elif imu is None:
+            self._housekeep(t)
         mean, diff = 0.5 * (vr + vl), vr - vl
         body = BodyVelocity(x[K] * mean + x[B] * diff, x[C] * diff, x[A] * diff)
         return Estimate(t, Pose(x[X], x[Y], x[TH]), body, self.model, self.P[:3, :3],
                         self._model_cov)
+
+    def _fuse_or_wait(self, t: float, gyro_done: bool) -> None:
+        """A fix waits for a cycle without a gyro update (the two corrections' costs do not
+        add up in one cycle), but one cycle at most: at a loop rate at or below the IMU's
+        every cycle has a gyro sample, and its fixes must still be fused."""
+        if gyro_done and not self._fix_waited:
+            self._fix_waited = True
+            return
+        if not gyro_done:
+            self._flush(t)
+        if self._gnss(self._fixes.popleft()):
+            self._t_gnss = t
+        self._slot(t)
+        self._fix_waited = False
+
+    def _housekeep(self, t: float) -> None:
+        """In a cycle without corrections: a covariance slot every SLOT_EVERY_S, otherwise
+        the accumulated prediction into P every flush_every_steps."""
+        if t - self._slots[-1][0] >= SLOT_EVERY_S - 1e-9:
+            self._flush(t)
+            self._slot(t)
+        elif self._steps >= self.settings.flush_every_steps:
+            self._flush(t)
 
     def _predict(self, track: TrackSample) -> None:
         sr, sl = track.right_position_m, track.left_position_m

@@ -249,3 +249,23 @@ def test_real_time_delivery_of_the_samples_does_not_derail_the_filter(turning_tr
     rt_errors, rt = replay(_real_time(frames))
     assert rms(rt_errors[3000:]) <= 1.5 * rms(errors[3000:])
     assert rt.gyro_inflations <= lockstep.gyro_inflations + 10
+
+
+def test_fixes_are_fused_when_every_cycle_has_a_gyro_sample(turning_truth) -> None:
+    """A 200 Hz loop with a 200 Hz IMU: every cycle carries a gyro sample, and every fix
+    must still be fused (it was not: fixes waited for a cycle without one). They bound the
+    error as at the shipped 1 kHz loop."""
+    rate = 200.0
+    config = CONFIG.model_copy(update={"loop": CONFIG.loop.model_copy(update={"rate_hz": rate})})
+    imu = SCENARIO.sensors.imu.model_copy(update={"rate_hz": rate})
+    frames = sense(turning_truth[:20_000:5], SCENARIO.sensors.model_copy(update={"imu": imu}),
+                   period_s=1 / rate)
+    assert all(f.imu is not None for f in frames[1:])
+    est = make_estimator("filter", SCENARIO, config, 0.0, frames[0].truth.pose)
+    errors = []
+    for f in frames:
+        e = est.step(f.t_s, f.track, f.imu, f.fix)
+        errors.append(math.hypot(e.pose.x_m - f.truth.pose.x_m, e.pose.y_m - f.truth.pose.y_m))
+    assert est.gnss_accepted == sum(f.fix is not None for f in frames)
+    shipped = replay(draw(turning_truth[:20_000]))[0]
+    assert rms(np.asarray(errors[600:])) <= 1.5 * rms(shipped[3000:])
