@@ -29,6 +29,7 @@ from sim.mavlink_emitter import MavlinkEmitter
 from sim.realtime import run_realtime
 from sim.scenario import Scenario, load_scenario
 from sim.service import make_vehicle
+from sim.shared_bus import split_bus
 
 log = logging.getLogger("crawlerd.demo")
 SAMPLE_EVERY = 10  # cycles between recorded samples (10 ms at 1 kHz)
@@ -74,7 +75,8 @@ def demo_config(config: CrawlerdConfig) -> CrawlerdConfig:
 
 def start_vehicle(config: CrawlerdConfig, scenario: Scenario, port: int,
                   stop: threading.Event) -> tuple[TruthRecorder, threading.Thread, list]:
-    buses = [can.Bus(interface="virtual", channel=config.can.channel) for _ in range(2)]
+    bus = can.Bus(interface="virtual", channel=config.can.channel)
+    buses = [*split_bus(bus, 2), bus]  # one handle: both drives see a SYNC in one step
     compile_plant(scenario.vehicle, scenario.soil)
     t0 = time.monotonic()
     origin = config.mavlink.origin() or (0.0, 0.0, 0.0)

@@ -1,12 +1,15 @@
 """Fixed-rate scheduling on absolute deadlines, with an injected clock and sleep.
 
-Deadlines are k·period from the start, so the rate does not drift with the work's length.
+Deadlines are k·period + phase on the clock, so the rate does not drift with the work's
+length, and two loops of one process (the in-process demo: daemon and simulated vehicle)
+can be put half a period apart so that neither waits for the other's hold on the GIL.
 A cycle that starts after its successor's deadline is late by more than a period: the
 deadlines it overran are skipped and counted as misses rather than run back to back.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 
@@ -16,14 +19,22 @@ from collections.abc import Callable
 SPIN_S = 150e-6
 
 
+def first_deadline(now_s: float, period_s: float, phase_s: float = 0.0) -> float:
+    """The first instant k·period + phase after now (at least a tenth of a period ahead)."""
+    k = math.floor((now_s - phase_s) / period_s) + 1
+    deadline = k * period_s + phase_s
+    return deadline if deadline - now_s >= 0.1 * period_s else deadline + period_s
+
+
 class Ticker:
     def __init__(self, period_s: float, clock: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], None] = time.sleep, spin_s: float = SPIN_S) -> None:
+                 sleep: Callable[[float], None] = time.sleep, spin_s: float = SPIN_S,
+                 phase_s: float = 0.0) -> None:
         self.period_s = period_s
         self.clock = clock
         self.sleep = sleep
         self.spin_s = spin_s
-        self.next_s = clock() + period_s
+        self.next_s = first_deadline(clock(), period_s, phase_s)
 
     def wait(self) -> tuple[float, float, int]:
         """Block until the next deadline. Returns (now, lateness, deadlines missed)."""

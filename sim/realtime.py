@@ -16,6 +16,9 @@ from collections.abc import Callable
 from typing import Protocol
 
 from daemon.stats import LoopStats
+from daemon.ticker import first_deadline
+
+HALF_PERIOD = 0.5
 
 
 class Steppable(Protocol):
@@ -25,15 +28,21 @@ class Steppable(Protocol):
 def run_realtime(vehicle: Steppable, stop_event: threading.Event, rate_hz: float = 1000.0,
                  clock: Callable[[], float] = time.monotonic, *,
                  stats: LoopStats | None = None,
-                 sleep: Callable[[float], None] = time.sleep) -> LoopStats:
+                 sleep: Callable[[float], None] = time.sleep,
+                 phase: float = HALF_PERIOD) -> LoopStats:
     """Call vehicle.step(clock()) every 1/rate_hz s on absolute deadlines until stop_event
     is set; returns the timing statistics (also filled in place when `stats` is given, so
-    another thread can read them while this runs)."""
+    another thread can read them while this runs).
+
+    Deadlines are at (k + phase)/rate_hz on the clock: half a period after the daemon's
+    (daemon.ticker, phase 0), so in one interpreter the vehicle steps while the daemon's
+    loop sleeps, and the drives' feedback is on the bus half a period before the daemon
+    reads it."""
     if not rate_hz > 0:
         raise ValueError("rate_hz must be > 0")
     period_s = 1.0 / rate_hz
     stats = stats if stats is not None else LoopStats(period_s)
-    deadline = clock() + period_s
+    deadline = first_deadline(clock(), period_s, phase * period_s)
     while not stop_event.is_set():
         while (remaining := deadline - clock()) > 0:  # sleeps again if woken early: no spin
             sleep(remaining)

@@ -4,9 +4,9 @@ tests/hil/hil_scenario.py tracks the HIL scenario, then kills the daemon with SI
 mid-run; the simulated drives' heartbeat consumers must stop the tracks within the
 configured timeout plus the quick-stop ramp. Two transports:
 
-- SocketCAN vcan0, in a VM (virtme-ng, TCG) where the host kernel has no CAN: ~3 min, and
-  ~3 min more once, to compile the guest's numba cache when it is missing. Skipped with the
-  fix when no VM is provisioned; fails instead when CI is set.
+- SocketCAN vcan0, in a VM (virtme-ng, TCG) where the host kernel has no CAN: ~3 min (the
+  plant's numba cache comes from `make hil-setup`). Skipped with the fix when no VM is
+  provisioned; fails instead when CI is set.
 - python-can udp_multicast inside a loopback-only network namespace (tests/netns.py), on
   the host: ~45 s. Needs root and iproute2 (skipped, with the reason, without them).
 
@@ -74,9 +74,6 @@ def vcan_somewhere() -> None:
         if os.environ.get("CI"):
             pytest.fail(f"CI must run the HIL tests: {exc}")
         pytest.skip(f"no vcan on this host and no HIL VM provisioned (make hil-setup): {exc}")
-    # The plant's numba cache for the guest (tests/hil/numba_cache.py); skipped when built.
-    subprocess.run(["bash", "tests/hil/setup_vm.sh", "--with-numba-cache"], cwd=REPO,
-                   check=True)
 
 
 def test_hil_run_on_vcan0_tracks_stops_cleanly_and_stops_on_its_own_after_kill_9(

@@ -65,3 +65,36 @@ def test_stats_summary():
     assert out["cycle_compute_p99_us"] == 51.0
     assert out["can_frames_rx"] == 3
     assert out["loop_rate_hz"] == 1000.0
+
+
+class OneStep:
+    """A simulated vehicle that records its first step and stops the pacer."""
+
+    def __init__(self) -> None:
+        import threading
+
+        self.stop = threading.Event()
+        self.steps: list[float] = []
+
+    def step(self, now_s: float) -> None:
+        self.steps.append(now_s)
+        self.stop.set()
+
+
+def test_daemon_and_vehicle_deadlines_are_half_a_period_apart():
+    """The daemon's ticker runs on the k·period grid of the clock and the simulated
+    vehicle's pacer half a period after it, whenever each starts: in one interpreter the
+    vehicle steps while the daemon's loop sleeps."""
+    from sim.realtime import run_realtime
+
+    for start in (100.0000004, 100.0003, 100.00095):
+        clock = FakeClock()
+        clock.now = start
+        now, _late, _missed = Ticker(0.001, clock, clock.sleep).wait()
+        assert (now % 0.001) < 5e-6 or (now % 0.001) > 0.001 - 5e-6
+        assert 0.0001 <= now - start <= 0.0011
+
+        clock.now = start
+        vehicle = OneStep()
+        run_realtime(vehicle, vehicle.stop, 1000.0, clock, sleep=clock.sleep)
+        assert abs(vehicle.steps[0] % 0.001 - 0.0005) < 3e-5

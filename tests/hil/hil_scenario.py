@@ -27,7 +27,7 @@ script imports anything heavy, and each phase starts the simulator and the daemo
 the daemon is `crawlerd run` (daemon.cli.main, what the console script calls) in an
 interpreter that has done its imports and waits for a go line on stdin, given once the
 simulator is up (``--daemon`` below). The plant's numba kernels load from the cache
-`setup_vm.sh --with-numba-cache` built in a guest (tests/hil/numba_cache.py); without it
+`setup_vm.sh` built on the host for a generic CPU (tests/hil/numba_cache.py); without it
 the first simulator compiles them (~2 min under TCG) into the guest's HOME.
 
 The path bound checks that the vehicle follows the path, not how accurately in time: under

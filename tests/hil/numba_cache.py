@@ -1,16 +1,16 @@
-"""numba's cache for the HIL guest: built once in a VM, copied into each run's guest.
+"""numba's cache for the HIL guest: built on the host for a generic CPU, loaded in the guest.
 
-The plant's kernels (sim/terramechanics.py, ``@njit(cache=True)``) compile in ~100 s under
-TCG emulation and load from a cache in ~5 s. numba's cache is only good for the CPU it was
-built for (the guest's emulated CPU is not the host's) and for the source file's mtime and
-size, so ``tests/hil/setup_vm.sh --with-numba-cache`` (``make hil``) builds it in a guest,
-into ``.hil-cache/numba/cache``, under a stamp of what it depends on; it is rebuilt when the
-stamp changes. The guest sees the repo
-read-only and numba only uses a writable cache folder, so a run copies the cache to its
-/tmp and points NUMBA_CACHE_DIR there (``seed``).
+The plant's kernels (sim/terramechanics.py, ``@njit(cache=True)``) compile in 100-170 s
+under TCG emulation. numba keys its cache on the CPU it compiles for, and the guest's
+emulated CPU is not the host's, but with ``NUMBA_CPU_NAME=generic`` on both sides the key is
+the same: ``tests/hil/setup_vm.sh`` compiles the plant on the host in ~10 s into
+``.hil-cache/numba/cache`` under a stamp of what it depends on (numba, and the kernel source
+as numba checks it: mtime and size), and rebuilds it when the stamp changes. The guest sees
+the repo read-only and numba only uses a writable cache folder, so a run copies the cache to
+its /tmp and points NUMBA_CACHE_DIR there (``seed``), with the same NUMBA_CPU_NAME.
 
     python tests/hil/numba_cache.py --stamp       # the key of a cache built now
-    python tests/hil/numba_cache.py --build DIR   # compile the plant into DIR (in the guest)
+    python tests/hil/numba_cache.py --build DIR   # compile the plant into DIR
 """
 
 from __future__ import annotations
@@ -18,36 +18,34 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
+CPU = {"NUMBA_CPU_NAME": "generic"}  # code, and so a cache key, that any x86-64 CPU runs
 CACHE = REPO / ".hil-cache" / "numba" / "cache"
 KERNELS = REPO / "sim" / "terramechanics.py"
 
 
 def stamp() -> str:
-    """What a guest-built cache depends on: numba, the kernel source as numba checks it
-    (mtime and size), the emulator, and the guest kernel."""
+    """What the cache depends on: numba, its target CPU, and the kernel source as numba
+    checks it (mtime and size)."""
     import numba
 
     st = KERNELS.stat()
-    qemu = shutil.which("qemu-system-x86_64")
-    version = subprocess.run([qemu, "--version"], capture_output=True, text=True).stdout \
-        if qemu else "no qemu"
-    kernels = sorted(p.name for p in (REPO / ".hil-cache" / "kernel" / "boot").glob("vmlinuz-*"))
-    return (f"numba {numba.__version__}; {KERNELS.name} {st.st_mtime_ns} {st.st_size}; "
-            f"{version.splitlines()[0] if version else 'qemu ?'}; {' '.join(kernels)}")
+    return (f"numba {numba.__version__}; cpu {CPU['NUMBA_CPU_NAME']}; "
+            f"{KERNELS.name} {st.st_mtime_ns} {st.st_size}")
 
 
 def build(cache_dir: Path) -> float:
-    """Compile the plant's kernels into cache_dir (NUMBA_CACHE_DIR must name it already:
-    numba reads it at import); returns the seconds it took."""
+    """Compile the plant's kernels into cache_dir (NUMBA_CACHE_DIR must name it and
+    NUMBA_CPU_NAME be generic already: numba reads both at import); returns the seconds."""
     if Path(os.environ.get("NUMBA_CACHE_DIR", "")).resolve() != cache_dir.resolve():
         raise SystemExit(f"set NUMBA_CACHE_DIR={cache_dir} for the build")
+    if os.environ.get("NUMBA_CPU_NAME") != CPU["NUMBA_CPU_NAME"]:
+        raise SystemExit(f"set NUMBA_CPU_NAME={CPU['NUMBA_CPU_NAME']} for the build")
     start = time.monotonic()
     from sim.hardware import compile_plant
     from sim.scenario import load_scenario
@@ -58,13 +56,13 @@ def build(cache_dir: Path) -> float:
 
 
 def seed(env: dict[str, str], cache_dir: Path = CACHE) -> dict[str, str]:
-    """`env` with NUMBA_CACHE_DIR at a writable copy of cache_dir (unchanged if it is absent
-    or NUMBA_CACHE_DIR is set already)."""
+    """`env` with NUMBA_CACHE_DIR at a writable copy of cache_dir and the cache's CPU
+    (unchanged if it is absent or NUMBA_CACHE_DIR is set already)."""
     if "NUMBA_CACHE_DIR" in env or not cache_dir.is_dir():
         return env
     copy = Path(tempfile.mkdtemp(prefix="hil-numba-")) / "cache"
     shutil.copytree(cache_dir, copy)
-    return {**env, "NUMBA_CACHE_DIR": str(copy)}
+    return {**env, **CPU, "NUMBA_CACHE_DIR": str(copy)}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -7,8 +7,8 @@
 #   3. a check that virtme-ng (`vng`, a dev extra in pyproject.toml) runs from the venv;
 #   4. ext4 images of the venv's Python trees (tests/hil/pyimage.py): imports in the guest
 #      read them instead of the 9p root, several times faster under emulation;
-#   5. numba's cache of the plant's kernels, compiled in a guest (tests/hil/numba_cache.py):
-#      ~100 s under emulation, so each HIL run loads it instead (~5 s).
+#   5. numba's cache of the plant's kernels, compiled on the host for a generic CPU
+#      (tests/hil/numba_cache.py, ~10 s): compiling them in the guest takes 100-170 s.
 # Idempotent: each step is skipped when its result is already there. Prints each step's time.
 # Env: HIL_CACHE (default <repo>/.hil-cache), VENV (default <repo>/.venv).
 set -euo pipefail
@@ -107,12 +107,11 @@ numba_cache() {
         took "numba cache (cached)" "$t"; return
     fi
     rm -rf "$dir"; mkdir -p "$dir"
-    (cd "$ROOT" && "$VENV/bin/python" tests/hil/run_in_vm.py --outdir "$dir" \
-        --env "NUMBA_CACHE_DIR=$dir/cache" -- \
-        "$VENV/bin/python" tests/hil/numba_cache.py --build "$dir/cache" >/dev/null) \
-        || die "building the numba cache in the guest failed (logs in $dir)"
+    (cd "$ROOT" && NUMBA_CPU_NAME=generic NUMBA_CACHE_DIR="$dir/cache" \
+        "$VENV/bin/python" tests/hil/numba_cache.py --build "$dir/cache" >"$dir/build.log") \
+        || die "building the numba cache failed (log in $dir/build.log)"
     echo "$key" >"$dir/stamp"
-    took "numba cache ($(tail -n1 "$dir/stdout.log"))" "$t"
+    took "numba cache ($(tail -n1 "$dir/build.log"))" "$t"
 }
 
 main() {
@@ -122,8 +121,7 @@ main() {
     fetch_kernel
     check_vng
     python_images
-    # Only the HIL scenario runs the simulator in the guest; compiling it there takes minutes.
-    if [[ ${1:-} == --with-numba-cache ]]; then numba_cache; fi
+    numba_cache
     took "total" "$t"
 }
 
