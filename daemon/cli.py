@@ -1,5 +1,6 @@
 """`crawlerd` command line. Exit codes: 0 ok, 1 the job ran and failed, 2 bad usage,
-78 (EX_CONFIG) a configuration or scenario file was refused."""
+65/66 (EX_DATAERR/EX_NOINPUT) `plot` got a garbled/missing log, 78 (EX_CONFIG) a
+configuration or scenario file was refused."""
 
 from __future__ import annotations
 
@@ -49,12 +50,15 @@ def _run(args: argparse.Namespace) -> int:
     from daemon.notify import SdNotify
     from daemon.service import Daemon, StartError, resolve_scenario_path
     from daemon.supervise import serve
+    from daemon.telemetry import open_telemetry, resolve_path
     from sim.scenario import load_scenario
 
     setup_logging()
     config = load_config(args.config)
     trajectory = load_scenario(resolve_scenario_path(config, args.config)).trajectory
-    daemon = Daemon(config, trajectory)
+    t = config.telemetry
+    telemetry = open_telemetry(t, resolve_path(t.path, args.config) if t.path else None)
+    daemon = Daemon(config, trajectory, telemetry=telemetry)
     notify = SdNotify()  # a no-op unless systemd set $NOTIFY_SOCKET
     try:
         serve(daemon, notify, args.duration)
@@ -105,12 +109,30 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _plot(args: argparse.Namespace) -> int:
+    from daemon.telemetry_read import TelemetryLogError, read_log
+    from sim.plots import plot_telemetry
+
+    try:
+        run = read_log(args.log, show_progress=not args.quiet)
+    except TelemetryLogError as exc:
+        print(f"crawlerd: {exc}", file=sys.stderr)
+        return exc.exit_code
+    out = args.out or args.log.with_suffix(".png")
+    plot_telemetry(run.columns, args.log.stem, out)
+    note = (f"; the last of {run.runs_in_files} runs in the files" if run.runs_in_files > 1
+            else "")
+    print(f"wrote {out}: {len(run)} rows from {len(run.files)} file(s){note}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="crawlerd",
         description="Tracking controller for tracked vehicles: a Kanayama law on a virtual "
                     "wheeled robot whose centre and tread follow the measured slip.",
-        epilog="Exit codes: 0 ok, 1 failed, 2 bad usage, 78 configuration refused.")
+        epilog="Exit codes: 0 ok, 1 failed, 2 bad usage, 65/66 plot: garbled/missing log, "
+               "78 configuration refused.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     ev = sub.add_parser(
         "evaluate", help="run scenarios offline against the track-soil simulator",
@@ -179,11 +201,24 @@ def build_parser() -> argparse.ArgumentParser:
                       help="seconds to run (default: the whole trajectory)")
     demo.add_argument("--json", type=Path, metavar="FILE", help="write the summary here")
     demo.add_argument("--out", type=Path, default=Path("out/demo"), metavar="DIR",
-                      help="folder for the plot (default: out/demo)")
+                      help="folder for the plot and telemetry.csv (default: out/demo)")
     demo.add_argument("--quiet", action="store_true", help="warnings and errors only")
     demo.add_argument("--monitor-bus", action="store_true",
                       help="measure bus load and feedback-to-setpoint latency on the wire")
     demo.set_defaults(func=_demo)
+    plot = sub.add_parser(
+        "plot", help="draw a telemetry log: Figure 6's views and the loop timing, to PNG",
+        description="Read the telemetry CSV LOG with its rotated parts (LOG's stem.N.csv, "
+                    "oldest first) and draw the last run in them: desired and estimated "
+                    "paths, position and heading errors, the virtual model, setpoints vs. "
+                    "track speeds, loop lateness and compute time over time and as "
+                    "histograms. Exit 66 (EX_NOINPUT) if LOG is missing or unreadable, 65 "
+                    "(EX_DATAERR) if it is not a crawlerd telemetry log.")
+    plot.add_argument("log", type=Path, metavar="LOG", help="telemetry CSV (e.g. out/demo/"
+                      "telemetry.csv, /var/log/crawlerd/telemetry.csv)")
+    plot.add_argument("--out", type=Path, metavar="PNG", help="default: LOG with .png")
+    plot.add_argument("--quiet", action="store_true", help="no progress bar")
+    plot.set_defaults(func=_plot)
     return parser
 
 

@@ -281,6 +281,33 @@ class EstimatorSection(Strict):
     imu: ImuNoiseSection = ImuNoiseSection()
 
 
+class TelemetrySection(Strict):
+    """Per-cycle CSV log and optional candump-format CAN log (daemon/telemetry.py); paths
+    relative to this config file's folder, null for off (`crawlerd demo` always writes the
+    CSV into its --out folder)."""
+
+    path: str | None = None
+    max_file_mb: Annotated[float, Field(ge=0.01, le=4096, allow_inf_nan=False)] = 50.0
+    files_kept: Annotated[int, Field(ge=1, le=1000)] = 10
+    every_n_cycles: Annotated[int, Field(ge=1, le=100_000)] = 1
+    buffer_rows: Annotated[int, Field(ge=64, le=1_000_000)] = 8192
+    can_log: str | None = None
+
+    @field_validator("path", "can_log")
+    @classmethod
+    def _not_empty(cls, v: str | None) -> str | None:
+        if v is not None and not v.strip():
+            raise ValueError("give a file path, or null for off")
+        return v
+
+    @model_validator(mode="after")
+    def _distinct_files(self) -> TelemetrySection:
+        if self.path is not None and self.path == self.can_log:
+            raise ValueError(f"path and can_log are the same file ({self.path!r}): the CSV "
+                             "and the CAN log would overwrite each other")
+        return self
+
+
 class CrawlerdConfig(Strict):
     vehicle: VehicleSection = VehicleSection()
     loop: LoopSection = LoopSection()
@@ -291,6 +318,7 @@ class CrawlerdConfig(Strict):
     mavlink: MavlinkSection = MavlinkSection()
     trajectory: TrajectorySection = TrajectorySection()
     estimator: EstimatorSection = EstimatorSection()
+    telemetry: TelemetrySection = TelemetrySection()
 
 
 

@@ -23,6 +23,7 @@ import can
 from daemon.config import CrawlerdConfig
 from daemon.loop import CycleRecord
 from daemon.service import Daemon, resolve_scenario_path
+from daemon.telemetry import open_telemetry
 from drivers.bus_monitor import BusMonitor
 from sim.hardware import SimulatedVehicle, VehicleTruth, compile_plant
 from sim.mavlink_emitter import MavlinkEmitter
@@ -96,6 +97,9 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
              quiet: bool = False) -> dict:
     """Follow the config's scenario for `duration_s` (default: all of it); the summary.
 
+    Writes the per-cycle telemetry to out_dir/telemetry.csv (the config's telemetry settings
+    but for the path) and the run's plot beside it.
+
     `monitor_bus`: a listening node measures bus load and feedback-to-setpoint latency on
     the wire (it costs the process a thread, so it is for benchmarks).
     """
@@ -107,7 +111,9 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
         monitor = BusMonitor((config.drives.left_node_id, config.drives.right_node_id))
         notifier = can.Notifier(monitor_handle, [monitor], timeout=0.1)
     sys.setswitchinterval(0.0005)  # two busy threads: hand the GIL over within 0.5 ms
-    daemon = Daemon(config, scenario.trajectory)
+    telemetry_path = out_dir / "telemetry.csv"
+    daemon = Daemon(config, scenario.trajectory,
+                    telemetry=open_telemetry(config.telemetry, telemetry_path))
     stop_vehicle = threading.Event()
     recorder, thread, closers = start_vehicle(config, scenario, daemon.sensors.local_address[1],
                                               stop_vehicle)
@@ -138,7 +144,7 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
             monitor_handle.shutdown()
     summary = {"scenario": scenario.name, "duration_s": round(duration, 3),
                **score(daemon, recorder.samples, until), **daemon.summary(),
-               "failure": daemon.failure}
+               "failure": daemon.failure, "telemetry": str(telemetry_path)}
     if monitor is not None:
         summary.update(monitor.summary(config.can.bitrate))
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -26,6 +26,7 @@ from daemon.limits import SetpointLimiter
 from daemon.loop import ZERO, ControlLoop, CycleRecord, run_fixed_rate
 from daemon.samples import GnssFix, ImuSample, Pose
 from daemon.stats import LoopStats
+from daemon.telemetry import TelemetryLog
 from daemon.ticker import Ticker
 from daemon.trajectory import SplineTrajectory
 from drivers.can_bus import open_can_bus
@@ -55,8 +56,9 @@ class Daemon:
 
     def __init__(self, config: CrawlerdConfig, trajectory: SplineTrajectory,
                  clock: Callable[[], float] = time.monotonic,
-                 bus: can.BusABC | None = None) -> None:
+                 bus: can.BusABC | None = None, telemetry: TelemetryLog | None = None) -> None:
         self.config = config
+        self.telemetry = telemetry
         self.trajectory = trajectory
         self.clock = clock
         self.bus = bus or open_can_bus(**config.can.bus_kwargs())
@@ -139,6 +141,10 @@ class Daemon:
         log.info("tracking at %.0f Hz", self.config.loop.rate_hz)
 
         def each_cycle(record: CycleRecord) -> None:
+            if self.telemetry is not None:
+                s = self.stats
+                self.telemetry.append(record, s.cycles, s.last_lateness_s, s.last_compute_s,
+                                      s.last_missed)
             if self.stats.cycles % DRIVE_CHECK_EVERY == 0 and self.failure is None:
                 self.check_drives()
             if on_cycle is not None:
@@ -174,9 +180,12 @@ class Daemon:
                 "can_frames_rx": sum(d.frames_rx for d in drives),
                 "can_frames_tx": sum(d.frames_tx for d in drives),
                 "rejected_frames": sum(d.rejected for d in drives),
+                **(self.telemetry.counters() if self.telemetry is not None else {}),
                 "start_s": self.start_s}
 
     def close(self) -> None:
+        if self.telemetry is not None:
+            self.telemetry.close()
         self.sensors.close()
         self.bus.shutdown()
 

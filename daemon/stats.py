@@ -51,10 +51,14 @@ class LoopStats:
     jitter: Histogram = field(default_factory=Histogram)
     compute: Histogram = field(default_factory=Histogram)
     counters: dict[str, int] = field(default_factory=dict)
+    last_lateness_s: float = 0.0  # the last cycle's, for the per-cycle telemetry row
+    last_compute_s: float = 0.0
+    last_missed: int = 0
 
     def record_cycle(self, lateness_s: float, compute_s: float, missed: int) -> None:
         """One cycle: how late it started, how long its work took, deadlines it skipped."""
         self.cycles += 1
+        self.last_lateness_s, self.last_compute_s, self.last_missed = lateness_s, compute_s, missed
         self.deadline_misses += missed
         self.jitter.add(abs(lateness_s) * 1e6)
         self.compute.add(compute_s * 1e6)
