@@ -21,6 +21,7 @@ from sim.lockstep import run
 from sim.scenario import Scenario, load_soils
 from sim.vehicle_params import VehicleParams
 from tests.bench_estimator import estimator_step_cost
+from tests.bench_telemetry import telemetry_cost
 from tests.netns import NetnsUnavailable, in_netns, private_netns
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -127,6 +128,7 @@ def main() -> None:
                                   "machine": platform.machine()}
     results.update(sim_realtime_factor())
     results["estimator_step_p99_us"] = estimator_step_cost()["estimator_step_p99_us"]
+    results.update(telemetry_cost())
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         config_path = sixty_second_config(folder)

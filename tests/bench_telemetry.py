@@ -1,0 +1,78 @@
+"""Telemetry's cost on the loop thread: `python -m tests.bench_telemetry` prints JSON.
+
+A 1 kHz loop on the daemon's Ticker hands each cycle's record to TelemetryLog.append exactly
+as Daemon.run does, while the writer thread formats and writes them to a file; the time of
+the append call is the per-cycle cost (target ≤ 10 % of the 1 ms budget: 100 µs at p99). The
+loop's start lateness is measured with the writer and, for comparison, without telemetry,
+since the writer's share of the GIL shows up there rather than in the call. The switch
+interval is Python's default, as under `crawlerd run`.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+from pathlib import Path
+
+from daemon.estimate import Estimate
+from daemon.kinematics import VirtualModel
+from daemon.loop import CycleRecord
+from daemon.samples import BodyVelocity, CrawlerSetpoint, Pose, TrackSample
+from daemon.stats import Histogram, LoopStats
+from daemon.telemetry import RotatingCsv, TelemetryLog
+from daemon.ticker import Ticker
+from daemon.trajectory import DesiredState
+
+PERIOD_S = 1e-3
+
+
+def make_record(t: float) -> CycleRecord:
+    """A tracking cycle's record, built as the loop builds one (new objects each cycle)."""
+    return CycleRecord(
+        t, DesiredState(t, 0.5 * t, 0.1, 0.2, 0.5, 0.05, 0.0, 0.0),
+        Estimate(t, Pose(0.5 * t, 0.11, 0.21), BodyVelocity(0.5, 0.01, 0.05),
+                 VirtualModel(0.01, -0.02, 0.45)),
+        CrawlerSetpoint(0.52, 0.48), TrackSample(t, 0.47, 0.51), "tracking")
+
+
+def run_loop(seconds: float, log: TelemetryLog | None) -> tuple[Histogram, LoopStats]:
+    """(append cost histogram, loop stats) of a 1 kHz loop of `seconds`."""
+    stats = LoopStats(PERIOD_S)
+    cost = Histogram()
+    ticker = Ticker(PERIOD_S)
+    end = time.monotonic() + seconds
+    now = 0.0
+    while now < end:
+        now, late, missed = ticker.wait()
+        record = make_record(now)
+        stats.record_cycle(late, time.monotonic() - now, missed)
+        if log is not None:
+            t0 = time.perf_counter()
+            s = stats
+            log.append(record, s.cycles, s.last_lateness_s, s.last_compute_s, s.last_missed)
+            cost.add((time.perf_counter() - t0) * 1e6)
+    return cost, stats
+
+
+def telemetry_cost(seconds: float = 10.0) -> dict[str, float | int]:
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "telemetry.csv"
+        log = TelemetryLog(RotatingCsv(path, 50_000_000, 2))
+        cost, stats = run_loop(seconds, log)
+        log.close()
+        size = path.stat().st_size
+    _, base = run_loop(seconds, None)
+    return {
+        "telemetry_cost_us_p99": cost.percentile(0.99),
+        "telemetry_cost_us_max": round(cost.max_us, 1),
+        "telemetry_loop_jitter_p99_us": stats.jitter.percentile(0.99),
+        "no_telemetry_loop_jitter_p99_us": base.jitter.percentile(0.99),
+        "telemetry_rows": log.rows_written,
+        "telemetry_dropped": log.dropped,
+        "telemetry_bytes_per_row": round(size / max(1, log.rows_written), 1),
+    }
+
+
+if __name__ == "__main__":
+    print(json.dumps(telemetry_cost(), indent=2))
