@@ -1,8 +1,8 @@
 """Reading a telemetry log back (daemon/telemetry.py's CSV): every rotated part, oldest first.
 
 Parts written by one run continue each other; a restarted daemon begins again at cycle 1, so
-a drop in the `cycle` column is where one run ends and the next begins. A newest part whose
-last line was cut short (the daemon was killed mid-write) loses just that line.
+a drop in the `cycle` column is where one run ends and the next begins. A part whose last
+line was cut short (the daemon was killed mid-write, e.g. by the watchdog) loses that line.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ class TelemetryRun:
         return len(self.states)
 
 
-def _parse_file(path: Path, last: bool, bar: tqdm) -> tuple[list[np.ndarray], list[str], int]:
+def _parse_file(path: Path, bar: tqdm) -> tuple[list[np.ndarray], list[str], int]:
     try:
         handle = open(path, encoding="ascii", errors="replace", newline="")  # noqa: SIM115
     except OSError as exc:
@@ -64,8 +64,8 @@ def _parse_file(path: Path, last: bool, bar: tqdm) -> tuple[list[np.ndarray], li
             bar.update(len(line))
             fields = line.rstrip("\n").split(",")
             if len(fields) != len(COLUMNS) or not line.endswith("\n"):
-                if last and n == len(lines):
-                    skipped += 1  # cut short by a kill mid-write
+                if n == len(lines):
+                    skipped += 1  # cut short by a kill mid-write (the end of a run)
                     continue
                 raise TelemetryLogError(f"{path}:{n}: {len(fields)} fields, expected "
                                         f"{len(COLUMNS)}", EXIT_DATAERR)
@@ -92,7 +92,7 @@ def read_log(path: Path, show_progress: bool = False) -> TelemetryRun:
     with tqdm(total=total, unit="B", unit_scale=True, disable=not show_progress,
               desc=f"reading {len(files)} file(s)") as bar:
         for f in files:
-            c, s, k = _parse_file(f, f == path, bar)
+            c, s, k = _parse_file(f, bar)
             chunks += c
             states += s
             skipped += k

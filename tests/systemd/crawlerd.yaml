@@ -82,3 +82,7 @@ estimator:                # when the state is estimated, not given (crawlerd eva
     gyro_noise_density_radps_per_rthz: 2.4e-4
     gyro_bias_sigma_radps: 1.7e-3
     gyro_bias_walk_radps_per_rts: 2.0e-5
+telemetry:                # under ProtectSystem=strict only the unit's LogsDirectory is writable
+  path: /var/log/crawlerd/telemetry.csv
+  max_file_mb: 50
+  files_kept: 10

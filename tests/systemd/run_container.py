@@ -160,6 +160,11 @@ def check(out: Path, launched_s: float) -> tuple[list[str], dict[str, float]]:
         failures.append(f"after systemctl stop: {got}, expected {want}")
     if int(after.get("NRestarts", "0")) < 1:
         failures.append("the watchdog did not restart the service (NRestarts 0)")
+    telemetry = (out / "telemetry_files").read_text() if (out / "telemetry_files").exists() \
+        else ""
+    if not {"telemetry.csv", "telemetry.1.csv"} <= set(telemetry.split()):
+        failures.append("no telemetry of both runs (before and after the watchdog restart) in "
+                        f"the unit's LogsDirectory /var/log/crawlerd: {telemetry!r}")
     first = read_props(out / "first_start")
     if first.get("NRestarts") != "0":
         failures.append(f"the first start was not the first attempt: {first}")

@@ -53,6 +53,8 @@ systemctl show crawlerd -p Result -p ExecMainStatus -p ExecMainCode -p ActiveSta
 systemctl status --no-pager -l crawlerd > "$OUT/status" 2>&1
 systemctl stop crawlerd-sim
 journalctl -u crawlerd --no-pager -o short-monotonic > "$OUT/journal" 2>&1
+ls -l /var/log/crawlerd > "$OUT/telemetry_files" 2>&1
+cp /var/log/crawlerd/telemetry*.csv "$OUT/" 2>/dev/null
 journalctl -u crawlerd-sim --no-pager > "$OUT/journal-sim" 2>&1
 journalctl -b --no-pager -p warning > "$OUT/journal-warnings" 2>&1
 mark done
