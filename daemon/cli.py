@@ -57,7 +57,9 @@ def _run(args: argparse.Namespace) -> int:
     config = load_config(args.config)
     trajectory = load_scenario(resolve_scenario_path(config, args.config)).trajectory
     t = config.telemetry
-    telemetry = open_telemetry(t, resolve_path(t.path, args.config) if t.path else None)
+    telemetry = open_telemetry(t, resolve_path(t.path, args.config) if t.path else None,
+                               resolve_path(t.can_log, args.config) if t.can_log else None,
+                               config.can.bus_kwargs())
     daemon = Daemon(config, trajectory, telemetry=telemetry)
     notify = SdNotify()  # a no-op unless systemd set $NOTIFY_SOCKET
     try:

@@ -300,8 +300,17 @@ class TelemetrySection(Strict):
             raise ValueError("give a file path, or null for off")
         return v
 
+    @field_validator("can_log")
+    @classmethod
+    def _candump_suffix(cls, v: str | None) -> str | None:
+        if v is not None and not v.endswith(".log"):
+            raise ValueError("the candump format is written to a file named *.log")
+        return v
+
     @model_validator(mode="after")
-    def _distinct_files(self) -> TelemetrySection:
+    def _consistent_files(self) -> TelemetrySection:
+        if self.can_log is not None and self.path is None:
+            raise ValueError("can_log is written with the per-cycle log: set path too")
         if self.path is not None and self.path == self.can_log:
             raise ValueError(f"path and can_log are the same file ({self.path!r}): the CSV "
                              "and the CAN log would overwrite each other")

@@ -98,7 +98,8 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
     """Follow the config's scenario for `duration_s` (default: all of it); the summary.
 
     Writes the per-cycle telemetry to out_dir/telemetry.csv (the config's telemetry settings
-    but for the path) and the run's plot beside it.
+    but for the paths), the CAN traffic to out_dir/can.log if the config logs it, and the
+    run's plot beside them.
 
     `monitor_bus`: a listening node measures bus load and feedback-to-setpoint latency on
     the wire (it costs the process a thread, so it is for benchmarks).
@@ -112,8 +113,9 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
         notifier = can.Notifier(monitor_handle, [monitor], timeout=0.1)
     sys.setswitchinterval(0.0005)  # two busy threads: hand the GIL over within 0.5 ms
     telemetry_path = out_dir / "telemetry.csv"
-    daemon = Daemon(config, scenario.trajectory,
-                    telemetry=open_telemetry(config.telemetry, telemetry_path))
+    can_log = out_dir / "can.log" if config.telemetry.can_log else None
+    daemon = Daemon(config, scenario.trajectory, telemetry=open_telemetry(
+        config.telemetry, telemetry_path, can_log, config.can.bus_kwargs()))
     stop_vehicle = threading.Event()
     recorder, thread, closers = start_vehicle(config, scenario, daemon.sensors.local_address[1],
                                               stop_vehicle)

@@ -26,8 +26,10 @@ import threading
 import time
 from pathlib import Path
 
+from daemon.can_log import CanLog
 from daemon.config import TelemetrySection
 from daemon.loop import CycleRecord
+from daemon.rotation import shift_parts
 from daemon.yamlconf import ConfigError
 
 log = logging.getLogger("crawlerd.telemetry")
@@ -87,21 +89,6 @@ def format_row(record: CycleRecord, cycle: int, lateness_s: float, compute_s: fl
     return text + _TIMING % (lateness_s * 1e6, compute_s * 1e6, missed)
 
 
-def part_path(base: Path, index: int) -> Path:
-    """The index-th older part of a log: telemetry.csv → telemetry.<index>.csv (0: base)."""
-    return base if index == 0 else base.with_name(f"{base.stem}.{index}{base.suffix}")
-
-
-def log_parts(path: Path) -> list[Path]:
-    """The parts of a rotated log that exist, oldest first, ending with `path` itself."""
-    older = []
-    i = 1
-    while part_path(path, i).exists():
-        older.append(part_path(path, i))
-        i += 1
-    return [*reversed(older), path]
-
-
 class RotatingCsv:
     """A CSV file of at most `max_bytes`, with its header on every part, `files_kept` in all.
 
@@ -119,7 +106,7 @@ class RotatingCsv:
         self.rotations = 0
         path.parent.mkdir(parents=True, exist_ok=True)
         if path.exists() and path.stat().st_size > 0:
-            self._shift()
+            shift_parts(self.path, self.files_kept)
         self._open()
 
     def _open(self) -> None:
@@ -127,16 +114,9 @@ class RotatingCsv:
         self._file.write(self.header)
         self.size = len(self.header)
 
-    def _shift(self) -> None:
-        """Drop the oldest part; every other part moves one up; the path becomes part 1."""
-        part_path(self.path, self.files_kept - 1).unlink(missing_ok=True)
-        for i in range(self.files_kept - 2, -1, -1):
-            if part_path(self.path, i).exists():
-                part_path(self.path, i).rename(part_path(self.path, i + 1))
-
     def rotate(self) -> None:
         self._file.close()
-        self._shift()
+        shift_parts(self.path, self.files_kept)
         self.rotations += 1
         self._open()
 
@@ -161,11 +141,12 @@ class RotatingCsv:
 
 class TelemetryLog:
     """The loop's `append` into a bounded ring; a writer thread into `sink` (a RotatingCsv or
-    anything with write(lines), flush() and close())."""
+    anything with write(lines), flush() and close()); and the CanLog, if any, to close."""
 
     def __init__(self, sink: RotatingCsv, buffer_rows: int = 8192, every_n_cycles: int = 1,
-                 unix_offset_s: float | None = None) -> None:
+                 unix_offset_s: float | None = None, can_log: CanLog | None = None) -> None:
         self.sink = sink
+        self.can_log = can_log
         self.every_n_cycles = every_n_cycles
         self.unix_offset_s = (time.time() - time.monotonic() if unix_offset_s is None
                               else unix_offset_s)
@@ -229,6 +210,8 @@ class TelemetryLog:
 
     def close(self, timeout_s: float = 2.0) -> None:
         """Write what is buffered and close; gives up after timeout_s on a hung disk."""
+        if self.can_log is not None:
+            self.can_log.close()
         self._stop.set()
         self._thread.join(timeout_s)
         if self._thread.is_alive():
@@ -252,16 +235,26 @@ def resolve_path(path: str, config_path: Path) -> Path:
     return p if p.is_absolute() else config_path.parent / p
 
 
-def open_telemetry(section: TelemetrySection, path: Path | None) -> TelemetryLog | None:
-    """The configured log at `path` (None: off), writer started. A path that cannot be
-    created is a ConfigError naming it: the daemon refuses to start (exit 78) rather than
-    run blind."""
+def open_telemetry(section: TelemetrySection, path: Path | None, can_log: Path | None = None,
+                   bus_kwargs: dict[str, object] | None = None) -> TelemetryLog | None:
+    """The configured log at `path` (None: off), writer started, and with `can_log` the CAN
+    traffic of the bus `bus_kwargs` names. A path that cannot be created is a ConfigError
+    naming it: the daemon refuses to start (exit 78) rather than run blind."""
     if path is None:
         return None
+    max_bytes = int(section.max_file_mb * 1e6)
     try:
-        sink = RotatingCsv(path, int(section.max_file_mb * 1e6), section.files_kept)
+        sink = RotatingCsv(path, max_bytes, section.files_kept)
     except OSError as exc:
         raise ConfigError(f"telemetry.path {str(path)!r}: cannot write: {exc.strerror}") from exc
+    traffic = None
+    if can_log is not None:
+        try:
+            traffic = CanLog(bus_kwargs or {}, can_log, max_bytes, section.files_kept)
+        except OSError as exc:
+            sink.close()
+            raise ConfigError(f"telemetry.can_log {str(can_log)!r}: cannot write: "
+                              f"{exc.strerror}") from exc
     log.info("telemetry to %s (%.0f MB × %d files, every %d cycle(s))", path,
              section.max_file_mb, section.files_kept, section.every_n_cycles)
-    return TelemetryLog(sink, section.buffer_rows, section.every_n_cycles)
+    return TelemetryLog(sink, section.buffer_rows, section.every_n_cycles, can_log=traffic)

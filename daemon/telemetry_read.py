@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from daemon.telemetry import COLUMNS, HEADER, log_parts
+from daemon.rotation import log_parts
+from daemon.telemetry import COLUMNS, HEADER
 
 EXIT_DATAERR = 65  # sysexits EX_DATAERR: the file is not a crawlerd telemetry log
 EXIT_NOINPUT = 66  # sysexits EX_NOINPUT: no such log, or it cannot be read
