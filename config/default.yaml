@@ -83,3 +83,10 @@ estimator:                # when the state is estimated, not given (crawlerd eva
     gyro_noise_density_radps_per_rthz: 2.4e-4
     gyro_bias_sigma_radps: 1.7e-3
     gyro_bias_walk_radps_per_rts: 2.0e-5
+telemetry:                # every cycle's record as CSV (crawlerd plot LOG draws it)
+  path: null              # relative to this file; null: off (crawlerd demo always writes DIR/telemetry.csv)
+  max_file_mb: 50         # then telemetry.csv rotates to telemetry.1.csv, ... (≈ 280 B a row)
+  files_kept: 10          # parts on disk, the one written included: at most 500 MB
+  every_n_cycles: 1       # 1: every cycle (0.28 MB/s at 1 kHz: 500 MB hold the last 30 min)
+  buffer_rows: 8192       # rows queued while the disk is slow; beyond, dropped and counted
+  can_log: null           # CAN traffic in candump -l format (*.log, needs path); null: off
