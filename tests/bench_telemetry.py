@@ -5,7 +5,8 @@ as Daemon.run does, while the writer thread formats and writes them to a file; t
 the append call is the per-cycle cost (target ≤ 10 % of the 1 ms budget: 100 µs at p99). The
 loop's start lateness is measured with the writer and, for comparison, without telemetry,
 since the writer's share of the GIL shows up there rather than in the call. The switch
-interval is Python's default, as under `crawlerd run`.
+interval is Python's default, as under `crawlerd run`. The CAN log's cost to the loop is
+its bus.send on the virtual bus with and without the log's extra handle and Notifier.
 """
 
 from __future__ import annotations
@@ -15,6 +16,9 @@ import tempfile
 import time
 from pathlib import Path
 
+import can
+
+from daemon.can_log import CanLog
 from daemon.estimate import Estimate
 from daemon.kinematics import VirtualModel
 from daemon.loop import CycleRecord
@@ -55,6 +59,33 @@ def run_loop(seconds: float, log: TelemetryLog | None) -> tuple[Histogram, LoopS
     return cost, stats
 
 
+def send_cost(seconds: float, can_log: Path | None) -> Histogram:
+    """The loop's bus.send of 3 frames a cycle at 1 kHz on a virtual bus with a drive-side
+    handle, and with `can_log` also the CAN log's handle and its Notifier writing it."""
+    channel = f"bench-telemetry-{can_log is not None}"
+    loop_bus = can.Bus(interface="virtual", channel=channel)
+    drive_bus = can.Bus(interface="virtual", channel=channel)
+    traffic = CanLog({"interface": "virtual", "channel": channel}, can_log, 50_000_000,
+                     2) if can_log else None
+    frames = [can.Message(arbitration_id=i, data=bytes(8), is_extended_id=False)
+              for i in (0x201, 0x202, 0x80)]
+    cost = Histogram()
+    ticker = Ticker(PERIOD_S)
+    end = time.monotonic() + seconds
+    while ticker.wait()[0] < end:
+        for frame in frames:
+            t0 = time.perf_counter()
+            loop_bus.send(frame)
+            cost.add((time.perf_counter() - t0) * 1e6)
+        while drive_bus.recv(0) is not None:
+            pass
+    if traffic is not None:
+        traffic.close()
+    loop_bus.shutdown()
+    drive_bus.shutdown()
+    return cost
+
+
 def telemetry_cost(seconds: float = 10.0) -> dict[str, float | int]:
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "telemetry.csv"
@@ -63,6 +94,9 @@ def telemetry_cost(seconds: float = 10.0) -> dict[str, float | int]:
         log.close()
         size = path.stat().st_size
     _, base = run_loop(seconds, None)
+    with tempfile.TemporaryDirectory() as tmp:
+        with_log = send_cost(seconds / 2, Path(tmp) / "can.log")
+    without = send_cost(seconds / 2, None)
     return {
         "telemetry_cost_us_p99": cost.percentile(0.99),
         "telemetry_cost_us_max": round(cost.max_us, 1),
@@ -71,6 +105,8 @@ def telemetry_cost(seconds: float = 10.0) -> dict[str, float | int]:
         "telemetry_rows": log.rows_written,
         "telemetry_dropped": log.dropped,
         "telemetry_bytes_per_row": round(size / max(1, log.rows_written), 1),
+        "can_log_send_cost_us_p99": with_log.percentile(0.99),
+        "no_can_log_send_cost_us_p99": without.percentile(0.99),
     }
 
 
