@@ -103,25 +103,29 @@ class RotatingCsv:
         self.max_bytes = max_bytes
         self.files_kept = files_kept
         self.header = header
-        self.rotations = 0
         path.parent.mkdir(parents=True, exist_ok=True)
         if path.exists() and path.stat().st_size > 0:
             shift_parts(self.path, self.files_kept)
         self._open()
 
     def _open(self) -> None:
-        self._file = open(self.path, "w", encoding="ascii", newline="")  # noqa: SIM115
-        self._file.write(self.header)
-        self.size = len(self.header)
+        """Open the current part: a new one with its header, or (after a failed rotation)
+        the one still there, appended to."""
+        self._file = open(self.path, "a", encoding="ascii", newline="")  # noqa: SIM115
+        self.size = self._file.tell()
+        if self.size == 0:
+            self._file.write(self.header)
+            self.size = len(self.header)
 
     def rotate(self) -> None:
         self._file.close()
         shift_parts(self.path, self.files_kept)
-        self.rotations += 1
         self._open()
 
     def write(self, lines: list[str]) -> None:
         """Append whole lines, starting a new part before a line that would overflow."""
+        if self._file.closed:  # a rotation failed (disk full, read-only): try again
+            self._open()
         chunk: list[str] = []
         for line in lines:
             if self.size + len(line) > self.max_bytes:
@@ -201,7 +205,7 @@ class TelemetryLog:
             else:
                 self.sink.write(lines)
                 self.rows_written += len(lines)
-        except (OSError, ValueError) as exc:  # ValueError: a part left closed by a failure
+        except OSError as exc:
             if self.write_errors == 0:
                 log.error("telemetry write to %s failed: %s (rows are dropped and counted)",
                           getattr(self.sink, "path", "the sink"), exc)

@@ -168,8 +168,10 @@ def test_a_full_disk_is_counted_not_raised(tmp_path):
 
 
 def config_with(tmp_path, telemetry: str):
+    """config/default.yaml with its telemetry section replaced."""
     text = (config_dir() / "default.yaml").read_text().replace(
         "scenarios/s_curve.yaml", str(config_dir() / "scenarios" / "s_curve.yaml"))
+    text = text[:text.index("\ntelemetry:") + 1]
     path = tmp_path / "c.yaml"
     path.write_text(text + textwrap.dedent(telemetry))
     return path
