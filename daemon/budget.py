@@ -1,9 +1,11 @@
 """Figures a tuner wants from a config, derived without running anything: the law's
-dynamics at the nominal speed, the CAN bus load the loop will cause, the loop's time budget."""
+dynamics at the nominal speed, the CAN bus load the loop will cause, the loop's time budget,
+the telemetry's disk use."""
 
 from __future__ import annotations
 
 from daemon.config import CrawlerdConfig
+from daemon.telemetry import TYPICAL_ROW_BYTES
 from drivers.bus_load import Traffic, load_pct
 
 #: CanopenTrackDrives' statusword (TPDO2) inhibit time: the most often it can come.
@@ -35,4 +37,18 @@ def derived_figures(config: CrawlerdConfig, nominal_speed_mps: float) -> dict[st
         "natural_frequency_radps": round(wn, 4),
         "can_bus_load_pct": round(load_pct(planned_traffic(config), config.can.bitrate), 2),
         "loop_period_us": round(config.loop.period_s * 1e6, 1),
+        **telemetry_figures(config),
+    }
+
+
+def telemetry_figures(config: CrawlerdConfig) -> dict[str, object]:
+    """The CSV's write rate, how far back the kept files reach, how long a stalled disk is
+    ridden out before rows are dropped."""
+    t = config.telemetry
+    rows_per_s = config.loop.rate_hz / t.every_n_cycles
+    mb_per_s = rows_per_s * TYPICAL_ROW_BYTES / 1e6
+    return {
+        "telemetry_mb_per_s": round(mb_per_s, 3),
+        "telemetry_history_min": round(t.files_kept * t.max_file_mb / mb_per_s / 60, 1),
+        "telemetry_buffer_s": round(t.buffer_rows / rows_per_s, 2),
     }

@@ -49,6 +49,7 @@ COLUMNS = (
     "lateness_us", "compute_us", "deadlines_missed",
 )
 HEADER = ",".join(COLUMNS) + "\n"
+TYPICAL_ROW_BYTES = 276  # a tracking cycle's row (make bench: telemetry_bytes_per_row)
 
 _DESIRED = ",%.4f,%.6f,%.6f,%.6f,%.6f,%.6f"
 _ESTIMATE = ",%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f"

@@ -22,6 +22,7 @@ from daemon.telemetry import (
     BLOCK_ROWS,
     COLUMNS,
     HEADER,
+    TYPICAL_ROW_BYTES,
     RotatingCsv,
     TelemetryLog,
     format_row,
@@ -252,3 +253,16 @@ def test_plot_from_the_log_of_a_real_demo_run(tmp_path, capsys):
     assert estimated.get_xdata() == pytest.approx(xs, nan_ok=True)
     assert desired.get_ydata() == pytest.approx(
         [float(r["y_desired_m"]) if r["y_desired_m"] else math.nan for r in rows], nan_ok=True)
+
+
+def test_check_config_tells_the_disk_rate_and_how_far_back_the_files_reach(tmp_path, capsys):
+    assert abs(len(format_row(record(1000), 1000, 20e-6, 150e-6, 0, 1.8e9))
+               - TYPICAL_ROW_BYTES) < 0.1 * TYPICAL_ROW_BYTES
+    path = config_with(tmp_path, "telemetry:\n  path: t.csv\n  max_file_mb: 10\n"
+                                 "  files_kept: 3\n  every_n_cycles: 10\n  buffer_rows: 500\n")
+    assert main(["check-config", str(path)]) == 0
+    out = capsys.readouterr().out
+    mb_per_s = 100 * TYPICAL_ROW_BYTES / 1e6
+    assert f"telemetry_mb_per_s: {round(mb_per_s, 3)}" in out
+    assert f"telemetry_history_min: {round(30 / mb_per_s / 60, 1)}" in out
+    assert "telemetry_buffer_s: 5.0" in out  # 500 rows at 100 rows/s
