@@ -35,7 +35,7 @@ from daemon.yamlconf import ConfigError
 log = logging.getLogger("crawlerd.telemetry")
 
 FLUSH_INTERVAL_S = 0.05  # the writer's period: at most this much telemetry is lost in a crash
-BLOCK_ROWS = 64          # rows formatted per GIL hold of the writer (≈ 0.2 ms)
+BLOCK_ROWS = 16          # rows formatted per GIL hold of the writer: 0.1–0.3 ms (6–19 µs a row)
 YIELD_S = 0.0001         # writer's pause between blocks: the loop thread takes the GIL
 
 COLUMNS = (
