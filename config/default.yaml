@@ -6,6 +6,8 @@ vehicle:
   track_width_m: 0.08     # b
 loop:
   rate_hz: 1000           # the paper's 1 ms control period
+  realtime_priority: 50   # SCHED_FIFO for the loop thread (0: normal); the unit allows it
+  lock_memory: false      # mlockall: no page faults inside a cycle
 controller:
   kind: proposed          # proposed | conventional | fixed-icr | pure-pursuit
   gains:                  # eq. 15; or {time_constant_s, damping, natural_frequency_radps,
@@ -39,7 +41,8 @@ drives:                   # CANopen CiA 402, profile velocity mode
   heartbeat:
     daemon_node_id: 127
     producer_period_s: 0.01    # the daemon's heartbeat
-    consumer_timeout_s: 0.1    # a drive quick-stops when the daemon's heartbeat is this late
+    consumer_timeout_s: 0.3    # a drive quick-stops when the daemon's heartbeat is this late
+                               # (0.1 s on a vehicle; a shared VM host stalls ~0.1 s at times)
     drive_period_s: 0.1
   ramps:
     accel_mps2: 4.0

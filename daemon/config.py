@@ -36,6 +36,9 @@ class VehicleSection(Strict):
 
 class LoopSection(Strict):
     rate_hz: Annotated[float, Field(ge=10, le=5000, allow_inf_nan=False)] = 1000.0
+    # 0: normal scheduling; 1-99: SCHED_FIFO for the loop thread (daemon/scheduling.py)
+    realtime_priority: Annotated[int, Field(ge=0, le=99)] = 0
+    lock_memory: bool = False  # mlockall: no page faults inside a cycle
 
     @property
     def period_s(self) -> float:

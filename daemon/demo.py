@@ -22,6 +22,7 @@ import can
 
 from daemon.config import CrawlerdConfig
 from daemon.loop import CycleRecord
+from daemon.scheduling import realtime
 from daemon.service import Daemon, resolve_scenario_path
 from daemon.telemetry import open_telemetry
 from drivers.bus_monitor import BusMonitor
@@ -88,8 +89,13 @@ def start_vehicle(config: CrawlerdConfig, scenario: Scenario, port: int,
                            invert_left=d.invert_left, invert_right=d.invert_right,
                            emitter=emitter)
     recorder = TruthRecorder(vehicle)
-    thread = threading.Thread(target=run_realtime, args=(recorder, stop, 1000.0),
-                              name="simulated-vehicle", daemon=True)
+    priority = max(0, config.loop.realtime_priority - 1)  # the hardware, just below the loop
+
+    def pace() -> None:
+        with realtime(priority, lock_memory=False):
+            run_realtime(recorder, stop, 1000.0)
+
+    thread = threading.Thread(target=pace, name="simulated-vehicle", daemon=True)
     thread.start()
     return recorder, thread, [emitter.close, *(b.shutdown for b in buses)]
 

@@ -25,6 +25,7 @@ from daemon.kinematics import ModelLimits
 from daemon.limits import SetpointLimiter
 from daemon.loop import ZERO, ControlLoop, CycleRecord, run_fixed_rate
 from daemon.samples import GnssFix, ImuSample, Pose
+from daemon.scheduling import realtime
 from daemon.stats import LoopStats
 from daemon.telemetry import TelemetryLog
 from daemon.ticker import Ticker
@@ -151,8 +152,9 @@ class Daemon:
                 on_cycle(record)
 
         try:
-            run_fixed_rate(loop, Ticker(self.config.loop.period_s, self.clock),
-                           self.stop_requested.is_set, each_cycle, self.clock)
+            with realtime(c.loop.realtime_priority, c.loop.lock_memory):
+                run_fixed_rate(loop, Ticker(self.config.loop.period_s, self.clock),
+                               self.stop_requested.is_set, each_cycle, self.clock)
         finally:
             self.drives.disable()
             log.info("stopped: %s", self.stats.summary())

@@ -292,15 +292,18 @@ class DriveEmulator:
         """Handle received frames, then the timers: ramps, heartbeats, timeouts, TPDOs."""
         dt = 0.0 if self._now_s is None else max(0.0, now_s - self._now_s)
         self._now_s = now_s
+        drained = False
         for _ in range(_MAX_FRAMES_PER_PROCESS):
             msg = self._bus.recv(0.0)
             if msg is None:
+                drained = True
                 break
             self._on_frame(msg)
         if self._pending_fault is not None:
             self._enter_fault(self._pending_fault, ERROR_REGISTER_GENERIC)
             self._pending_fault = None
-        self._watch_consumer(now_s)
+        if drained:  # with frames still queued, a heartbeat may be among them
+            self._watch_consumer(now_s)
         self._ramp(dt)
         self._network.service(now_s)
         self._send_event_pdos(now_s)
