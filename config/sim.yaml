@@ -21,4 +21,5 @@ sim:
   origin_alt_m: 0.0
   seed: 7                            # sensor noise; omit for the scenario's own seed
   rate_hz: 1000                      # real-time step rate
+  realtime_priority: 0               # 1-99: SCHED_FIFO for the stepping thread, where allowed
   status_period_s: 10

@@ -21,6 +21,7 @@ import ctypes
 import ctypes.util
 import logging
 import os
+import threading
 from collections.abc import Iterator
 
 log = logging.getLogger("crawlerd")
@@ -47,10 +48,10 @@ def _fifo(priority: int) -> tuple[int, os.sched_param] | None:
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except OSError as exc:
-        log.warning("SCHED_FIFO %d refused (%s): the loop runs at normal priority",
-                    priority, exc.strerror)
+        log.warning("SCHED_FIFO %d refused (%s): thread %s runs at normal priority",
+                    priority, exc.strerror, threading.current_thread().name)
         return None
-    log.info("loop thread at SCHED_FIFO %d", priority)
+    log.info("thread %s at SCHED_FIFO %d", threading.current_thread().name, priority)
     return before
 
 

@@ -21,6 +21,7 @@ import can
 import numpy as np
 
 from daemon.paths import config_dir
+from daemon.scheduling import realtime
 from daemon.stats import LoopStats
 from daemon.yamlconf import ConfigError
 from drivers.can_bus import UnconfinedTransportError, open_can_bus
@@ -112,7 +113,8 @@ def run_sim(section: SimSection, scenario_path: Path | None = None,
 
     def pace() -> None:
         try:
-            run_realtime(stepped, stop, section.rate_hz, clock, stats=stats)
+            with realtime(section.realtime_priority, lock_memory=False):
+                run_realtime(stepped, stop, section.rate_hz, clock, stats=stats)
         except Exception as exc:  # the vehicle is dead: say why and end the process
             failed.append(exc)
             log.exception("simulation stopped by an error")

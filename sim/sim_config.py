@@ -44,6 +44,7 @@ class SimSection(Strict):
     origin_alt_m: Annotated[float, Field(ge=-500, le=9000, allow_inf_nan=False)] = 0.0
     seed: Annotated[int, Field(ge=0)] | None = None  # None: the scenario's sensor seed
     rate_hz: Annotated[float, Field(gt=0, le=10_000, allow_inf_nan=False)] = 1000.0
+    realtime_priority: Annotated[int, Field(ge=0, le=99)] = 0  # SCHED_FIFO for the stepping
     status_period_s: Annotated[float, Field(gt=0, allow_inf_nan=False)] = 10.0
 
     @model_validator(mode="after")

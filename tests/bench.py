@@ -100,7 +100,7 @@ def loop_cross_process(config_path: Path, folder: Path) -> dict[str, object]:
     scenario = load_config(config_path).trajectory.scenario
     sim_cfg = folder / "cross-sim.yaml"
     sim_cfg.write_text(f"sim:\n  scenario: {scenario}\n  can: {MULTICAST_BUS}\n"
-                       "  mavlink_connection: udpout:127.0.0.1:14550\n")
+                       "  mavlink_connection: udpout:127.0.0.1:14550\n  realtime_priority: 49\n")
     stats = folder / "cross.json"
     crawlerd = str(ROOT / ".venv" / "bin" / "crawlerd")
     try:
