@@ -12,6 +12,7 @@ from typing import Annotated, Any, TypeVar
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Discriminator, Tag, ValidationError
+from yaml.constructor import SafeConstructor
 
 Loc = tuple[str | int, ...]
 M = TypeVar("M", bound=BaseModel)
@@ -45,7 +46,10 @@ def _construct(node: yaml.Node, loc: Loc, lines: dict[Loc, int], source: str) ->
     if isinstance(node, yaml.MappingNode):
         out: dict[Any, Any] = {}
         for key_node, value_node in node.value:
-            key = yaml.safe_load(yaml.serialize(key_node))
+            if not isinstance(key_node, yaml.ScalarNode):
+                raise ConfigError(f"{source}:{key_node.start_mark.line + 1}: a key must be a "
+                                  f"name, not a {key_node.id}")
+            key = _scalar(key_node, loc, source)
             if key in out:
                 raise ConfigError(
                     f"{source}:{key_node.start_mark.line + 1}: key '{key}' appears twice")
@@ -54,19 +58,36 @@ def _construct(node: yaml.Node, loc: Loc, lines: dict[Loc, int], source: str) ->
         return out
     if isinstance(node, yaml.SequenceNode):
         return [_construct(item, (*loc, i), lines, source) for i, item in enumerate(node.value)]
-    return yaml.safe_load(yaml.serialize(node))
+    return _scalar(node, loc, source)
+
+
+def _scalar(node: yaml.Node, loc: Loc, source: str) -> Any:
+    """A scalar's value, by the safe loader's constructor on the node itself (a round trip
+    through yaml.serialize failed on an empty value, `key:`). PyYAML's constructors raise
+    plain ValueError or TypeError on some values (a date like 2001-99-99, an integer of more
+    than 4300 digits), a YAMLError on a tag or a merge key (<<) the safe loader does not
+    take: all become the file's ConfigError."""
+    try:
+        return SafeConstructor().construct_object(node, deep=True)
+    except (yaml.YAMLError, ValueError, TypeError) as exc:
+        key = ".".join(str(p) for p in loc) or "(top level)"
+        reason = str(exc).splitlines()[0]
+        raise ConfigError(f"{source}:{node.start_mark.line + 1}: {key}: cannot read "
+                          f"{str(node.value)[:40]!r}: {reason}") from None
 
 
 def parse_yaml(text: str, source: str) -> tuple[Any, dict[Loc, int]]:
     """Parse YAML text into plain data plus a map from key path to line number."""
     try:
         node = yaml.compose(text, Loader=yaml.SafeLoader)
+        lines: dict[Loc, int] = {}
+        if node is None:
+            return {}, lines
+        return _construct(node, (), lines, source), lines
     except yaml.YAMLError as exc:
         raise ConfigError(f"{source}: not valid YAML: {exc}") from exc
-    lines: dict[Loc, int] = {}
-    if node is None:
-        return {}, lines
-    return _construct(node, (), lines, source), lines
+    except RecursionError:  # nesting thousands deep, or an alias inside its own anchor
+        raise ConfigError(f"{source}: nested too deep (or a recursive alias)") from None
 
 
 def _line_of(loc: Loc, lines: dict[Loc, int]) -> int | None:
@@ -111,5 +132,7 @@ def load(model: type[M], path: Path) -> M:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read: {exc.strerror}") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not UTF-8 text: {exc.reason} at byte {exc.start}") from None
     data, lines = parse_yaml(text, str(path))
     return validate(model, data, str(path), lines)
