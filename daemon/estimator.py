@@ -68,6 +68,13 @@ _PHI_IDX = np.array([X * N + TH, Y * N + TH, X * N + K, Y * N + K, X * N + A, Y 
 SLOT_EVERY_S = 0.02
 # Below this track speed difference a surprising gyro reading is blamed on the bias, not a.
 INFLATE_MIN_DELTA_MPS = 0.05
+# Samples beyond these bounds are no measurement (the drivers' own limits are far inside):
+# refused and counted in `inputs_rejected`. One NaN would poison the state for good, a NaN
+# time of validity broke the history lookup, and an infinite heading makes math.cos raise.
+MAX_INPUT_SPEED_MPS = 100.0
+MAX_INPUT_RATE_RADPS = 100.0
+MAX_INPUT_ACCEL_MPS2 = 1000.0
+MAX_INPUT_DISTANCE_M = 1e9
 
 
 @dataclass(frozen=True, slots=True)
@@ -167,14 +174,29 @@ class VirtualModelFilter:
         self.gnss_resets = 0
         self.gyro_rejected = 0
         self.gyro_inflations = 0
+        self.inputs_rejected = 0
+        self._speeds_now = (0.0, 0.0)
 
     # -- per cycle ------------------------------------------------------------------------
     def step(self, t: float, track: TrackSample, imu: ImuSample | None,
              fix: GnssFix | None) -> Estimate:
-        """Predict from this cycle's belt travel; correct with what came; return the estimate."""
-        self._predict(track)
+        """Predict from this cycle's belt travel; correct with what came; return the estimate.
+
+        A sample that fails `_usable_*` is dropped and counted: a track sample as if none
+        came (no travel, the last speeds)."""
+        if _usable_track(track):
+            self._predict(track)
+            self._speeds_now = (track.right_speed_mps, track.left_speed_mps)
+        else:
+            self.inputs_rejected += 1
+        if imu is not None and not _usable_imu(imu):
+            self.inputs_rejected += 1
+            imu = None
+        if fix is not None and not _usable_fix(fix):
+            self.inputs_rejected += 1
+            fix = None
         x = self.x
-        vr, vl = track.right_speed_mps, track.left_speed_mps
+        vr, vl = self._speeds_now
         cr = self._corr
         self._rows.append((t, x[X], x[Y], x[TH], 0.5 * (vr + vl), vr - vl, cr[0], cr[1], cr[2]))
         self._steps += 1
@@ -312,6 +334,8 @@ class VirtualModelFilter:
     def _speed_sum_at(self, t: float) -> tuple[float, int]:
         """Running sum of v_r − v_l, and the count of samples, up to time t."""
         speeds = self._speeds
+        if not speeds:  # no usable track sample yet
+            return 0.0, 0
         i = len(speeds) - 1
         while i > 0 and speeds[i][0] > t:
             i -= 1
@@ -344,7 +368,7 @@ class VirtualModelFilter:
         while j >= 0 and slots[j][0] > t_s + 1e-9:
             j -= 1
         row = self._row_at(t_v)
-        if j < 0 or row is None or not _finite_fix(fix):
+        if j < 0 or row is None:
             self.gnss_stale += 1
             return False
         M = self._T
@@ -379,8 +403,8 @@ class VirtualModelFilter:
     def _row_at(self, t_v: float) -> tuple[float, ...] | None:
         """The last history row at or before t_v (rows are one loop period apart)."""
         rows = self._rows
-        if not rows or rows[0][0] > t_v + 1e-9:
-            return None
+        if not rows or rows[0][0] > t_v + 1e-9 or t_v > rows[-1][0] + self.period_s:
+            return None  # before the history, or after now (int() below overflowed on it)
         i = len(rows) - 1 - int((rows[-1][0] - t_v) / self.period_s)
         i = min(max(i, 0), len(rows) - 1)
         while i > 0 and rows[i][0] > t_v + 1e-9:
@@ -467,7 +491,24 @@ def _nis2(S: np.ndarray, y: np.ndarray) -> float:
     return float((d * y[0] * y[0] - (b + c) * y[0] * y[1] + a * y[1] * y[1]) / det)
 
 
-def _finite_fix(fix: GnssFix) -> bool:
-    return all(math.isfinite(v) for v in (fix.east_m, fix.north_m, fix.vel_east_mps,
-                                          fix.vel_north_mps, fix.sigma_m, fix.sigma_vel_mps)) \
-        and fix.sigma_m > 0.0 and fix.sigma_vel_mps > 0.0
+def _within(bound: float, *values: float) -> bool:
+    """All values in [−bound, bound]; False for NaN."""
+    return all(-bound <= v <= bound for v in values)
+
+
+def _usable_track(s: TrackSample) -> bool:
+    return math.isfinite(s.t_s) and _within(MAX_INPUT_SPEED_MPS, s.left_speed_mps,
+                                            s.right_speed_mps) \
+        and _within(MAX_INPUT_DISTANCE_M, s.left_position_m, s.right_position_m)
+
+
+def _usable_imu(s: ImuSample) -> bool:
+    return math.isfinite(s.t_s) and _within(MAX_INPUT_RATE_RADPS, s.gyro_z_radps) \
+        and _within(MAX_INPUT_ACCEL_MPS2, s.accel_x_mps2, s.accel_y_mps2)
+
+
+def _usable_fix(fix: GnssFix) -> bool:
+    return math.isfinite(fix.t_s) and _within(MAX_INPUT_DISTANCE_M, fix.east_m, fix.north_m) \
+        and _within(MAX_INPUT_SPEED_MPS, fix.vel_east_mps, fix.vel_north_mps) \
+        and 0.0 < fix.sigma_m <= MAX_INPUT_DISTANCE_M \
+        and 0.0 < fix.sigma_vel_mps <= MAX_INPUT_SPEED_MPS
