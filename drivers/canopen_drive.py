@@ -273,9 +273,12 @@ class _Drive:
         self.last_heartbeat_s = self.clock()
 
     def on_emcy(self, entry: canopen.emcy.EmcyError) -> None:
-        """canopen's EmcyConsumer keeps every EMCY in `log` forever: keep only the last few."""
+        """canopen's EmcyConsumer keeps every EMCY in `log` forever, and every one since the
+        last error reset in `active`: keep only the last few of each (a drive repeating its
+        EMCY, or garbage on its COB-ID, grew them without bound)."""
         self.emcy_code = entry.code
         del self.node.emcy.log[:-16]
+        del self.node.emcy.active[:-16]
 
     def status(self) -> DriveStatus:
         fault = self.statusword is not None and bool(self.statusword & cia402.STATUSWORD_FAULT)

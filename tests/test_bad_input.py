@@ -467,3 +467,18 @@ def test_samples_that_crashed_the_estimator_are_refused_and_counted(track, imu, 
     assert est.inputs_rejected + est.gnss_stale >= 1
     good = est.step(0.002, TrackSample(0.002, 0.1, 0.1, 0.0002, 0.0002), None, None)
     assert math.isfinite(good.pose.x_m)
+
+
+def test_a_stream_of_emcy_frames_keeps_the_drive_status_bounded(drives_on_a_bus):
+    """canopen kept every EMCY since the last error reset in `active`: random EMCY frames
+    grew it (and each status()) without bound."""
+    drives, sender, _ = drives_on_a_bus
+    for code in range(0x1000, 0x1000 + 300):
+        sender.send(bi.frame(bi.COB_EMCY + bi.LEFT, code.to_bytes(2, "little") + bytes(6)))
+        if code % 64 == 0:
+            drives.poll()
+    drives.poll()
+    left = drives.status().left
+    assert left.last_emcy_code == 0x1000 + 299
+    assert len(left.active_emcy_codes) <= 16
+    assert left.active_emcy_codes[-1] == 0x1000 + 299
