@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: venv demo test lint bench clean hil-setup hil systemd-setup systemd-test install
+.PHONY: venv demo test lint bench fuzz clean hil-setup hil systemd-setup systemd-test install
 
 venv: $(STAMP)
 
@@ -26,6 +26,11 @@ lint: venv
 
 bench: venv
 	$(BIN)/python -m tests.bench
+
+# Bad input (issue 5): 1,000,000 random CAN frames and MAVLink messages over the decoders and
+# the closed loop under random input; exits 1 on a crash or a setpoint outside limits.
+fuzz: venv
+	$(BIN)/python -m tests.fuzz --frames 1000000
 
 # HIL: qemu, a stock Debian kernel with vcan (into .hil-cache/) and virtme-ng; idempotent.
 hil-setup: venv

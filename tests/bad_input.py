@@ -130,6 +130,25 @@ def frame(arbitration_id: int, data: bytes, *, extended: bool = False, remote: b
                        data=None if remote else data, is_fd=len(data) > 8)
 
 
+WELL_FORMED_DLC = {COB_TPDO1: 8, COB_TPDO2: 2, COB_EMCY: 8, COB_HEARTBEAT: 1}
+
+
+def expected_verdict(msg: can.Message, limit_counts: float) -> str | None:
+    """What the drives must do with a frame outside bring-up: None (not ours: ignore),
+    "rejected", or "accepted"."""
+    if msg.is_extended_id or msg.is_error_frame or msg.arbitration_id not in OUR_IDS:
+        return None
+    if msg.is_remote_frame:
+        return "rejected"
+    base = msg.arbitration_id & ~0x7F
+    if WELL_FORMED_DLC.get(base) != len(msg.data):
+        return "rejected"  # wrong DLC, or an SDO response nobody asked for
+    if base == COB_TPDO1:
+        velocity = int.from_bytes(msg.data[:4], "little", signed=True)
+        return "accepted" if abs(velocity) <= limit_counts else "rejected"
+    return "accepted"
+
+
 @dataclass
 class WireCheck:
     """Decodes every RPDO1 the daemon sends and checks it: |v| ≤ vmax, and while enabled

@@ -32,6 +32,7 @@ from daemon.yamlconf import ConfigError
 from drivers.canopen_drive import CanopenTrackDrives
 from drivers.mavlink_decode import DecoderConfig, MavlinkDecoder
 from tests import bad_input as bi
+from tests import fuzz
 from tests.manual_clock import ManualClock
 
 SCALE = float(os.environ.get("BAD_INPUT_EXAMPLES", "1"))
@@ -91,23 +92,6 @@ def sensor_message(draw):
 
 # ---- CAN -----------------------------------------------------------------------------------
 
-def expected_verdict(msg: can.Message, limit_counts: float) -> str | None:
-    """What the drives must do with a frame outside bring-up: None (not ours: ignore),
-    "rejected", or "accepted"."""
-    if msg.is_extended_id or msg.is_error_frame or msg.arbitration_id not in bi.OUR_IDS:
-        return None
-    if msg.is_remote_frame:
-        return "rejected"
-    base = msg.arbitration_id & ~0x7F
-    size = {bi.COB_TPDO1: 8, bi.COB_TPDO2: 2, bi.COB_EMCY: 8, bi.COB_HEARTBEAT: 1}.get(base)
-    if size != len(msg.data):
-        return "rejected"  # wrong DLC, or an SDO response nobody asked for
-    if base == bi.COB_TPDO1:
-        velocity = int.from_bytes(msg.data[:4], "little", signed=True)
-        return "accepted" if abs(velocity) <= limit_counts else "rejected"
-    return "accepted"
-
-
 @pytest.fixture(scope="module")
 def drives_on_a_bus():
     channel = f"crawlerd-bad-frames-{os.getpid()}"
@@ -119,7 +103,7 @@ def drives_on_a_bus():
     sender.shutdown()
 
 
-@budget(200)
+@budget(300)
 @given(frames=st.lists(can_frames(), max_size=40),
        setpoint=st.tuples(wild, wild))
 def test_any_frame_off_the_bus_is_counted_once_and_never_raises(drives_on_a_bus, frames,
@@ -136,7 +120,7 @@ def test_any_frame_off_the_bus_is_counted_once_and_never_raises(drives_on_a_bus,
     after = drives.status()
     for node, side in ((bi.LEFT, "left"), (bi.RIGHT, "right")):
         limit = units[bi.NODES.index(node)].feedback_limit_counts
-        verdicts = [expected_verdict(m, limit) for m in frames
+        verdicts = [bi.expected_verdict(m, limit) for m in frames
                     if m.arbitration_id & 0x7F == node]
         was, now = getattr(before, side), getattr(after, side)
         assert now.rejected - was.rejected == verdicts.count("rejected")
@@ -171,7 +155,7 @@ def cycle_input(draw):
     return frames, samples, dt
 
 
-@budget(40)
+@budget(100)
 @given(cycles=st.lists(cycle_input(), min_size=1, max_size=30))
 def test_garbage_into_the_running_loop_never_puts_a_setpoint_outside_limits(loop_rig, cycles):
     """The brought-up loop against emulated drives, with garbage frames and made-up samples
@@ -187,7 +171,7 @@ def test_garbage_into_the_running_loop_never_puts_a_setpoint_outside_limits(loop
     limit = max(u.feedback_limit_counts for u in rig.wire.units)
     malformed = 0
     for frames, samples, dt in cycles:
-        malformed += [expected_verdict(m, limit) for m in frames].count("rejected")
+        malformed += [bi.expected_verdict(m, limit) for m in frames].count("rejected")
         rig.sensors.queued.extend(samples)
         rig.cycle(frames, dt)
     for _ in range(20):  # and it keeps running afterwards
@@ -236,7 +220,7 @@ def mutated_stream(draw):
     return bytes(data)
 
 
-@budget(150)
+@budget(200)
 @given(pieces=st.lists(mutated_stream(), min_size=1, max_size=4), datagram=st.booleans(),
        source=st.sampled_from(["gps_raw_int", "global_position_int"]),
        imu=st.sampled_from(["highres_imu", "scaled_imu", "raw_imu"]))
@@ -248,7 +232,7 @@ def test_mutated_mavlink_never_raises_and_every_message_is_accounted_for(pieces,
     bi.check_decoder_accounting(dec)
 
 
-@budget(200)
+@budget(250)
 @given(messages=st.lists(sensor_message(), min_size=1, max_size=6),
        source=st.sampled_from(["gps_raw_int", "global_position_int"]),
        imu=st.sampled_from(["highres_imu", "scaled_imu", "raw_imu"]))
@@ -267,7 +251,7 @@ TIME_STEP_US = st.one_of(st.integers(1, 20_000), st.integers(-(10**7), 0),
                          st.integers(10**6, 10**13), st.sampled_from([0]))
 
 
-@budget(150)
+@budget(300)
 @given(steps=st.lists(st.tuples(TIME_STEP_US, st.floats(0.0, 2.0)), min_size=2, max_size=60),
        start_us=st.sampled_from([1, 10**9, 1_700_000_000 * 10**6, 2**64 - 10**8]),
        name=st.sampled_from(["HIGHRES_IMU", "GPS_RAW_INT", "ATTITUDE"]))
@@ -311,7 +295,7 @@ def make_filter(t0: float = 0.0) -> VirtualModelFilter:
                               Pose(0.0, 0.0, 0.0))
 
 
-@budget(150)
+@budget(300)
 @given(inputs=st.lists(st.tuples(
     st.one_of(st.floats(0.0, 0.01), st.sampled_from([0.0, 5.0, 3600.0, 1e9])),
     st.builds(TrackSample, wild, wild, wild, wild, wild),
@@ -380,7 +364,7 @@ def text_mutation(draw):
     return text
 
 
-@budget(120)
+@budget(300)
 @given(text=text_mutation())
 def test_mutated_config_text_is_loaded_or_refused_with_a_config_error(config_file, text):
     path = config_file
@@ -404,7 +388,7 @@ yaml_value = st.recursive(
     max_leaves=6)
 
 
-@budget(100)
+@budget(250)
 @given(changes=st.lists(st.tuples(st.sampled_from(LEAVES), yaml_value), min_size=1,
                         max_size=3))
 def test_mutated_config_values_are_loaded_or_refused_naming_the_key(config_file, changes):
@@ -419,6 +403,21 @@ def test_mutated_config_values_are_loaded_or_refused_naming_the_key(config_file,
     assert_refused_cleanly(path)
 
 
+# ---- the fuzz run (make fuzz), whole ---------------------------------------------------------
+
+@pytest.mark.slow
+def test_a_million_random_frames_and_messages_crash_nothing_and_leave_no_setpoint_unchecked():
+    """tests/fuzz.py at its default size (about 20 s here); CRAWLERD_FUZZ_FRAMES changes it."""
+    frames = int(os.environ.get("CRAWLERD_FUZZ_FRAMES", "1000000"))
+    fig = fuzz.run(frames, mavlink_share=0.3, loop_cycles=20_000, seed=1, bus_every=20)
+    assert (fig.crashes, fig.setpoints_outside, fig.bad_samples, fig.miscounted) == (0, 0, 0, 0), \
+        fig.problems
+    assert fig.can_frames + fig.mavlink_messages >= frames
+    assert fig.can_rejected_counted == fig.can_rejected_expected > 0
+    assert fig.mavlink_rejected_counted > 0 and fig.mavlink_samples > 0
+    assert fig.loop_setpoints_checked >= 2 * 20_000 and fig.loop_rejected_counted > 0
+
+
 # ---- regressions: what the properties above found ------------------------------------------
 
 @pytest.mark.parametrize(("text", "says"), [
@@ -429,7 +428,7 @@ def test_mutated_config_values_are_loaded_or_refused_naming_the_key(config_file,
     ("{a: 1}: 2\n", ":1: a key must be a name, not a mapping"),
     ("loop:\n  <<: {rate_hz: 100}\n", ":2: loop: cannot read '<<'"),
     ("loop: !!python/object:os.system x\n", ":1: loop: cannot read 'x'"),
-    ("a: " + "[" * 5000 + "]" * 5000 + "\n", ": nested too deep"),
+    ("a: " + "[" * 2000 + "]" * 2000 + "\n", ": nested too deep"),
     ("a: &a [*a]\n", ": nested too deep (or a recursive alias)"),
 ])
 def test_config_that_crashed_the_loader_is_refused_naming_the_line(tmp_path, text, says):
