@@ -107,7 +107,9 @@ class ControllerSection(Strict):
 
 
 class LimitsSection(Strict):
-    max_speed_mps: Positive = 1.5
+    # At most the drives' feedback plausibility limit (DriveUnits.feedback_limit_mps): faster,
+    # the daemon would refuse the feedback of the speeds it commands (and DriveUnits raised).
+    max_speed_mps: Annotated[float, Field(gt=0, le=5.0, allow_inf_nan=False)] = 1.5
     max_accel_mps2: Positive = 3.0
 
     def resolve(self) -> SetpointLimits:
@@ -180,6 +182,17 @@ class DrivesSection(Strict):
     step_timeout_s: Positive = 0.5  # per CiA 402 state change during bring-up
     heartbeat: HeartbeatSection = HeartbeatSection()
     ramps: RampsSection = RampsSection()
+
+    @model_validator(mode="after")
+    def _units_fit_int32(self) -> DrivesSection:
+        """DriveUnits refuses (at `crawlerd run`, with a traceback) units in which its
+        feedback plausibility limit overflows the INT32 velocity objects: say it here."""
+        try:
+            DriveUnits(self.counts_per_rev, self.gear_ratio, self.sprocket_radius_m)
+        except ValueError as exc:
+            raise ValueError(f"counts_per_rev × gear_ratio / (2π sprocket_radius_m) is too "
+                             f"fine: {exc}") from None
+        return self
 
     @model_validator(mode="after")
     def _distinct_nodes(self) -> DrivesSection:

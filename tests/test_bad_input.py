@@ -335,12 +335,25 @@ def config_file(tmp_path_factory) -> Path:
 
 def assert_refused_cleanly(path: Path) -> None:
     """load_config either accepts the file or raises ConfigError naming the file (and the
-    line and key where there is one); never any other exception."""
+    line and key where there is one), never any other exception; and what it accepts, the
+    daemon can build its parts from (as Daemon and Daemon.run do)."""
     try:
-        load_config(path)
+        config = load_config(path)
     except ConfigError as exc:
         message = str(exc)
         assert WHERE.match(message) and message.startswith(str(path)), message
+        return
+    build_parts(config)
+
+
+def build_parts(c) -> None:
+    vmax = c.limits.max_speed_mps
+    c.drives.units("left", vmax), c.drives.units("right", vmax)
+    c.drives.heartbeat.resolve(), c.drives.ramps.resolve(), c.limits.resolve()
+    c.estimator.filter.resolve(), c.estimator.imu.resolve(), c.estimator.direct.resolve()
+    gains = c.controller.gains.resolve()
+    assert all(map(math.isfinite, (gains.kx, gains.ky, gains.ktheta))), gains
+    c.controller.pure_pursuit.resolve(), c.controller.fixed_icr.resolve()
 
 
 @st.composite
@@ -382,7 +395,8 @@ DEFAULT_DATA = yaml.safe_load(DEFAULT_TEXT)
 LEAVES = leaves(DEFAULT_DATA)
 yaml_value = st.recursive(
     st.one_of(st.none(), st.booleans(), st.integers(), any_float, st.text(max_size=10),
-              st.sampled_from([10**400, -(10**30), 1e-320, "1e999", "nan", "", "0x10"])),
+              st.sampled_from([10**400, -(10**30), 1e-320, "1e999", "nan", "", "0x10", 2**24,
+                               1e12, 1e200, 1e-200])),
     lambda children: st.lists(children, max_size=3)
     | st.dictionaries(st.text(max_size=5), children, max_size=3),
     max_leaves=6)
@@ -437,6 +451,15 @@ def test_config_that_crashed_the_loader_is_refused_naming_the_line(tmp_path, tex
     with pytest.raises(ConfigError) as refused:
         load_config(path)
     assert str(refused.value).startswith(f"{path}{says}")
+
+
+def test_drive_units_that_overflow_int32_are_refused_by_the_loader(tmp_path):
+    """A config the loader took made DriveUnits raise ValueError when `crawlerd run` built
+    the drives (found with counts_per_rev 8095823)."""
+    path = tmp_path / "crawlerd.yaml"
+    path.write_text(DEFAULT_TEXT.replace("counts_per_rev: 4096 ", "counts_per_rev: 8095823 "))
+    with pytest.raises(ConfigError, match=r"crawlerd.yaml:\d+: drives = .*too fine"):
+        load_config(path)
 
 
 def test_config_that_is_not_utf8_is_refused(tmp_path):
