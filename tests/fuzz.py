@@ -90,7 +90,9 @@ class Figures:
 
 
 def _crash(fig: Figures, where: str) -> None:
-    fig.problem("crashes", f"{where}: {traceback.format_exc(limit=-3)}")
+    """One line: what was fed, where it raised, and the exception."""
+    lines = traceback.format_exc(limit=-1).strip().splitlines()
+    fig.problem("crashes", f"{where[:300]}: {' | '.join(line.strip() for line in lines[1:])}")
 
 
 def wild_float(rng: random.Random, scale: float = 10.0) -> float:
@@ -393,7 +395,7 @@ def fuzz_loop(cycles: int, rng: random.Random, fig: Figures, pool: list[bytes]) 
         fig.loop_setpoints_checked += rig.wire.frames
         status = rig.drives.status()
         fig.loop_rejected_counted += status.left.rejected + status.right.rejected
-        fig.loop_estimator_rejected += rig.loop.estimator.inputs_rejected
+        fig.loop_estimator_rejected += getattr(rig.loop.estimator, "inputs_rejected", 0)
         for what in rig.wire.outside:
             fig.problem("setpoints_outside", what)
         for _ in range(rig.setpoints_outside):
