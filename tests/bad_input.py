@@ -24,7 +24,7 @@ from daemon.kinematics import ModelLimits
 from daemon.limits import SetpointLimiter
 from daemon.loop import ControlLoop
 from daemon.paths import config_dir
-from daemon.samples import CrawlerSetpoint, GnssFix, ImuSample, Pose
+from daemon.samples import CrawlerSetpoint, GnssFix, ImuSample, Pose, TrackSample
 from daemon.stats import LoopStats
 from drivers import cia402
 from drivers.canopen_drive import CanopenTrackDrives, HeartbeatSettings
@@ -210,6 +210,25 @@ class ListSensors:
         return out
 
 
+class TamperedTrack:
+    """The real drives, except that poll() hands the loop `next` instead of the decoded
+    sample when one is set: the decoders cannot produce a NaN sample, the loop must still
+    survive one."""
+
+    def __init__(self, drives: CanopenTrackDrives) -> None:
+        self.drives = drives
+        self.next: TrackSample | None = None
+
+    def poll(self) -> TrackSample | None:
+        sample = self.drives.poll()
+        if self.next is not None:
+            sample, self.next = self.next, None
+        return sample
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.drives, name)
+
+
 @dataclass
 class LoopRig:
     """The daemon's ControlLoop over real CanopenTrackDrives and two emulated drives on one
@@ -223,6 +242,7 @@ class LoopRig:
     watch: can.BusABC
     sensors: ListSensors
     loop: ControlLoop
+    tamper: TamperedTrack
     wire: WireCheck
     buses: list[can.BusABC]
     setpoints_outside: int = 0
@@ -244,9 +264,11 @@ class LoopRig:
         return "operation enabled" not in (status.left.state, status.right.state) or \
             status.left.state != status.right.state
 
-    def cycle(self, frames: Iterable[can.Message] = (), dt_s: float = PERIOD_S) -> None:
+    def cycle(self, frames: Iterable[can.Message] = (), dt_s: float = PERIOD_S,
+              track: TrackSample | None = None) -> None:
         for msg in frames:
             self.inject.send(msg)
+        self.tamper.next = track
         self.clock.now_s = round(self.clock.now_s + dt_s, 9)
         now = self.clock()
         last = self.loop.limiter.last
@@ -290,11 +312,13 @@ def make_loop_rig(config: CrawlerdConfig = CONFIG) -> LoopRig:
                                   c.controller.pure_pursuit.resolve(),
                                   c.controller.fixed_icr.resolve())
     sensors = ListSensors()
-    loop = ControlLoop(drives, sensors, estimator, controller, trajectory,
+    tamper = TamperedTrack(drives)
+    loop = ControlLoop(tamper, sensors, estimator, controller, trajectory,
                        SetpointLimiter(c.limits.resolve(), c.loop.period_s),
                        LoopStats(c.loop.period_s), clock())
     wire = WireCheck((left_units, right_units), c.limits.max_speed_mps,
                      c.limits.max_accel_mps2 * c.loop.period_s)
-    rig = LoopRig(drives, emulators, clock, buses[3], buses[4], sensors, loop, wire, buses)
+    rig = LoopRig(drives, emulators, clock, buses[3], buses[4], sensors, loop, tamper, wire,
+                  buses)
     rig.bring_up()
     return rig

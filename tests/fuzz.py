@@ -20,8 +20,9 @@ setpoint outside limits, any bad sample or any miscounted rejection.
   every message it framed.
 - Closed loop: the daemon's ControlLoop over real drives and two emulated ones
   (tests/bad_input.LoopRig), with garbage frames, wild but well-formed feedback, made-up
-  samples (NaN, ±Inf, 1e308, any time), decoded mutated MAVLink and clock jumps; every RPDO1
-  the daemon sends is checked against ±max_speed and max_accel·period.
+  IMU, GNSS and track samples (NaN, ±Inf, 1e308, any time), decoded mutated MAVLink and
+  clock jumps; every RPDO1 the daemon sends is checked against ±max_speed and
+  max_accel·period.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from dataclasses import asdict, dataclass, field
 
 import can
 
-from daemon.samples import CrawlerSetpoint, GnssFix, ImuSample
+from daemon.samples import CrawlerSetpoint, GnssFix, ImuSample, TrackSample
 from drivers.canopen_drive import CanopenTrackDrives
 from drivers.mavlink_decode import MavlinkDecoder
 from tests import bad_input as bi
@@ -383,10 +384,14 @@ def fuzz_loop(cycles: int, rng: random.Random, fig: Figures, pool: list[bytes]) 
                 cursor = (cursor + count) % len(pool)
                 rig.sensors.queued.extend(_feed(dec, data, now, True, fig))
             fig.loop_samples += len(rig.sensors.queued)
+            track = None
+            if rng.random() < 0.02:  # what no decoder sends, in place of the drives' sample
+                track = TrackSample(now + wild_float(rng, 1.0),
+                                    *(wild_float(rng, 3.0) for _ in range(4)))
             r = rng.random()
             dt = bi.PERIOD_S if r < 0.98 else 0.0 if r < 0.99 else rng.uniform(0.01, 2.0)
             try:
-                rig.cycle(frames, dt)
+                rig.cycle(frames, dt, track)
             except Exception:
                 _crash(fig, f"ControlLoop.cycle with {frames}")
             fig.loop_frames += len(frames)

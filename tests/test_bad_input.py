@@ -152,17 +152,18 @@ def cycle_input(draw):
         st.builds(ImuSample, wild, wild, wild, wild),
         st.builds(GnssFix, wild, wild, wild, wild, wild, wild, wild)), max_size=2))
     dt = draw(st.sampled_from([bi.PERIOD_S] * 8 + [0.0, 0.05, 3.0]))
-    return frames, samples, dt
+    track = draw(st.none() | st.none() | st.builds(TrackSample, wild, wild, wild, wild, wild))
+    return frames, samples, dt, track
 
 
 @budget(100)
 @given(cycles=st.lists(cycle_input(), min_size=1, max_size=30))
 def test_garbage_into_the_running_loop_never_puts_a_setpoint_outside_limits(loop_rig, cycles):
     """The brought-up loop against emulated drives, with garbage frames and made-up samples
-    (NaN, ±Inf, 1e308, any time of validity) each cycle: no cycle raises, every RPDO1 on the
-    wire is within ±max_speed and max_accel·period of the last, and the drives count what
-    they refused. A garbage statusword quick-stops a drive for good, so the rig is brought
-    up again when that happened."""
+    (IMU, GNSS and track samples with NaN, ±Inf, 1e308, any time of validity) each cycle: no
+    cycle raises, every RPDO1 on the wire is within ±max_speed and max_accel·period of the
+    last, and the drives and the estimator count what they refused. A garbage statusword
+    quick-stops a drive for good, so the rig is brought up again when that happened."""
     rig = loop_rig
     if rig.latched():
         rig.bring_up()
@@ -170,16 +171,21 @@ def test_garbage_into_the_running_loop_never_puts_a_setpoint_outside_limits(loop
     rejected = status.left.rejected + status.right.rejected
     limit = max(u.feedback_limit_counts for u in rig.wire.units)
     malformed = 0
-    for frames, samples, dt in cycles:
+    refused = rig.loop.estimator.inputs_rejected
+    for frames, samples, dt, track in cycles:
         malformed += [bi.expected_verdict(m, limit) for m in frames].count("rejected")
         rig.sensors.queued.extend(samples)
-        rig.cycle(frames, dt)
+        rig.cycle(frames, dt, track)
     for _ in range(20):  # and it keeps running afterwards
         rig.cycle()
     assert rig.wire.outside == []
     assert rig.setpoints_outside == 0
     status = rig.drives.status()
     assert status.left.rejected + status.right.rejected - rejected >= malformed
+    nonfinite_tracks = sum(1 for *_, track in cycles if track is not None
+                           and not all(map(math.isfinite, (getattr(track, f)
+                                                           for f in track.__slots__))))
+    assert rig.loop.estimator.inputs_rejected - refused >= nonfinite_tracks
 
 
 # ---- MAVLink -------------------------------------------------------------------------------
