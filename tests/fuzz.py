@@ -2,7 +2,7 @@
 the closed loop under random input; prints its figures and exits 1 on any crash, any
 setpoint outside limits, any bad sample or any miscounted rejection.
 
-    python -m tests.fuzz --frames 1000000 [--seed 1] [--loop-cycles 10000] [--json FILE]
+    python -m tests.fuzz --frames 1000000 [--seed 1] [--loop-cycles 20000] [--json FILE]
 
 `--frames` counts CAN frames plus MAVLink messages; `--mavlink-share` of them are MAVLink.
 - CAN: frames on our COB-IDs (TPDO1/TPDO2/EMCY/heartbeat/SDO response, both nodes) and
@@ -13,8 +13,8 @@ setpoint outside limits, any bad sample or any miscounted rejection.
   `frames_rx` counters must match. Setpoints of any value (NaN, ±Inf, huge) are sent between
   bursts and the RPDO1 frames checked on the wire.
 - MAVLink: a pool of valid frames (every numeric field sometimes at its type's extreme, NaN
-  or ±Inf; sender times on a random walk that goes backwards, repeats and jumps), fed in
-  order through fresh decoders, as datagrams and as a stream, with bytes flipped, cut,
+  or ±Inf; sender times 5 ms apart that now and then repeat, step back, stop at 0 or jump),
+  fed in order through fresh decoders, as datagrams and as a stream, with bytes flipped, cut,
   dropped, duplicated or spliced, and datagrams of random bytes. Each sample out is checked
   (finite, in range, not after its arrival), and each decoder's counters must account for
   every message it framed.
