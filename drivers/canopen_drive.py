@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import can
 import canopen
+from canopen.nmt import NMT_STATES
 from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
 from daemon.samples import CrawlerSetpoint, TrackSample
@@ -368,7 +369,10 @@ class CanopenTrackDrives(TrackDrives):
 
         def route(msg: can.Message) -> None:
             # Outside bring-up no SDO is pending, and canopen would queue the frame forever.
-            if len(msg.data) != dlc or (base == COB_SDO_TX and not self._sdo_open):
+            # A heartbeat state canopen does not know (bit 7 is the toggle bit) became its
+            # node's NMT state, and the next NMT command of bring_up raised KeyError.
+            if len(msg.data) != dlc or (base == COB_SDO_TX and not self._sdo_open) or (
+                    base == COB_HEARTBEAT and msg.data[0] & 0x7F not in NMT_STATES):
                 drive.rejected += 1
                 return
             try:

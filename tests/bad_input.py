@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import can
+from canopen.nmt import NMT_STATES
 
 from daemon.config import CrawlerdConfig, load_config
 from daemon.controllers import build_controller
@@ -146,6 +147,8 @@ def expected_verdict(msg: can.Message, limit_counts: float) -> str | None:
     if base == COB_TPDO1:
         velocity = int.from_bytes(msg.data[:4], "little", signed=True)
         return "accepted" if abs(velocity) <= limit_counts else "rejected"
+    if base == COB_HEARTBEAT:
+        return "accepted" if msg.data[0] & 0x7F in NMT_STATES else "rejected"
     return "accepted"
 
 

@@ -369,7 +369,13 @@ def fuzz_loop(cycles: int, rng: random.Random, fig: Figures, pool: list[bytes]) 
     try:
         for i in range(cycles):
             if i % 50 == 0 and rig.latched():
-                rig.bring_up()
+                try:
+                    rig.bring_up()
+                except Exception:
+                    _crash(fig, "bring_up after garbage")
+                    fig.loop_bring_ups += rig.bring_ups
+                    rig.close()
+                    rig = bi.make_loop_rig()
             frames = loop_frames(rng, limit) if rng.random() < 0.3 else []
             if rng.random() < 0.05:
                 node = rng.choice(bi.NODES)

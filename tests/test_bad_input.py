@@ -510,3 +510,17 @@ def test_a_stream_of_emcy_frames_keeps_the_drive_status_bounded(drives_on_a_bus)
     assert left.last_emcy_code == 0x1000 + 299
     assert len(left.active_emcy_codes) <= 16
     assert left.active_emcy_codes[-1] == 0x1000 + 299
+
+
+def test_a_heartbeat_with_an_unknown_nmt_state_is_refused_and_bring_up_still_works():
+    """Found by the fuzz run: a garbage heartbeat (state 0x4F) became canopen's NMT state of
+    the node, and the next bring_up raised KeyError from canopen's NMT command logging."""
+    rig = bi.make_loop_rig()
+    try:
+        before = rig.drives.status().left.rejected
+        rig.cycle([bi.frame(bi.COB_HEARTBEAT + bi.LEFT, bytes([0x4F]))])
+        assert rig.drives.status().left.rejected == before + 1
+        rig.bring_up()
+        assert rig.drives.status().left.state == "operation enabled"
+    finally:
+        rig.close()

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import can
 import pytest
+from canopen.nmt import NMT_STATES
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -353,5 +354,7 @@ def test_garbage_frames_are_counted_never_raised(rig, base, node, data, remote):
     if base == 0x180 and well_formed:
         velocity = int.from_bytes(data[:4], "little", signed=True)
         well_formed = abs(velocity) <= LEFT_UNITS.feedback_limit_counts
+    if base == 0x700 and well_formed:  # an NMT state canopen knows (bit 7: toggle)
+        well_formed = data[0] & 0x7F in NMT_STATES
     assert after.rejected - before.rejected == (0 if well_formed else 1)
     assert after.frames_rx - before.frames_rx == (1 if well_formed else 0)
