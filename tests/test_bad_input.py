@@ -14,7 +14,10 @@ from __future__ import annotations
 
 import math
 import os
+import random
 import re
+import threading
+import time
 from pathlib import Path
 
 import can
@@ -30,6 +33,7 @@ from daemon.paths import config_dir
 from daemon.samples import CrawlerSetpoint, GnssFix, ImuSample, Pose, TrackSample
 from daemon.yamlconf import ConfigError
 from drivers.canopen_drive import CanopenTrackDrives
+from drivers.drive_interface import DriveError
 from drivers.mavlink_decode import DecoderConfig, MavlinkDecoder
 from tests import bad_input as bi
 from tests import fuzz
@@ -520,6 +524,41 @@ def test_a_heartbeat_with_an_unknown_nmt_state_is_refused_and_bring_up_still_wor
         before = rig.drives.status().left.rejected
         rig.cycle([bi.frame(bi.COB_HEARTBEAT + bi.LEFT, bytes([0x4F]))])
         assert rig.drives.status().left.rejected == before + 1
+        rig.bring_up()
+        assert rig.drives.status().left.state == "operation enabled"
+    finally:
+        rig.close()
+
+
+def test_garbage_during_bring_up_ends_in_success_or_a_drive_error():
+    """Random frames on the daemon's identifiers, half of them SDO responses nobody asked
+    for, while bring_up blocks on SDO: it enables the drives or raises DriveError naming
+    one, never anything else, and a clean bring-up afterwards works."""
+    rig = bi.make_loop_rig()
+    limit = max(u.feedback_limit_counts for u in rig.wire.units)
+    stop = threading.Event()
+
+    def inject(rng: random.Random) -> None:
+        while not stop.is_set():
+            msg = fuzz.random_frame(rng, bi.OUR_IDS, limit)
+            if rng.random() < 0.5:
+                msg = bi.frame(bi.COB_SDO_TX + rng.choice(bi.NODES), rng.randbytes(8))
+            if msg.arbitration_id not in bi.EMULATOR_IDS:
+                rig.inject.send(msg)
+            time.sleep(0.0005)
+
+    try:
+        for seed in range(3):
+            stop.clear()
+            thread = threading.Thread(target=inject, args=(random.Random(seed),))
+            thread.start()
+            try:
+                rig.bring_up()
+            except DriveError:
+                pass
+            finally:
+                stop.set()
+                thread.join()
         rig.bring_up()
         assert rig.drives.status().left.state == "operation enabled"
     finally:
