@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import can
 import canopen
+from canopen.nmt import NMT_STATES
 from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
 from daemon.samples import CrawlerSetpoint, TrackSample
@@ -275,9 +276,12 @@ class _Drive:
         self.last_heartbeat_s = self.clock()
 
     def on_emcy(self, entry: canopen.emcy.EmcyError) -> None:
-        """canopen's EmcyConsumer keeps every EMCY in `log` forever: keep only the last few."""
+        """canopen's EmcyConsumer keeps every EMCY in `log` forever, and every one since the
+        last error reset in `active`: keep only the last few of each (a drive repeating its
+        EMCY, or garbage on its COB-ID, grew them without bound)."""
         self.emcy_code = entry.code
         del self.node.emcy.log[:-16]
+        del self.node.emcy.active[:-16]
 
     def status(self) -> DriveStatus:
         fault = self.statusword is not None and bool(self.statusword & cia402.STATUSWORD_FAULT)
@@ -367,7 +371,10 @@ class CanopenTrackDrives(TrackDrives):
 
         def route(msg: can.Message) -> None:
             # Outside bring-up no SDO is pending, and canopen would queue the frame forever.
-            if len(msg.data) != dlc or (base == COB_SDO_TX and not self._sdo_open):
+            # A heartbeat state canopen does not know (bit 7 is the toggle bit) became its
+            # node's NMT state, and the next NMT command of bring_up raised KeyError.
+            if len(msg.data) != dlc or (base == COB_SDO_TX and not self._sdo_open) or (
+                    base == COB_HEARTBEAT and msg.data[0] & 0x7F not in NMT_STATES):
                 drive.rejected += 1
                 return
             try:
