@@ -40,33 +40,43 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-def _construct(node: yaml.Node, loc: Loc, lines: dict[Loc, int], source: str) -> Any:
+# libyaml's composer where PyYAML has it: the pure-Python one took 9 of a config's 27 ms, and
+# a reload parses in a process that shares the machine with the loop.
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def _construct(node: yaml.Node, loc: Loc, lines: dict[Loc, int], source: str,
+               scalar: yaml.constructor.SafeConstructor) -> Any:
+    """Plain data from a node tree, recording each key's line. Scalars and keys go through the
+    safe constructor directly: a serialise and re-parse per node took two thirds of a
+    config's parse time."""
     lines.setdefault(loc, node.start_mark.line + 1)  # a key's own line wins over its value's
     if isinstance(node, yaml.MappingNode):
         out: dict[Any, Any] = {}
         for key_node, value_node in node.value:
-            key = yaml.safe_load(yaml.serialize(key_node))
+            key = scalar.construct_object(key_node, deep=True)
             if key in out:
                 raise ConfigError(
                     f"{source}:{key_node.start_mark.line + 1}: key '{key}' appears twice")
             lines[(*loc, key)] = key_node.start_mark.line + 1
-            out[key] = _construct(value_node, (*loc, key), lines, source)
+            out[key] = _construct(value_node, (*loc, key), lines, source, scalar)
         return out
     if isinstance(node, yaml.SequenceNode):
-        return [_construct(item, (*loc, i), lines, source) for i, item in enumerate(node.value)]
-    return yaml.safe_load(yaml.serialize(node))
+        return [_construct(item, (*loc, i), lines, source, scalar)
+                for i, item in enumerate(node.value)]
+    return scalar.construct_object(node, deep=True)
 
 
 def parse_yaml(text: str, source: str) -> tuple[Any, dict[Loc, int]]:
     """Parse YAML text into plain data plus a map from key path to line number."""
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        node = yaml.compose(text, Loader=_LOADER)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{source}: not valid YAML: {exc}") from exc
     lines: dict[Loc, int] = {}
     if node is None:
         return {}, lines
-    return _construct(node, (), lines, source), lines
+    return _construct(node, (), lines, source, yaml.constructor.SafeConstructor()), lines
 
 
 def _line_of(loc: Loc, lines: dict[Loc, int]) -> int | None:
