@@ -47,6 +47,7 @@ def _sim(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from daemon.config import load_config
     from daemon.notify import SdNotify
+    from daemon.reloader import Reloader
     from daemon.service import Daemon, StartError, resolve_scenario_path
     from daemon.supervise import serve
     from sim.scenario import load_scenario
@@ -57,7 +58,8 @@ def _run(args: argparse.Namespace) -> int:
     daemon = Daemon(config, trajectory)
     notify = SdNotify()  # a no-op unless systemd set $NOTIFY_SOCKET
     try:
-        serve(daemon, notify, args.duration)
+        serve(daemon, notify, args.duration,
+              reloader=Reloader(args.config, config, daemon.tuning))
     except StartError as exc:
         logging.getLogger("crawlerd").error("%s", exc)
         return EXIT_UNAVAILABLE
@@ -152,7 +154,10 @@ def build_parser() -> argparse.ArgumentParser:
         description="Bring both drives up over CAN (CiA 402), wait for GPS/IMU over MAVLink, "
                     "track the config's trajectory at the loop rate, and on SIGTERM/SIGINT or "
                     "at the trajectory's end ramp to zero and disable the drives (exit 0). "
-                    "Exit 69 if the drives would not enable or the sensors stayed silent.")
+                    "SIGHUP re-reads the config file: gains, limits and estimator noise change at "
+                    "a cycle boundary, a refused file leaves the old settings (README, Live "
+                    "tuning). Exit 69 if the drives would not enable or the sensors stayed "
+                    "silent.")
     run.add_argument("--config", type=Path, required=True, metavar="FILE",
                      help="vehicle config (config/vehicle.example.yaml, config/hil.yaml)")
     run.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import can
-from pydantic import Field, field_validator, model_validator
+from pydantic import Discriminator, Field, Tag, field_validator, model_validator
 
 from daemon.control import Gains
 from daemon.controllers import PurePursuitSettings
@@ -20,7 +20,7 @@ from daemon.estimator import FilterSettings, ImuNoise
 from daemon.kinematics import VirtualModel
 from daemon.limits import SetpointLimits
 from daemon.paths import config_dir
-from daemon.yamlconf import Strict, load
+from daemon.yamlconf import TAG_PREFIX, Strict, load
 from drivers.canopen_drive import HeartbeatSettings, ProfileRamps
 from drivers.cia402 import DriveUnits
 
@@ -96,9 +96,22 @@ class PurePursuitSection(Strict):
         return PurePursuitSettings(**self.model_dump())
 
 
+def _gains_form(value: object) -> str:
+    """The gains' form by their keys, so an error names the key alone (not both forms')."""
+    dynamics = isinstance(value, DynamicsGains) or (
+        isinstance(value, dict) and bool(value.keys() & DynamicsGains.model_fields.keys()))
+    return f"{TAG_PREFIX}{'dynamics' if dynamics else 'direct'}"
+
+
+GainsForm = Annotated[
+    Annotated[DirectGains, Tag(f"{TAG_PREFIX}direct")]
+    | Annotated[DynamicsGains, Tag(f"{TAG_PREFIX}dynamics")],
+    Discriminator(_gains_form)]
+
+
 class ControllerSection(Strict):
     kind: Literal["proposed", "conventional", "fixed-icr", "pure-pursuit"] = "proposed"
-    gains: DirectGains | DynamicsGains = DirectGains()
+    gains: GainsForm = DirectGains()
     filter_cutoff_hz: Positive = 10.0
     hold_min_omega_radps: Positive = 0.01
     hold_min_curvature_per_m: Positive = 0.02

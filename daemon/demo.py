@@ -3,7 +3,8 @@
 The daemon speaks CANopen to the vehicle's emulated drives over a python-can `virtual` bus
 (in-process) and hears its GPS/IMU as MAVLink over UDP on 127.0.0.1; the vehicle moves by
 the track–soil model in its own thread. The vehicle's truth is sampled in its own thread, so
-scoring never takes a lock on the daemon's loop.
+scoring never takes a lock on the daemon's loop. SIGHUP re-reads the config file, as under
+`crawlerd run` (live tuning: `kill -HUP <pid>` while the demo drives).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import signal
 import sys
 import threading
 import time
@@ -22,6 +24,7 @@ import can
 
 from daemon.config import CrawlerdConfig
 from daemon.loop import CycleRecord
+from daemon.reloader import Reloader
 from daemon.service import Daemon, resolve_scenario_path
 from drivers.bus_monitor import BusMonitor
 from sim.hardware import SimulatedVehicle, VehicleTruth, compile_plant
@@ -100,7 +103,7 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
     the wire (it costs the process a thread, so it is for benchmarks).
     """
     scenario = load_scenario(resolve_scenario_path(config, config_path))
-    config = demo_config(config)
+    started, config = config, demo_config(config)
     monitor = notifier = None
     if monitor_bus:
         monitor_handle = can.Bus(interface="virtual", channel=config.can.channel)
@@ -112,6 +115,9 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
     recorder, thread, closers = start_vehicle(config, scenario, daemon.sensors.local_address[1],
                                               stop_vehicle)
     estimates: list[CycleRecord] = []
+    reloader = Reloader(config_path, started, daemon.tuning)
+    reloader.start()
+    old_hup = signal.signal(signal.SIGHUP, lambda _n, _f: reloader.request())
     try:
         daemon.bring_up()
         daemon.wait_for_sensors()
@@ -128,6 +134,8 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
         daemon.run(on_cycle)
         timer.cancel()
     finally:
+        signal.signal(signal.SIGHUP, old_hup)
+        reloader.close()
         stop_vehicle.set()
         thread.join()
         daemon.close()
@@ -138,6 +146,7 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
             monitor_handle.shutdown()
     summary = {"scenario": scenario.name, "duration_s": round(duration, 3),
                **score(daemon, recorder.samples, until), **daemon.summary(),
+               "reloads_applied": reloader.accepted, "reloads_refused": reloader.refused,
                "failure": daemon.failure}
     if monitor is not None:
         summary.update(monitor.summary(config.can.bitrate))

@@ -107,6 +107,43 @@ class FilterSettings:
     flush_every_steps: int = 10
 
 
+@dataclass(frozen=True, slots=True)
+class FilterTuning:
+    """What the filter derives from its settings and the gyro's figures. Built apart from
+    the filter (χ² quantiles are scipy calls) so that a live retune, on the loop thread, is
+    a few assignments: `VirtualModelFilter.retune`.
+
+    `cap`: the slip parameters' and the bias's prior variances, which their variance never
+    grows beyond; `qrate`: random-walk variance per second; `q_odo`, `q_head`: per metre of
+    travel and of track speed difference travelled; `r_gyro`: one gyro sample's variance;
+    `gate_gyro`, `gate2`: the χ² thresholds of gyro inflation and of the GNSS gates.
+    """
+
+    settings: FilterSettings
+    cap: np.ndarray
+    qrate: np.ndarray
+    q_odo: float
+    q_head: float
+    r_gyro: float
+    gate_gyro: float
+    gate2: float
+
+    @staticmethod
+    def of(settings: FilterSettings, imu: ImuNoise) -> FilterTuning:
+        s = settings
+        prior = np.array([0.0, 0.0, 0.0, s.initial_speed_ratio_sigma,
+                          s.initial_inverse_tread_sigma_per_m, s.initial_icr_ratio_sigma,
+                          s.initial_icr_ratio_sigma, imu.gyro_bias_sigma_radps]) ** 2
+        return FilterTuning(
+            s, np.where(np.arange(N) >= K, prior, np.inf),
+            np.array([0.0, 0.0, 0.0, s.speed_ratio_walk_per_rts, s.inverse_tread_walk_per_m_rts,
+                      s.icr_ratio_walk_per_rts, s.icr_ratio_walk_per_rts,
+                      imu.gyro_bias_walk_radps_per_rts]) ** 2,
+            s.odometry_sigma_m_per_rtm ** 2, s.heading_sigma_rad_per_rtm ** 2,
+            imu.gyro_sigma_radps ** 2, float(chi2.isf(s.gyro_inflation_probability, 1)),
+            float(chi2.ppf(s.gate_probability, 2)))
+
+
 class VirtualModelFilter:
     """The EKF above; `step` once per loop cycle."""
 
@@ -115,27 +152,17 @@ class VirtualModelFilter:
                  initial_model: VirtualModel | None = None) -> None:
         s = settings
         m = initial_model or VirtualModel.ideal(limits.tread_m)
-        self.settings = s
         self.period_s = period_s
         self.limits = limits
         self.a_bounds = (1.0 / (limits.max_tread_ratio * limits.tread_m),
                          1.0 / (limits.min_tread_ratio * limits.tread_m))
         self.x = [pose.x_m, pose.y_m, pose.theta_rad, 1.0, 1.0 / m.tread_m,
                   m.y_m / m.tread_m, -m.x_m / m.tread_m, 0.0]
-        prior = np.array([s.initial_position_sigma_m, s.initial_position_sigma_m,
-                          s.initial_heading_sigma_rad, s.initial_speed_ratio_sigma,
-                          s.initial_inverse_tread_sigma_per_m, s.initial_icr_ratio_sigma,
-                          s.initial_icr_ratio_sigma, imu.gyro_bias_sigma_radps]) ** 2
-        self.P = np.diag(prior)
-        self._cap = np.where(np.arange(N) >= K, prior, np.inf)
-        self._qrate = np.array([0.0, 0.0, 0.0, s.speed_ratio_walk_per_rts,
-                                s.inverse_tread_walk_per_m_rts, s.icr_ratio_walk_per_rts,
-                                s.icr_ratio_walk_per_rts, imu.gyro_bias_walk_radps_per_rts]) ** 2
-        self._q_odo = s.odometry_sigma_m_per_rtm ** 2
-        self._q_head = s.heading_sigma_rad_per_rtm ** 2
-        self._r_gyro = imu.gyro_sigma_radps ** 2
-        self._gate_gyro = float(chi2.isf(s.gyro_inflation_probability, 1))
-        self._gate2 = float(chi2.ppf(s.gate_probability, 2))
+        tuning = FilterTuning.of(settings, imu)
+        self.retune(tuning)
+        pose_prior = np.array([s.initial_position_sigma_m, s.initial_position_sigma_m,
+                               s.initial_heading_sigma_rad]) ** 2
+        self.P = np.diag(np.concatenate([pose_prior, tuning.cap[K:]]))
         self._eye = np.eye(N)
         self._T = self._eye
         self._acc = [0.0] * 13
@@ -167,6 +194,18 @@ class VirtualModelFilter:
         self.gnss_resets = 0
         self.gyro_rejected = 0
         self.gyro_inflations = 0
+
+    def retune(self, tuning: FilterTuning) -> None:
+        """New noise, gates and variance caps from the next cycle on, state and covariance
+        kept (a live reload). The history buffers keep the length they were built with."""
+        self.settings = tuning.settings
+        self._cap = tuning.cap
+        self._qrate = tuning.qrate
+        self._q_odo = tuning.q_odo
+        self._q_head = tuning.q_head
+        self._r_gyro = tuning.r_gyro
+        self._gate_gyro = tuning.gate_gyro
+        self._gate2 = tuning.gate2
 
     # -- per cycle ------------------------------------------------------------------------
     def step(self, t: float, track: TrackSample, imu: ImuSample | None,

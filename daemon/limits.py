@@ -24,9 +24,15 @@ class SetpointLimiter:
 
     def __init__(self, limits: SetpointLimits, period_s: float) -> None:
         self.limits = limits
+        self.period_s = period_s
         self.step_mps = limits.max_accel_mps2 * period_s
         self.last = CrawlerSetpoint(0.0, 0.0)
         self.rejected = 0
+
+    def retune(self, limits: SetpointLimits) -> None:
+        """New bounds from the next setpoint on (a live reload), rate limited from the last."""
+        self.limits = limits
+        self.step_mps = limits.max_accel_mps2 * self.period_s
 
     def apply(self, command: CrawlerSetpoint) -> CrawlerSetpoint:
         right, left = command.right_mps, command.left_mps

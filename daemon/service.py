@@ -24,6 +24,7 @@ from daemon.estimator import VirtualModelFilter
 from daemon.kinematics import ModelLimits
 from daemon.limits import SetpointLimiter
 from daemon.loop import ZERO, ControlLoop, CycleRecord, run_fixed_rate
+from daemon.reloader import TuningSlot
 from daemon.samples import GnssFix, ImuSample, Pose
 from daemon.stats import LoopStats
 from daemon.ticker import Ticker
@@ -73,6 +74,7 @@ class Daemon:
             m.connection, clock, source=m.gnss_source,
             config=DecoderConfig(imu_message=m.imu_message, origin=m.origin()))
         self.stop_requested = threading.Event()
+        self.tuning = TuningSlot()  # live reloads (daemon/reloader.py), applied between cycles
         self.start_s: float | None = None
         self.failure: str | None = None
 
@@ -139,6 +141,7 @@ class Daemon:
         log.info("tracking at %.0f Hz", self.config.loop.rate_hz)
 
         def each_cycle(record: CycleRecord) -> None:
+            self.tuning.apply(loop, record.t_s)
             if self.stats.cycles % DRIVE_CHECK_EVERY == 0 and self.failure is None:
                 self.check_drives()
             if on_cycle is not None:

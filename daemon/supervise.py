@@ -5,7 +5,8 @@ sample have come (Daemon.bring_up, Daemon.wait_for_sensors): `systemctl start` r
 units ordered after crawlerd start, only when the vehicle is under control. WATCHDOG=1 goes
 out from the loop thread, from the per-cycle hook, so a loop that stops completing cycles
 stops the pings and systemd's WatchdogSec= restarts the service. STOPPING=1 goes out when a
-stop is requested, before the ramp to zero.
+stop is requested, before the ramp to zero. SIGHUP re-reads the config file
+(daemon/reloader.py): live settings change between two cycles, a refused file changes nothing.
 
 Test hook: SIGUSR1 makes the loop sleep once for $CRAWLERD_TEST_STALL_S seconds (default 5),
 inside a cycle, as a hung loop would; the drives' heartbeat consumer quick-stops them and the
@@ -23,6 +24,7 @@ import time
 
 from daemon.loop import CycleRecord
 from daemon.notify import SdNotify
+from daemon.reloader import Reloader
 from daemon.service import Daemon, install_signal_handlers
 from daemon.stats import LoopStats
 
@@ -94,7 +96,8 @@ class LoopWatchdog:
 def _install_handlers(daemon: Daemon, hook: LoopWatchdog) -> dict[int, object]:
     """The daemon's stop handlers, chained with hook.wake (STOPPING=1 within a cycle), and
     SIGUSR1 → the stall hook. Returns the handlers they replaced."""
-    saved = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT, signal.SIGUSR1)}
+    saved = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT, signal.SIGUSR1,
+                                               signal.SIGHUP)}
     install_signal_handlers(daemon)
     for signum in (signal.SIGTERM, signal.SIGINT):
         stop = signal.getsignal(signum)
@@ -109,8 +112,9 @@ def _install_handlers(daemon: Daemon, hook: LoopWatchdog) -> dict[int, object]:
 
 
 def serve(daemon: Daemon, notify: SdNotify, duration_s: float | None = None,
-          stall_s: float | None = None) -> LoopStats:
+          stall_s: float | None = None, reloader: Reloader | None = None) -> LoopStats:
     """Bring up, wait for the sensors, READY=1, track until stopped; STOPPING=1 at the end.
+    With a reloader, SIGHUP re-reads the config file (live tuning, daemon/reloader.py).
 
     Raises StartError (service.py) when the drives or sensors do not come; call from the
     main thread (it installs the signal handlers, and restores the old ones on return).
@@ -120,6 +124,9 @@ def serve(daemon: Daemon, notify: SdNotify, duration_s: float | None = None,
     hook = LoopWatchdog(notify, daemon, stall_s)
     saved = _install_handlers(daemon, hook)
     timer = None
+    if reloader is not None:
+        reloader.start()
+        signal.signal(signal.SIGHUP, lambda _n, _f: reloader.request())
     try:
         notify.status("bringing up drives")
         daemon.bring_up()
@@ -142,5 +149,7 @@ def serve(daemon: Daemon, notify: SdNotify, duration_s: float | None = None,
             timer.cancel()
         if not hook.stopping_sent:
             notify.stopping()
+        if reloader is not None:
+            reloader.close()
         for signum, handler in saved.items():
             signal.signal(signum, handler)

@@ -1,0 +1,263 @@
+"""Live tuning: what a reload may change, the refusals with their messages, and the reload
+path (file → checker process → plan → the loop) against the simulated vehicle in real time."""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import threading
+from pathlib import Path
+
+import pytest
+
+from daemon.config import load_config
+from daemon.control import Gains, VirtualRobotLaw
+from daemon.demo import demo_config, start_vehicle
+from daemon.estimator import FilterTuning, VirtualModelFilter
+from daemon.kinematics import ModelLimits
+from daemon.limits import SetpointLimiter
+from daemon.loop import CycleRecord
+from daemon.paths import config_dir
+from daemon.reload import (
+    RULES,
+    UNDECLARED,
+    Plan,
+    Refused,
+    Rule,
+    flatten,
+    plan_reload,
+    rule_for,
+)
+from daemon.reloader import Reloader
+from daemon.samples import Pose
+from daemon.service import Daemon
+from sim.scenario import load_scenario
+
+DEFAULT = config_dir() / "default.yaml"
+SCENARIO = config_dir() / "scenarios" / "s_curve.yaml"
+NEW_GAINS = Gains(4.0, 3.0, 2.0)
+
+
+def write_config(path: Path, **replace: str) -> Path:
+    """default.yaml with its scenario made absolute, a loose heartbeat consumer (a busy
+    machine must not quick-stop the drives mid-test), and `old=new` line edits."""
+    text = DEFAULT.read_text().replace(
+        "scenario: scenarios/s_curve.yaml", f"scenario: {SCENARIO}").replace(
+        "consumer_timeout_s: 0.1 ", "consumer_timeout_s: 2.0 ")
+    for old, new in replace.items():
+        assert old in text, old
+        text = text.replace(old, new)
+    path.write_text(text)
+    return path
+
+
+NEW_GAINS_EDIT = {"kx: 1.0 ": "kx: 4.0 ", "ky: 1.0\n": "ky: 3.0\n", "ktheta: 0.81": "ktheta: 2.0"}
+
+
+# -- the decision ------------------------------------------------------------------------
+def test_gain_limit_and_filter_changes_are_one_plan_with_a_line_per_key(tmp_path):
+    old = load_config(write_config(tmp_path / "a.yaml"))
+    new = load_config(write_config(tmp_path / "b.yaml", **NEW_GAINS_EDIT,
+                                   **{"max_accel_mps2: 3.0": "max_accel_mps2: 2.0",
+                                      "gate_probability: 0.999": "gate_probability: 0.99"}))
+    plan = plan_reload(old, new)
+    assert isinstance(plan, Plan)
+    assert [c.line() for c in plan.changes] == [
+        "reload: controller.gains.kx 1.0 → 4.0", "reload: controller.gains.ky 1.0 → 3.0",
+        "reload: controller.gains.ktheta 0.81 → 2.0",
+        "reload: limits.max_accel_mps2 3.0 → 2.0",
+        "reload: estimator.filter.gate_probability 0.999 → 0.99"]
+    assert len(plan.swaps) == 3  # gains, limits, filter: one swap each
+
+
+def test_a_locked_key_refuses_the_whole_file_naming_key_values_and_reason(tmp_path):
+    old = load_config(write_config(tmp_path / "a.yaml"))
+    new = load_config(write_config(tmp_path / "b.yaml", **NEW_GAINS_EDIT,
+                                   **{"left_node_id: 1": "left_node_id: 3",
+                                      "rate_hz: 1000": "rate_hz: 500"}))
+    refused = plan_reload(old, new)
+    assert isinstance(refused, Refused)
+    assert refused.lines() == (
+        "reload refused, old settings kept: loop.rate_hz 1000.0 → 500.0 is locked: the period "
+        "is the ticker's, the limiter's per-cycle step and the filter's time base, all built "
+        "at start; restart crawlerd to change it",
+        "reload refused, old settings kept: drives.left_node_id 1 → 3 is locked: node ids, "
+        "units, heartbeats and ramps are set up in the drives over SDO at bring-up; restart "
+        "crawlerd to change it")
+
+
+def test_every_key_of_the_schema_is_decided_and_undeclared_keys_are_locked():
+    from daemon.config import CrawlerdConfig
+
+    for key, _ in flatten(CrawlerdConfig().model_dump()):
+        assert rule_for(key).reason != UNDECLARED, (
+            f"{key}: add a Rule to daemon/reload.py RULES, live or locked, with its reason")
+    assert not rule_for("telemetry.path").live
+    assert rule_for("telemetry.path").reason == UNDECLARED
+    assert rule_for("estimator.filter.gate_probability").live
+    assert not rule_for("estimator.filter.history_s").live  # the longer prefix wins
+    extended = [*RULES, Rule("telemetry", "a test's own rule", lambda c: lambda loop: None)]
+    assert rule_for("telemetry.path", extended).live
+
+
+def test_a_speed_limit_above_the_start_value_is_refused_below_it_accepted(tmp_path):
+    started = load_config(write_config(tmp_path / "a.yaml"))
+    slower = load_config(write_config(tmp_path / "b.yaml",
+                                      **{"max_speed_mps: 1.5": "max_speed_mps: 1.0"}))
+    faster = load_config(write_config(tmp_path / "c.yaml",
+                                      **{"max_speed_mps: 1.5": "max_speed_mps: 2.0"}))
+    assert isinstance(plan_reload(started, slower), Plan)
+    assert isinstance(plan_reload(slower, started, started), Plan)  # back up to the start
+    refused = plan_reload(slower, faster, started)
+    assert isinstance(refused, Refused)
+    assert "limits.max_speed_mps 2.0 is above 1.5, the drives' own setpoint clamp" in \
+        refused.reasons[0]
+
+
+def test_a_filter_retune_keeps_its_state_and_changes_its_noise():
+    config = load_config(DEFAULT)
+    settings, imu = config.estimator.filter.resolve(), config.estimator.imu.resolve()
+    ekf = VirtualModelFilter(settings, ModelLimits(0.34, 0.55), imu, 0.001, 0.0,
+                             Pose(1.0, 2.0, 0.3))
+    x, P = list(ekf.x), ekf.P.copy()
+    noisier = imu.__class__(imu.rate_hz, 4 * imu.gyro_noise_density_radps_per_rthz,
+                            imu.gyro_bias_sigma_radps, imu.gyro_bias_walk_radps_per_rts)
+    ekf.retune(FilterTuning.of(settings, noisier))
+    assert ekf.x == x and (ekf.P == P).all()
+    assert ekf._r_gyro == pytest.approx(16 * FilterTuning.of(settings, imu).r_gyro)
+
+
+def test_a_limiter_retune_keeps_the_last_setpoint_and_takes_the_new_step():
+    config = load_config(DEFAULT)
+    limiter = SetpointLimiter(config.limits.resolve(), 0.001)
+    limiter.apply(limiter.last.__class__(1.0, 1.0))
+    last = limiter.last
+    limiter.retune(config.limits.model_copy(update={"max_accel_mps2": 10.0}).resolve())
+    assert limiter.last == last and limiter.step_mps == pytest.approx(0.01)
+
+
+# -- the reload path, from the file, against the simulated vehicle ------------------------
+class Captured(logging.Handler):
+    def __init__(self) -> None:
+        super().__init__(logging.INFO)
+        self.lines: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.lines.append(record.getMessage())
+
+
+def _law_setpoint(gains: Gains, record: CycleRecord, last, limits, period_s):
+    """What the limiter lets out of the law with `gains` on the cycle's own inputs."""
+    est = record.estimate
+    command, _ = VirtualRobotLaw(gains).command(est.pose, est.model, record.desired)
+    limiter = SetpointLimiter(limits, period_s)
+    limiter.reset(last)
+    return limiter.apply(command)
+
+
+@pytest.fixture(scope="module")
+def scripted(tmp_path_factory):
+    """One real-time run: a reload with a locked key, one with a bad value, one good one.
+
+    SIGHUP goes to this process, as `systemctl reload` sends it; each next step waits for
+    the previous reload to finish. The acceleration limit is high so the limiter lets each
+    cycle's command through and a gain change shows in the setpoint.
+    """
+    tmp = tmp_path_factory.mktemp("reload")
+    loose = {"max_accel_mps2: 3.0": "max_accel_mps2: 1000.0"}
+    path = write_config(tmp / "crawlerd.yaml", **loose)
+    steps = [
+        lambda: write_config(path, **loose, **NEW_GAINS_EDIT,
+                             **{"channel: crawlerd": "channel: crawlerd2"}),
+        lambda: write_config(path, **loose, **{"kx: 1.0 ": "kx: -1.0 "}),
+        lambda: write_config(path, **loose, **NEW_GAINS_EDIT),
+    ]
+    started = load_config(path)
+    config = demo_config(started)
+    daemon = Daemon(config, load_scenario(SCENARIO).trajectory)
+    stop = threading.Event()
+    _, thread, closers = start_vehicle(config, load_scenario(SCENARIO),
+                                       daemon.sensors.local_address[1], stop)
+    reloader = Reloader(path, started, daemon.tuning)
+    captured = Captured()
+    logger = logging.getLogger("crawlerd")
+    level = logger.level
+    logger.addHandler(captured)
+    logger.setLevel(logging.INFO)
+    old_hup = signal.signal(signal.SIGHUP, lambda _n, _f: reloader.request())
+    records: list[CycleRecord] = []
+    sent: list[float] = []  # when each step's SIGHUP went out
+    try:
+        reloader.start()
+        daemon.bring_up()
+        daemon.wait_for_sensors()
+
+        def on_cycle(record: CycleRecord) -> None:
+            records.append(record)
+            if daemon.stats.cycles < 500 or reloader.completed < len(sent):
+                return
+            if len(sent) < len(steps):
+                steps[len(sent)]()
+                sent.append(record.t_s)
+                os.kill(os.getpid(), signal.SIGHUP)
+            elif reloader.last_applied_s is None or record.t_s > reloader.last_applied_s + 0.5:
+                daemon.stop_requested.set()
+
+        threading.Timer(20.0, daemon.stop_requested.set).start()  # a safety net only
+        daemon.run(on_cycle)
+    finally:
+        signal.signal(signal.SIGHUP, old_hup)
+        logger.removeHandler(captured)
+        logger.setLevel(level)
+        reloader.close()
+        stop.set()
+        thread.join()
+        daemon.close()
+        for close in closers:
+            close()
+    return {"records": records, "sent": sent, "reloader": reloader, "log": captured.lines,
+            "path": path, "limits": config.limits.resolve(), "period_s": config.loop.period_s,
+            "old": started.controller.gains.resolve()}
+
+
+def _acting(run, gains, first: int, end: int) -> list[bool]:
+    """For each tracking record in [first, end): is its setpoint the law's with `gains`?"""
+    rec = run["records"]
+    return [rec[i].setpoint == _law_setpoint(gains, rec[i], rec[i - 1].setpoint, run["limits"],
+                                             run["period_s"])
+            for i in range(max(first, 1), end)
+            if rec[i].desired is not None and rec[i].estimate is not None]
+
+
+def test_new_gains_act_from_the_cycle_after_acceptance(scripted):
+    run = scripted
+    reloader = run["reloader"]
+    assert (reloader.refused, reloader.accepted) == (2, 1)
+    applied = reloader.last_applied_s
+    i = next(i for i, r in enumerate(run["records"]) if r.t_s == applied)
+    before = _acting(run, run["old"], i - 50, i + 1)  # up to the accepting cycle: the old law
+    after = _acting(run, NEW_GAINS, i + 1, i + 51)  # from the next cycle on: the new one
+    assert len(before) == 51 and all(before)
+    assert len(after) == 50 and all(after)
+    assert not any(_acting(run, run["old"], i + 1, i + 51))  # which commands something else
+    assert [line for line in run["log"] if line.startswith("reload: controller")] == [
+        "reload: controller.gains.kx 1.0 → 4.0", "reload: controller.gains.ky 1.0 → 3.0",
+        "reload: controller.gains.ktheta 0.81 → 2.0"]
+
+
+def test_a_locked_key_and_a_bad_value_are_refused_and_the_old_gains_keep_acting(scripted):
+    run = scripted
+    refusals = [line for line in run["log"] if line.startswith("reload refused")]
+    assert refusals[0] == (
+        "reload refused, old settings kept: can.channel 'crawlerd' → 'crawlerd2' is locked: "
+        "the bus is opened at start; restart crawlerd to change it")
+    kx_line = next(n for n, line in enumerate(run["path"].read_text().splitlines(), 1)
+                   if line.strip().startswith("kx:"))
+    assert refusals[1] == (f"reload refused, old settings kept: {run['path']}:{kx_line}: "
+                           "controller.gains.kx = -1.0: Input should be greater than 0")
+    assert len(refusals) == 2
+    times = [r.t_s for r in run["records"]]
+    first, last = times.index(run["sent"][0]), times.index(run["reloader"].last_applied_s)
+    acting = _acting(run, run["old"], first, last + 1)
+    assert len(acting) > 10 and all(acting)
