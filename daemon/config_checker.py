@@ -2,7 +2,7 @@
 (daemon/reloader.py), and the daemon's handle on it.
 
 It exists so that the YAML parse and pydantic never hold the daemon's GIL, which the loop
-needs every period. It lowers its priority to SCHED_BATCH at nice 19 before importing
+needs every period. It lowers its priority to SCHED_BATCH at nice 10 before importing
 anything heavy, so neither its start (numpy, scipy, pydantic: seconds of CPU) nor a parse
 takes a core from the loop. One request per line: a JSON path in; `C` + the config as JSON,
 or `E` + the refusal text as a JSON string, out. It ends when its stdin closes.
@@ -74,12 +74,12 @@ class ConfigChecker:
 
 
 def _lowest_priority() -> None:
-    """The checker must never take a core from the loop: SCHED_BATCH at nice 19 (a parent
+    """The checker must never take a core from the loop: SCHED_BATCH at nice 10 (a parent
     under SCHED_FIFO would otherwise hand its policy down)."""
     with contextlib.suppress(OSError, AttributeError):
         os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
     with contextlib.suppress(OSError):
-        os.nice(19)
+        os.nice(10)
 
 
 def serve_checks() -> None:

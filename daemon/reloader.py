@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -91,6 +92,9 @@ class Reloader:
         self.checker = ConfigChecker()
         self.accepted = self.refused = self.unchanged = 0
         self.last_applied_s: float | None = None
+        # (answer from the checker, applied by the loop, logged) of the last accepted
+        # reload, on time.monotonic: when this process worked on it (tests/reload_load.py)
+        self.last_times: tuple[float, float, float] | None = None
         self._wake = threading.Event()
         self._done = threading.Condition()
         self._closed = False
@@ -123,6 +127,7 @@ class Reloader:
             outcome: Plan | Refused = Refused(tuple(str(exc).splitlines()))
         else:
             outcome = plan_reload(self.running, new, self.started)
+        answered = time.monotonic()
         if isinstance(outcome, Refused):
             for line in outcome.lines():
                 log.warning("%s", line)
@@ -141,6 +146,7 @@ class Reloader:
         self.last_applied_s = pending.applied_s
         for change in outcome.changes:
             log.info("%s", change.line())
+        self.last_times = (answered, pending.applied_s or answered, time.monotonic())
         self._count("accepted")
         return outcome
 
