@@ -49,6 +49,7 @@ def test_the_unit_is_a_watched_notify_service():
     assert fields["Type"] == "notify" and fields["NotifyAccess"] == "main"
     assert fields["WatchdogSec"] and fields["Restart"] == "on-failure"
     assert fields["ProtectSystem"] == "strict" and fields["NoNewPrivileges"] == "yes"
+    assert fields["ExecReload"] == "/bin/kill -HUP $MAINPID"  # live tuning (daemon/reloader.py)
 
 
 @pytest.mark.systemd
