@@ -276,3 +276,43 @@ def test_over_a_thousand_reloads_in_a_real_time_run_miss_no_deadline_of_their_ow
     assert figures["reloads_applied"] >= 1000 and figures["reloads_refused"] == 0
     assert figures["reload_log_lines"] == 3 * figures["reloads_applied"]
     assert figures["miss_rate_near_reload"] <= 1.5 * figures["miss_rate_elsewhere"] + 0.02
+
+
+def test_crawlerd_run_reloads_on_sighup_and_restores_the_handler_after(tmp_path):
+    """serve(), as `crawlerd run` calls it: SIGHUP while tracking applies the new file; the
+    checker process ends with the run and SIGHUP's old handler is back."""
+    from daemon.notify import SdNotify
+    from daemon.supervise import serve
+
+    path = write_config(tmp_path / "crawlerd.yaml")
+    started = load_config(path)
+    config = demo_config(started)
+    scenario = load_scenario(SCENARIO)
+    daemon = Daemon(config, scenario.trajectory)
+    stop = threading.Event()
+    _, thread, closers = start_vehicle(config, scenario, daemon.sensors.local_address[1], stop)
+    reloader = Reloader(path, started, daemon.tuning)
+    before = signal.getsignal(signal.SIGHUP)
+
+    def operator() -> None:
+        while daemon.stats.cycles < 300 and not daemon.stop_requested.is_set():
+            threading.Event().wait(0.05)
+        write_config(path, **NEW_GAINS_EDIT)
+        os.kill(os.getpid(), signal.SIGHUP)
+
+    side = threading.Thread(target=operator, daemon=True)
+    side.start()
+    try:
+        serve(daemon, SdNotify(env={}), duration_s=4.0, reloader=reloader)
+    finally:
+        stop.set()
+        thread.join()
+        daemon.close()
+        for close in closers:
+            close()
+    side.join(timeout=5)
+    assert daemon.failure is None
+    assert (reloader.accepted, reloader.refused) == (1, 0)
+    assert reloader.running.controller.gains.resolve() == NEW_GAINS
+    assert signal.getsignal(signal.SIGHUP) is before
+    assert reloader.checker.proc is None
