@@ -2,12 +2,16 @@
 while the config file flips between two gain sets and SIGHUP comes every `every_s`.
 
 Each reload goes the whole way: SIGHUP → reload thread → checker process → plan → the loop
-applies it between two cycles → the log lines. A cycle is "near a reload" when it starts
-while this process works on that reload (from 1 ms before its plan was ready to the last
-log line) or within 2 ms after; the child's parse before that runs in another process, at low
-priority. Deadline misses and lateness near reloads are compared with those elsewhere.
+applies it between two cycles → the log lines. The run alternates blocks of `block_s` with
+reloads and without: deadline misses and lateness per cycle in the reloading blocks are
+compared with the quiet ones of the same run, so the machine's other load (on a shared
+machine it misses deadlines too) falls on both alike. Also compared: the cycles "near a
+reload", starting while this process works on one (from 1 ms before its plan was ready to
+2 ms after its last log line; the parse before runs in the checker process, at low
+priority), with the others; a stalled loop stretches that window, so it leans towards the
+machine's stalls.
 
-    python -m tests.reload_load [--duration 30] [--every 0.025] [--without]
+    python -m tests.reload_load [--duration 40] [--every 0.016] [--block 1.0] [--without]
 
 prints the figures as JSON (`--without`: the same run with no reload, for comparison).
 """
@@ -26,6 +30,8 @@ import threading
 import time
 from pathlib import Path
 
+import yaml
+
 from daemon.config import load_config
 from daemon.demo import demo_config, start_vehicle
 from daemon.paths import config_dir
@@ -38,11 +44,22 @@ AFTER_S = 0.002  # cycles starting this soon after a reload's last line count as
 BEFORE_S = 0.001  # ... and this soon before the checker's answer was planned
 
 
-def _configs(folder: Path) -> tuple[Path, Path, Path]:
+def _scenario(folder: Path, duration_s: float) -> Path:
+    """The shipped S-curve, slowed down in time to last `duration_s` plus a margin."""
+    data = yaml.safe_load(SCENARIO.read_text())
+    points = data["trajectory"]["waypoints"]
+    scale = max(1.0, (duration_s + 2.0) / points[-1][0])
+    data["trajectory"]["waypoints"] = [[t * scale, x, y] for t, x, y in points]
+    path = folder / "long_s_curve.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _configs(folder: Path, scenario: Path) -> tuple[Path, Path, Path]:
     """Two files that differ in the gains only, and the path the daemon reads (a symlink
     that is flipped atomically between them)."""
     text = (config_dir() / "default.yaml").read_text().replace(
-        "scenario: scenarios/s_curve.yaml", f"scenario: {SCENARIO}").replace(
+        "scenario: scenarios/s_curve.yaml", f"scenario: {scenario}").replace(
         # a busy machine must not quick-stop the drives mid-run: that ends the run
         "consumer_timeout_s: 0.1 ", "consumer_timeout_s: 2.0 ")
     a, b = folder / "a.yaml", folder / "b.yaml"
@@ -68,6 +85,26 @@ def _percentile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
 
 
+def _rates(group: list[tuple[float, int]], name: str) -> dict[str, float | int]:
+    return {f"cycles_{name}": len(group),
+            f"deadline_misses_{name}": sum(m for _, m in group),
+            f"miss_rate_{name}": round(sum(m for _, m in group) / max(1, len(group)), 4),
+            f"lateness_p99_us_{name}": round(_percentile([v for v, _ in group], 0.99), 1),
+            f"lateness_max_us_{name}": round(max((v for v, _ in group), default=0.0), 1)}
+
+
+def by_block(cycles: list[tuple[float, float, int]], t0: float, block_s: float
+             ) -> dict[str, float | int]:
+    """The cycles of the reloading blocks (even ones from t0) vs. the quiet (odd) ones."""
+    loud: list[tuple[float, int]] = []
+    quiet: list[tuple[float, int]] = []
+    for start_s, late_s, missed in cycles:
+        if start_s >= t0:
+            reloading = int((start_s - t0) / block_s) % 2 == 0
+            (loud if reloading else quiet).append((abs(late_s) * 1e6, missed))
+    return {**_rates(loud, "reloading_blocks"), **_rates(quiet, "quiet_blocks")}
+
+
 def analyse(cycles: list[tuple[float, float, int]], windows: list[tuple[float, float]],
             sighup_to_applied: list[tuple[float, float]]) -> dict[str, float | int]:
     """Deadline misses and lateness of the cycles near a reload vs. the others.
@@ -86,32 +123,27 @@ def analyse(cycles: list[tuple[float, float, int]], windows: list[tuple[float, f
     latency = [(applied - sent) * 1e3 for sent, applied in sighup_to_applied]
     out: dict[str, float | int] = {
         "cycles": len(cycles), "deadline_misses": sum(m for _, _, m in cycles),
-        "cycles_near_reload": len(near),
-        "miss_rate_near_reload": round(sum(m for _, m in near) / max(1, len(near)), 4),
-        "miss_rate_elsewhere": round(sum(m for _, m in away) / max(1, len(away)), 4),
-        "deadline_misses_near_reload": sum(m for _, m in near),
-        "deadline_misses_elsewhere": sum(m for _, m in away),
-        "lateness_p99_us_near_reload": round(_percentile([v for v, _ in near], 0.99), 1),
-        "lateness_p99_us_elsewhere": round(_percentile([v for v, _ in away], 0.99), 1),
-        "lateness_max_us_near_reload": round(max((v for v, _ in near), default=0.0), 1),
-        "lateness_max_us_elsewhere": round(max((v for v, _ in away), default=0.0), 1),
+        **_rates(near, "near_reload"), **_rates(away, "elsewhere"),
         "reload_latency_ms_p50": round(_percentile(latency, 0.5), 2),
         "reload_latency_ms_p99": round(_percentile(latency, 0.99), 2),
         "reload_latency_ms_max": round(max(latency, default=0.0), 2)}
     return out
 
 
-def run(duration_s: float = 30.0, every_s: float = 0.025, reloads: bool = True) -> dict:
+def run(duration_s: float = 40.0, every_s: float = 0.016, block_s: float = 1.0,
+        reloads: bool = True) -> dict:
     """One real-time run; the figures (see the module's docstring)."""
     with tempfile.TemporaryDirectory() as tmp:
-        return _run(Path(tmp), duration_s, every_s, reloads)
+        return _run(Path(tmp), duration_s, every_s, block_s, reloads)
 
 
-def _run(folder: Path, duration_s: float, every_s: float, reloads: bool) -> dict:
-    a, b, path = _configs(folder)
+def _run(folder: Path, duration_s: float, every_s: float, block_s: float,
+         reloads: bool) -> dict:
+    scenario_path = _scenario(folder, duration_s)
+    a, b, path = _configs(folder, scenario_path)
     started = load_config(path)
     config = demo_config(started)
-    scenario = load_scenario(SCENARIO)
+    scenario = load_scenario(scenario_path)
     sys.setswitchinterval(0.0005)  # as crawlerd demo: two busy threads share the GIL
     daemon = Daemon(config, scenario.trajectory)
     stop_vehicle = threading.Event()
@@ -135,9 +167,16 @@ def _run(folder: Path, duration_s: float, every_s: float, reloads: bool) -> dict
     windows: list[tuple[float, float]] = []
     latencies: list[tuple[float, float]] = []
 
+    t0 = 0.0
+
     def flip() -> None:
-        """SIGHUP every `every_s`, each after the previous reload completed."""
+        """SIGHUP every `every_s` in the reloading blocks, each after the previous reload
+        completed."""
         while not daemon.stop_requested.is_set():
+            into = (time.monotonic() - t0) % (2 * block_s)
+            if into >= block_s:
+                time.sleep(2 * block_s - into)
+                continue
             _point_at(path, b if len(windows) % 2 == 0 else a)
             sent = time.monotonic()
             os.kill(os.getpid(), signal.SIGHUP)
@@ -155,6 +194,7 @@ def _run(folder: Path, duration_s: float, every_s: float, reloads: bool) -> dict
         daemon.wait_for_sensors()
         timer = threading.Timer(duration_s, daemon.stop_requested.set)
         timer.start()
+        t0 = time.monotonic()
         flipper = threading.Thread(target=flip, name="reload-flipper", daemon=True)
         if reloads:
             flipper.start()
@@ -174,19 +214,21 @@ def _run(folder: Path, duration_s: float, every_s: float, reloads: bool) -> dict
         for close in closers:
             close()
     lines = (folder / "journal.log").read_text().splitlines()
-    return {"duration_s": duration_s, "reload_every_s": every_s,
+    return {"duration_s": duration_s, "reload_every_s": every_s, "block_s": block_s,
             "reloads_applied": reloader.accepted, "reloads_refused": reloader.refused,
             "reload_log_lines": sum(line.startswith("reload: controller.gains") for line in lines),
-            **analyse(cycles, windows, latencies), "failure": daemon.failure}
+            **by_block(cycles, t0, block_s), **analyse(cycles, windows, latencies),
+            "failure": daemon.failure}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=30.0)
-    parser.add_argument("--every", type=float, default=0.025)
+    parser.add_argument("--duration", type=float, default=40.0)
+    parser.add_argument("--every", type=float, default=0.016)
+    parser.add_argument("--block", type=float, default=1.0)
     parser.add_argument("--without", action="store_true", help="no reloads (comparison)")
     args = parser.parse_args()
-    print(json.dumps(run(args.duration, args.every, not args.without), indent=2))
+    print(json.dumps(run(args.duration, args.every, args.block, not args.without), indent=2))
 
 
 if __name__ == "__main__":

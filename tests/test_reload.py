@@ -264,18 +264,20 @@ def test_a_locked_key_and_a_bad_value_are_refused_and_the_old_gains_keep_acting(
 
 
 def test_over_a_thousand_reloads_in_a_real_time_run_miss_no_deadline_of_their_own():
-    """30 s of the demo with SIGHUP every 25 ms, the file flipping between two gain sets.
-    The machine's other load misses deadlines too: the cycles near a reload must not miss
-    more often than the others (a parse holding the loop's GIL for its milliseconds, as
-    before the checker process, made several misses per reload)."""
+    """40 s of the demo in 1 s blocks, every other one with SIGHUP every 16 ms, the file
+    flipping between two gain sets. The machine's other load misses deadlines too, in
+    both kinds of block alike: the reloading blocks must not miss more often than the quiet
+    ones (a parse holding the loop's GIL for its milliseconds, as an in-process parse
+    does, would add misses at each reload)."""
     from tests.reload_load import run
 
-    figures = run(duration_s=30.0, every_s=0.025)
+    figures = run(duration_s=40.0, every_s=0.016, block_s=1.0)
     print(figures)
     assert figures["failure"] is None
     assert figures["reloads_applied"] >= 1000 and figures["reloads_refused"] == 0
     assert figures["reload_log_lines"] == 3 * figures["reloads_applied"]
-    assert figures["miss_rate_near_reload"] <= 1.5 * figures["miss_rate_elsewhere"] + 0.02
+    assert figures["miss_rate_reloading_blocks"] <= \
+        1.25 * figures["miss_rate_quiet_blocks"] + 0.005
 
 
 def test_crawlerd_run_reloads_on_sighup_and_restores_the_handler_after(tmp_path):
