@@ -2,9 +2,12 @@
 (daemon/reloader.py), and the daemon's handle on it.
 
 It exists so that the YAML parse and pydantic never hold the daemon's GIL, which the loop
-needs every period. It lowers its priority to SCHED_BATCH at nice 10 before importing
-anything heavy, so neither its start (numpy, scipy, pydantic: seconds of CPU) nor a parse
-takes a core from the loop. One request per line: a JSON path in; `C` + the config as JSON,
+needs every period. It goes to SCHED_IDLE before importing anything heavy, so neither its
+start (numpy, scipy, pydantic: about 1.5 s of CPU) nor a parse takes CPU the loop could
+use: with SCHED_BATCH at nice 10 instead, 60 reloads a second on a saturated two-core
+machine raised the loop's deadline misses by half; under SCHED_IDLE they did not change
+(tests/reload_load.py). A reload then waits for idle CPU: milliseconds, unless the
+machine has none. One request per line: a JSON path in; `C` + the config as JSON,
 or `E` + the refusal text as a JSON string, out. It ends when its stdin closes.
 """
 
@@ -74,12 +77,10 @@ class ConfigChecker:
 
 
 def _lowest_priority() -> None:
-    """The checker must never take a core from the loop: SCHED_BATCH at nice 10 (a parent
-    under SCHED_FIFO would otherwise hand its policy down)."""
+    """The checker must never take a core from the loop: SCHED_IDLE, it runs on what the
+    machine leaves idle (a parent under SCHED_FIFO would otherwise hand its policy down)."""
     with contextlib.suppress(OSError, AttributeError):
-        os.sched_setscheduler(0, os.SCHED_BATCH, os.sched_param(0))
-    with contextlib.suppress(OSError):
-        os.nice(10)
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
 
 
 def serve_checks() -> None:

@@ -5,8 +5,8 @@ change).
 Three parties:
 - a child process (daemon/config_checker.py) reads and validates the file on request: the
   YAML parse and pydantic run there, never holding this process's GIL, which the loop
-  needs every period (in-process, a parse held it for milliseconds at a time). It runs at
-  the lowest priority, so on a busy machine it does not take a core from the loop either;
+  needs every period (in-process, a parse held it for milliseconds at a time). It runs
+  under SCHED_IDLE, so on a busy machine it does not take CPU from the loop either;
 - the reload thread of this process waits for SIGHUP, asks the child, plans the reload
   (about 0.1 ms of Python: the child's JSON back into the config model, a diff of two dumps,
   the swaps' preparation) and offers the plan in the single-slot TuningSlot;

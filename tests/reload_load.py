@@ -2,8 +2,8 @@
 while the config file flips between two gain sets and SIGHUP comes every `every_s`.
 
 Each reload goes the whole way: SIGHUP → reload thread → checker process → plan → the loop
-applies it between two cycles → the log lines. The run alternates blocks of `block_s` with
-reloads and without: deadline misses and lateness per cycle in the reloading blocks are
+applies it between two cycles → the log lines. The run alternates `block_s` with reloads
+and `quiet_s` without: deadline misses and lateness per cycle in the reloading blocks are
 compared with the quiet ones of the same run, so the machine's other load (on a shared
 machine it misses deadlines too) falls on both alike. Also compared: the cycles "near a
 reload", starting while this process works on one (from 1 ms before its plan was ready to
@@ -11,7 +11,8 @@ reload", starting while this process works on one (from 1 ms before its plan was
 priority), with the others; a stalled loop stretches that window, so it leans towards the
 machine's stalls.
 
-    python -m tests.reload_load [--duration 40] [--every 0.016] [--block 1.0] [--without]
+    python -m tests.reload_load [--duration 36] [--every 0.010] [--block 1.5] [--quiet 0.5]
+                                [--without]
 
 prints the figures as JSON (`--without`: the same run with no reload, for comparison).
 """
@@ -93,15 +94,20 @@ def _rates(group: list[tuple[float, int]], name: str) -> dict[str, float | int]:
             f"lateness_max_us_{name}": round(max((v for v, _ in group), default=0.0), 1)}
 
 
-def by_block(cycles: list[tuple[float, float, int]], t0: float, block_s: float
-             ) -> dict[str, float | int]:
-    """The cycles of the reloading blocks (even ones from t0) vs. the quiet (odd) ones."""
+def reloading_at(t_s: float, t0: float, block_s: float, quiet_s: float) -> bool:
+    """From t0 on: `block_s` with reloads, then `quiet_s` without, and so on."""
+    return (t_s - t0) % (block_s + quiet_s) < block_s
+
+
+def by_block(cycles: list[tuple[float, float, int]], t0: float, block_s: float,
+             quiet_s: float) -> dict[str, float | int]:
+    """The cycles of the reloading blocks vs. the quiet ones."""
     loud: list[tuple[float, int]] = []
     quiet: list[tuple[float, int]] = []
     for start_s, late_s, missed in cycles:
         if start_s >= t0:
-            reloading = int((start_s - t0) / block_s) % 2 == 0
-            (loud if reloading else quiet).append((abs(late_s) * 1e6, missed))
+            group = loud if reloading_at(start_s, t0, block_s, quiet_s) else quiet
+            group.append((abs(late_s) * 1e6, missed))
     return {**_rates(loud, "reloading_blocks"), **_rates(quiet, "quiet_blocks")}
 
 
@@ -130,14 +136,14 @@ def analyse(cycles: list[tuple[float, float, int]], windows: list[tuple[float, f
     return out
 
 
-def run(duration_s: float = 40.0, every_s: float = 0.016, block_s: float = 1.0,
-        reloads: bool = True) -> dict:
+def run(duration_s: float = 36.0, every_s: float = 0.010, block_s: float = 1.5,
+        quiet_s: float = 0.5, reloads: bool = True) -> dict:
     """One real-time run; the figures (see the module's docstring)."""
     with tempfile.TemporaryDirectory() as tmp:
-        return _run(Path(tmp), duration_s, every_s, block_s, reloads)
+        return _run(Path(tmp), duration_s, every_s, block_s, quiet_s, reloads)
 
 
-def _run(folder: Path, duration_s: float, every_s: float, block_s: float,
+def _run(folder: Path, duration_s: float, every_s: float, block_s: float, quiet_s: float,
          reloads: bool) -> dict:
     scenario_path = _scenario(folder, duration_s)
     a, b, path = _configs(folder, scenario_path)
@@ -173,9 +179,9 @@ def _run(folder: Path, duration_s: float, every_s: float, block_s: float,
         """SIGHUP every `every_s` in the reloading blocks, each after the previous reload
         completed."""
         while not daemon.stop_requested.is_set():
-            into = (time.monotonic() - t0) % (2 * block_s)
+            into = (time.monotonic() - t0) % (block_s + quiet_s)
             if into >= block_s:
-                time.sleep(2 * block_s - into)
+                time.sleep(block_s + quiet_s - into)
                 continue
             _point_at(path, b if len(windows) % 2 == 0 else a)
             sent = time.monotonic()
@@ -215,20 +221,23 @@ def _run(folder: Path, duration_s: float, every_s: float, block_s: float,
             close()
     lines = (folder / "journal.log").read_text().splitlines()
     return {"duration_s": duration_s, "reload_every_s": every_s, "block_s": block_s,
+            "quiet_s": quiet_s,
             "reloads_applied": reloader.accepted, "reloads_refused": reloader.refused,
             "reload_log_lines": sum(line.startswith("reload: controller.gains") for line in lines),
-            **by_block(cycles, t0, block_s), **analyse(cycles, windows, latencies),
+            **by_block(cycles, t0, block_s, quiet_s), **analyse(cycles, windows, latencies),
             "failure": daemon.failure}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=40.0)
-    parser.add_argument("--every", type=float, default=0.016)
-    parser.add_argument("--block", type=float, default=1.0)
+    parser.add_argument("--duration", type=float, default=36.0)
+    parser.add_argument("--every", type=float, default=0.010)
+    parser.add_argument("--block", type=float, default=1.5, help="s with reloads, then")
+    parser.add_argument("--quiet", type=float, default=0.5, help="s without")
     parser.add_argument("--without", action="store_true", help="no reloads (comparison)")
     args = parser.parse_args()
-    print(json.dumps(run(args.duration, args.every, args.block, not args.without), indent=2))
+    figures = run(args.duration, args.every, args.block, args.quiet, not args.without)
+    print(json.dumps(figures, indent=2))
 
 
 if __name__ == "__main__":

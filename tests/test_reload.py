@@ -264,14 +264,15 @@ def test_a_locked_key_and_a_bad_value_are_refused_and_the_old_gains_keep_acting(
 
 
 def test_over_a_thousand_reloads_in_a_real_time_run_miss_no_deadline_of_their_own():
-    """40 s of the demo in 1 s blocks, every other one with SIGHUP every 16 ms, the file
-    flipping between two gain sets. The machine's other load misses deadlines too, in
-    both kinds of block alike: the reloading blocks must not miss more often than the quiet
-    ones (a parse holding the loop's GIL for its milliseconds, as an in-process parse
-    does, would add misses at each reload)."""
+    """36 s of the demo: 1.5 s with a SIGHUP every 10 ms (the next one waits for the
+    previous reload), the file flipping between two gain sets, then 0.5 s without, and so
+    on. The machine's other load misses deadlines too, in both kinds of block alike: the
+    reloading blocks must not miss more often than the quiet ones (a parse holding the
+    loop's GIL, as an in-process one does, or taking its core, adds misses at each
+    reload)."""
     from tests.reload_load import run
 
-    figures = run(duration_s=40.0, every_s=0.016, block_s=1.0)
+    figures = run(duration_s=36.0, every_s=0.010, block_s=1.5, quiet_s=0.5)
     print(figures)
     assert figures["failure"] is None
     assert figures["reloads_applied"] >= 1000 and figures["reloads_refused"] == 0
