@@ -204,7 +204,7 @@ def scripted(tmp_path_factory):
             elif reloader.last_applied_s is None or record.t_s > reloader.last_applied_s + 0.5:
                 daemon.stop_requested.set()
 
-        threading.Timer(20.0, daemon.stop_requested.set).start()  # a safety net only
+        threading.Timer(30.0, daemon.stop_requested.set).start()  # a safety net only
         daemon.run(on_cycle)
     finally:
         signal.signal(signal.SIGHUP, old_hup)
@@ -298,15 +298,19 @@ def test_crawlerd_run_reloads_on_sighup_and_restores_the_handler_after(tmp_path)
     before = signal.getsignal(signal.SIGHUP)
 
     def operator() -> None:
+        """Edit and SIGHUP once tracking; stop once the reload is through. The checker runs
+        on idle CPU only: on a saturated machine its start can take many seconds."""
         while daemon.stats.cycles < 300 and not daemon.stop_requested.is_set():
             threading.Event().wait(0.05)
         write_config(path, **NEW_GAINS_EDIT)
         os.kill(os.getpid(), signal.SIGHUP)
+        reloader.wait_completed(1, 25.0)
+        daemon.stop_requested.set()
 
     side = threading.Thread(target=operator, daemon=True)
     side.start()
     try:
-        serve(daemon, SdNotify(env={}), duration_s=4.0, reloader=reloader)
+        serve(daemon, SdNotify(env={}), reloader=reloader)
     finally:
         stop.set()
         thread.join()
