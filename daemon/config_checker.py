@@ -40,8 +40,11 @@ class ConfigChecker:
 
     def load(self, path: Path) -> CrawlerdConfig:
         """The validated config in `path`; ConfigError with the file, line and key if not."""
+        return self.parse(self.ask(path))
+
+    def ask(self, path: Path) -> str:
+        """The child's answer line for `path` (this thread waits, without the GIL)."""
         # imported here, not at the top: the child runs this module before it may import them
-        from daemon.config import CrawlerdConfig
         from daemon.yamlconf import ConfigError
 
         if self.proc is None or self.proc.poll() is not None:
@@ -57,6 +60,13 @@ class ConfigChecker:
             self.close()
             raise ConfigError(f"{path}: the config checker process ended; retried on the "
                               "next reload")
+        return answer
+
+    def parse(self, answer: str) -> CrawlerdConfig:
+        """The config of an answer line (about 0.1 ms: pydantic's JSON validation)."""
+        from daemon.config import CrawlerdConfig
+        from daemon.yamlconf import ConfigError
+
         if answer[0] == "E":
             raise ConfigError(json.loads(answer[1:]))
         return CrawlerdConfig.model_validate_json(answer[1:])

@@ -54,6 +54,17 @@ class TuningSlot:
     def __init__(self) -> None:
         self._slot: deque[Pending] = deque(maxlen=1)
         self.applied = 0
+        self.boundary = threading.Event()
+        self.boundary_wanted = False
+
+    def wait_for_boundary(self, timeout_s: float) -> None:
+        """Return just after the loop ended a cycle (or after timeout_s, if it does not run):
+        work that needs the GIL, started then, runs while the loop sleeps to its next
+        deadline instead of taking the GIL from it mid-cycle."""
+        self.boundary.clear()
+        self.boundary_wanted = True
+        self.boundary.wait(timeout_s)
+        self.boundary_wanted = False
 
     def offer(self, pending: Pending) -> None:
         self._slot.append(pending)
@@ -66,6 +77,9 @@ class TuningSlot:
 
     def apply(self, loop: ControlLoop, now_s: float) -> None:
         """Loop thread, between two cycles: the offered plan's swaps, if one waits."""
+        if self.boundary_wanted:
+            self.boundary_wanted = False
+            self.boundary.set()
         if not self._slot:
             return
         pending = self.withdraw()
@@ -122,7 +136,9 @@ class Reloader:
     def reload(self) -> Plan | Refused:
         """One reload: load, plan, offer, wait for the loop to apply, log."""
         try:
-            new = self.checker.load(self.path)
+            answer = self.checker.ask(self.path)
+            self.slot.wait_for_boundary(0.05)
+            new = self.checker.parse(answer)
         except ConfigError as exc:
             outcome: Plan | Refused = Refused(tuple(str(exc).splitlines()))
         else:
