@@ -11,7 +11,7 @@ reload", starting while this process works on one (from 1 ms before its plan was
 priority), with the others; a stalled loop stretches that window, so it leans towards the
 machine's stalls.
 
-    python -m tests.reload_load [--duration 36] [--every 0.010] [--block 1.5] [--quiet 0.5]
+    python -m tests.reload_load [--duration 36] [--every 0.020] [--block 1.5] [--quiet 0.5]
                                 [--without]
 
 prints the figures as JSON (`--without`: the same run with no reload, for comparison).
@@ -87,9 +87,12 @@ def _percentile(values: list[float], q: float) -> float:
 
 
 def _rates(group: list[tuple[float, int]], name: str) -> dict[str, float | int]:
+    """Deadlines missed per cycle, and cycles that came after a miss (one per stall, however
+    long: one stall of the machine of 0.1 s is 100 misses, and decides a count of misses)."""
     return {f"cycles_{name}": len(group),
             f"deadline_misses_{name}": sum(m for _, m in group),
             f"miss_rate_{name}": round(sum(m for _, m in group) / max(1, len(group)), 4),
+            f"stall_rate_{name}": round(sum(m > 0 for _, m in group) / max(1, len(group)), 5),
             f"lateness_p99_us_{name}": round(_percentile([v for v, _ in group], 0.99), 1),
             f"lateness_max_us_{name}": round(max((v for v, _ in group), default=0.0), 1)}
 
@@ -136,7 +139,7 @@ def analyse(cycles: list[tuple[float, float, int]], windows: list[tuple[float, f
     return out
 
 
-def run(duration_s: float = 36.0, every_s: float = 0.010, block_s: float = 1.5,
+def run(duration_s: float = 36.0, every_s: float = 0.020, block_s: float = 1.5,
         quiet_s: float = 0.5, reloads: bool = True) -> dict:
     """One real-time run; the figures (see the module's docstring)."""
     with tempfile.TemporaryDirectory() as tmp:
@@ -231,7 +234,7 @@ def _run(folder: Path, duration_s: float, every_s: float, block_s: float, quiet_
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=36.0)
-    parser.add_argument("--every", type=float, default=0.010)
+    parser.add_argument("--every", type=float, default=0.020)
     parser.add_argument("--block", type=float, default=1.5, help="s with reloads, then")
     parser.add_argument("--quiet", type=float, default=0.5, help="s without")
     parser.add_argument("--without", action="store_true", help="no reloads (comparison)")

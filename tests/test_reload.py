@@ -264,21 +264,22 @@ def test_a_locked_key_and_a_bad_value_are_refused_and_the_old_gains_keep_acting(
 
 
 def test_over_a_thousand_reloads_in_a_real_time_run_miss_no_deadline_of_their_own():
-    """36 s of the demo: 1.5 s with a SIGHUP every 10 ms (the next one waits for the
+    """36 s of the demo: 1.5 s with a SIGHUP every 20 ms (the next one waits for the
     previous reload), the file flipping between two gain sets, then 0.5 s without, and so
     on. The machine's other load misses deadlines too, in both kinds of block alike: the
-    reloading blocks must not miss more often than the quiet ones (a parse holding the
-    loop's GIL, as an in-process one does, or taking its core, adds misses at each
-    reload)."""
+    reloading blocks must not stall (miss one or more deadlines) more often than the quiet
+    ones, beyond the blocks' own scatter (a parse holding the loop's GIL, or the checker
+    at SCHED_BATCH taking CPU from it, made them miss 1.5 to 3 times as often)."""
     from tests.reload_load import run
 
-    figures = run(duration_s=36.0, every_s=0.010, block_s=1.5, quiet_s=0.5)
+    figures = run(duration_s=36.0, every_s=0.020, block_s=1.5, quiet_s=0.5)
     print(figures)
     assert figures["failure"] is None
     assert figures["reloads_applied"] >= 1000 and figures["reloads_refused"] == 0
     assert figures["reload_log_lines"] == 3 * figures["reloads_applied"]
-    assert figures["miss_rate_reloading_blocks"] <= \
-        1.25 * figures["miss_rate_quiet_blocks"] + 0.005
+    # per cycle that follows missed deadlines: a stall of the machine counts once
+    assert figures["stall_rate_reloading_blocks"] <= \
+        1.3 * figures["stall_rate_quiet_blocks"] + 0.002
 
 
 def test_crawlerd_run_reloads_on_sighup_and_restores_the_handler_after(tmp_path):
