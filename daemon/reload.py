@@ -158,6 +158,9 @@ RULES: list[Rule] = [
          "conventional and pure-pursuit controllers' ideal model, both built at start"),
     Rule("loop", "the period is the ticker's, the limiter's per-cycle step and the filter's "
          "time base, all built at start"),
+    # loop.realtime_priority and loop.lock_memory (on main since this branch began):
+    Rule("loop.realtime_priority", "the loop thread's scheduling is set once, as it starts"),
+    Rule("loop.lock_memory", "the memory is locked once, at start"),
     Rule("controller.kind", "another controller mid-track would jump the command: stop, "
          "then start with it"),
     Rule("controller.gains", "eq. 15's gains: the law reads them every cycle", _gains),
@@ -186,6 +189,8 @@ RULES: list[Rule] = [
     Rule("estimator.filter.initial_heading_sigma_rad", _START_ONLY),
     Rule("estimator.imu", "the gyro's noise and bias figures the EKF assumes", _filter),
     Rule("estimator.direct", "the direct method's per-fix gains", _direct),
+    Rule("telemetry", "the log files and the writer's buffer are set up at start, the CAN "
+         "log's listener attached to the bus then"),
 ]
 
 UNDECLARED = "not declared live (daemon/reload.py RULES)"
