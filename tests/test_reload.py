@@ -93,12 +93,12 @@ def test_every_key_of_the_schema_is_decided_and_undeclared_keys_are_locked():
     for key, _ in flatten(CrawlerdConfig().model_dump()):
         assert rule_for(key).reason != UNDECLARED, (
             f"{key}: add a Rule to daemon/reload.py RULES, live or locked, with its reason")
-    assert not rule_for("telemetry.path").live
-    assert rule_for("telemetry.path").reason == UNDECLARED
+    assert not rule_for("newsection.key").live
+    assert rule_for("newsection.key").reason == UNDECLARED
     assert rule_for("estimator.filter.gate_probability").live
     assert not rule_for("estimator.filter.history_s").live  # the longer prefix wins
-    extended = [*RULES, Rule("telemetry", "a test's own rule", lambda c: lambda loop: None)]
-    assert rule_for("telemetry.path", extended).live
+    extended = [*RULES, Rule("newsection", "a test's own rule", lambda c: lambda loop: None)]
+    assert rule_for("newsection.key", extended).live
 
 
 def test_a_speed_limit_above_the_start_value_is_refused_below_it_accepted(tmp_path):
