@@ -268,8 +268,8 @@ def test_over_a_thousand_reloads_in_a_real_time_run_miss_no_deadline_of_their_ow
     previous reload), the file flipping between two gain sets, then 0.5 s without, and so
     on. The machine's other load misses deadlines too, in both kinds of block alike: the
     reloading blocks must not stall (miss one or more deadlines) more often than the quiet
-    ones, beyond the blocks' own scatter (a parse holding the loop's GIL, or the checker
-    at SCHED_BATCH taking CPU from it, made them miss 1.5 to 3 times as often)."""
+    ones, beyond the blocks' own scatter (the checker at SCHED_BATCH nice 10, taking CPU
+    from the loop, made them miss 1.5 to 3 times as often on this shared machine)."""
     from tests.reload_load import run
 
     figures = run(duration_s=36.0, every_s=0.020, block_s=1.5, quiet_s=0.5)
