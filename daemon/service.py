@@ -24,6 +24,7 @@ from daemon.estimator import VirtualModelFilter
 from daemon.kinematics import ModelLimits
 from daemon.limits import SetpointLimiter
 from daemon.loop import ZERO, ControlLoop, CycleRecord, run_fixed_rate
+from daemon.reloader import TuningSlot
 from daemon.samples import GnssFix, ImuSample, Pose
 from daemon.scheduling import realtime
 from daemon.stats import LoopStats
@@ -76,6 +77,7 @@ class Daemon:
             m.connection, clock, source=m.gnss_source,
             config=DecoderConfig(imu_message=m.imu_message, origin=m.origin()))
         self.stop_requested = threading.Event()
+        self.tuning = TuningSlot()  # live reloads (daemon/reloader.py), applied between cycles
         self.start_s: float | None = None
         self.failure: str | None = None
 
@@ -142,6 +144,7 @@ class Daemon:
         log.info("tracking at %.0f Hz", self.config.loop.rate_hz)
 
         def each_cycle(record: CycleRecord) -> None:
+            self.tuning.apply(loop, record.t_s)
             if self.telemetry is not None:
                 s = self.stats
                 self.telemetry.append(record, s.cycles, s.last_lateness_s, s.last_compute_s,

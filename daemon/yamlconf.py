@@ -41,7 +41,16 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-def _construct(node: yaml.Node, loc: Loc, lines: dict[Loc, int], source: str) -> Any:
+# libyaml's composer where PyYAML has it: the pure-Python one took 9 of a config's 27 ms, and
+# a reload parses in a process that shares the machine with the loop.
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def _construct(node: yaml.Node, loc: Loc, lines: dict[Loc, int], source: str,
+               scalar: SafeConstructor) -> Any:
+    """Plain data from a node tree, recording each key's line. Scalars and keys go through the
+    safe constructor directly: a serialise and re-parse per node took two thirds of a
+    config's parse time (and failed on an empty value, `key:`)."""
     lines.setdefault(loc, node.start_mark.line + 1)  # a key's own line wins over its value's
     if isinstance(node, yaml.MappingNode):
         out: dict[Any, Any] = {}
@@ -49,26 +58,26 @@ def _construct(node: yaml.Node, loc: Loc, lines: dict[Loc, int], source: str) ->
             if not isinstance(key_node, yaml.ScalarNode):
                 raise ConfigError(f"{source}:{key_node.start_mark.line + 1}: a key must be a "
                                   f"name, not a {key_node.id}")
-            key = _scalar(key_node, loc, source)
+            key = _scalar(key_node, loc, source, scalar)
             if key in out:
                 raise ConfigError(
                     f"{source}:{key_node.start_mark.line + 1}: key '{key}' appears twice")
             lines[(*loc, key)] = key_node.start_mark.line + 1
-            out[key] = _construct(value_node, (*loc, key), lines, source)
+            out[key] = _construct(value_node, (*loc, key), lines, source, scalar)
         return out
     if isinstance(node, yaml.SequenceNode):
-        return [_construct(item, (*loc, i), lines, source) for i, item in enumerate(node.value)]
-    return _scalar(node, loc, source)
+        return [_construct(item, (*loc, i), lines, source, scalar)
+                for i, item in enumerate(node.value)]
+    return _scalar(node, loc, source, scalar)
 
 
-def _scalar(node: yaml.Node, loc: Loc, source: str) -> Any:
-    """A scalar's value, by the safe loader's constructor on the node itself (a round trip
-    through yaml.serialize failed on an empty value, `key:`). PyYAML's constructors raise
-    plain ValueError or TypeError on some values (a date like 2001-99-99, an integer of more
-    than 4300 digits), a YAMLError on a tag or a merge key (<<) the safe loader does not
+def _scalar(node: yaml.Node, loc: Loc, source: str, scalar: SafeConstructor) -> Any:
+    """A scalar's value, by the safe constructor on the node itself. PyYAML's constructors
+    raise plain ValueError or TypeError on some values (a date like 2001-99-99, an integer of
+    more than 4300 digits), a YAMLError on a tag or a merge key (<<) the safe loader does not
     take: all become the file's ConfigError."""
     try:
-        return SafeConstructor().construct_object(node, deep=True)
+        return scalar.construct_object(node, deep=True)
     except (yaml.YAMLError, ValueError, TypeError) as exc:
         key = ".".join(str(p) for p in loc) or "(top level)"
         reason = str(exc).splitlines()[0]
@@ -79,11 +88,11 @@ def _scalar(node: yaml.Node, loc: Loc, source: str) -> Any:
 def parse_yaml(text: str, source: str) -> tuple[Any, dict[Loc, int]]:
     """Parse YAML text into plain data plus a map from key path to line number."""
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
+        node = yaml.compose(text, Loader=_LOADER)
         lines: dict[Loc, int] = {}
         if node is None:
             return {}, lines
-        return _construct(node, (), lines, source), lines
+        return _construct(node, (), lines, source, SafeConstructor()), lines
     except yaml.YAMLError as exc:
         raise ConfigError(f"{source}: not valid YAML: {exc}") from exc
     except RecursionError:  # nesting thousands deep, or an alias inside its own anchor
