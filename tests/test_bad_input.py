@@ -452,7 +452,10 @@ def test_a_million_random_frames_and_messages_crash_nothing_and_leave_no_setpoin
     ("{a: 1}: 2\n", ":1: a key must be a name, not a mapping"),
     ("loop:\n  <<: {rate_hz: 100}\n", ":2: loop: cannot read '<<'"),
     ("loop: !!python/object:os.system x\n", ":1: loop: cannot read 'x'"),
-    ("a: " + "[" * 1000 + "]" * 1000 + "\n", ": nested too deep"),
+    # libyaml's composer stops at its own depth limit; the Python one at the recursion limit
+    ("a: " + "[" * 1000 + "]" * 1000 + "\n",
+     ": not valid YAML: while increasing flow level" if yaml.__with_libyaml__
+     else ": nested too deep"),
     ("a: &a [*a]\n", ": nested too deep (or a recursive alias)"),
 ])
 def test_config_that_crashed_the_loader_is_refused_naming_the_line(tmp_path, text, says):
