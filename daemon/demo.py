@@ -25,7 +25,7 @@ import can
 from daemon.config import CrawlerdConfig
 from daemon.loop import CycleRecord
 from daemon.reloader import Reloader
-from daemon.scheduling import realtime
+from daemon.scheduling import GIL_SWITCH_S, realtime
 from daemon.service import Daemon, resolve_scenario_path
 from daemon.telemetry import open_telemetry
 from drivers.bus_monitor import BusMonitor
@@ -122,7 +122,8 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
         monitor_handle = can.Bus(interface="virtual", channel=config.can.channel)
         monitor = BusMonitor((config.drives.left_node_id, config.drives.right_node_id))
         notifier = can.Notifier(monitor_handle, [monitor], timeout=0.1)
-    sys.setswitchinterval(0.0005)  # two busy threads: hand the GIL over within 0.5 ms
+    # two busy threads from the bring-up on (the loop's own hand-over: daemon/scheduling.py)
+    sys.setswitchinterval(GIL_SWITCH_S)
     telemetry_path = out_dir / "telemetry.csv"
     can_log = out_dir / "can.log" if config.telemetry.can_log else None
     daemon = Daemon(config, scenario.trajectory, telemetry=open_telemetry(

@@ -21,6 +21,7 @@ import ctypes
 import ctypes.util
 import logging
 import os
+import sys
 import threading
 from collections.abc import Iterator
 
@@ -28,15 +29,25 @@ log = logging.getLogger("crawlerd")
 MCL_CURRENT, MCL_FUTURE = 1, 2
 
 
+#: The longest another thread of the process may keep the GIL once the loop wants it
+#: (CPython's default is 5 ms, five periods at 1 kHz): the reload thread, the telemetry
+#: writer, the sensor link's parsing, or the in-process simulated vehicle.
+GIL_SWITCH_S = 0.0005
+
+
 @contextlib.contextmanager
 def realtime(priority: int, lock_memory: bool) -> Iterator[None]:
-    """SCHED_FIFO at `priority` (1-99; 0 leaves scheduling alone) for the calling thread and
-    mlockall(MCL_CURRENT | MCL_FUTURE) if asked, for the duration of the block."""
+    """For the duration of the block: SCHED_FIFO at `priority` (1-99; 0 leaves scheduling
+    alone) for the calling thread, mlockall(MCL_CURRENT | MCL_FUTURE) if asked, and the
+    interpreter's GIL switch interval at most GIL_SWITCH_S."""
     restore = _fifo(priority) if priority else None
     libc = _locked() if lock_memory else None
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(min(switch, GIL_SWITCH_S))
     try:
         yield
     finally:
+        sys.setswitchinterval(switch)
         if libc is not None:
             libc.munlockall()
         if restore is not None:

@@ -25,6 +25,7 @@ import json
 import logging
 import os
 import signal
+import subprocess
 import sys
 import tempfile
 import threading
@@ -62,7 +63,7 @@ def _configs(folder: Path, scenario: Path) -> tuple[Path, Path, Path]:
     text = (config_dir() / "default.yaml").read_text().replace(
         "scenario: scenarios/s_curve.yaml", f"scenario: {scenario}").replace(
         # a busy machine must not quick-stop the drives mid-run: that ends the run
-        "consumer_timeout_s: 0.1 ", "consumer_timeout_s: 2.0 ")
+        "consumer_timeout_s: 0.3 ", "consumer_timeout_s: 2.0 ")
     a, b = folder / "a.yaml", folder / "b.yaml"
     a.write_text(text)
     b.write_text(text.replace("kx: 1.0 ", "kx: 1.5 ").replace("ky: 1.0\n", "ky: 1.4\n")
@@ -72,11 +73,36 @@ def _configs(folder: Path, scenario: Path) -> tuple[Path, Path, Path]:
     return a, b, path
 
 
-def _point_at(path: Path, target: Path) -> None:
-    tmp = path.with_suffix(".next")
-    tmp.unlink(missing_ok=True)
-    tmp.symlink_to(target)
+FLIPPER = """
+import os, signal, sys, time
+path, a, b = sys.argv[1:4]
+t0, duration, every, block, quiet = map(float, sys.argv[4:9])
+parent = int(sys.argv[9])
+k = 0
+while (now := time.monotonic()) < t0 + duration:
+    into = (now - t0) % (block + quiet)
+    if into >= block:
+        time.sleep(block + quiet - into)
+        continue
+    tmp = path + ".next"
+    if os.path.lexists(tmp):
+        os.unlink(tmp)
+    os.symlink(b if k % 2 == 0 else a, tmp)
     os.replace(tmp, path)
+    os.kill(parent, signal.SIGHUP)
+    k += 1
+    time.sleep(every)
+"""
+
+
+def _flipper(path: Path, a: Path, b: Path, t0: float, duration_s: float, every_s: float,
+             block_s: float, quiet_s: float) -> subprocess.Popen:
+    """Another process flips the file and sends SIGHUP every `every_s` in the reloading
+    blocks, as an operator's `systemctl reload` would: no thread of the harness shares the
+    daemon's interpreter. A SIGHUP during a reload merges into the next one."""
+    args = [str(path), str(b), str(a), *(str(v) for v in (t0, duration_s, every_s, block_s,
+                                                         quiet_s)), str(os.getpid())]
+    return subprocess.Popen([sys.executable, "-c", FLIPPER, *args])
 
 
 def _percentile(values: list[float], q: float) -> float:
@@ -164,7 +190,6 @@ def _run(folder: Path, duration_s: float, every_s: float, block_s: float, quiet_
     logger.addHandler(journal)
     level = logger.level
     logger.setLevel(logging.INFO)  # the reload lines are written, as in the field
-    old_hup = signal.signal(signal.SIGHUP, lambda _n, _f: reloader.request())
     cycles: list[tuple[float, float, int]] = []
     record_cycle = daemon.stats.record_cycle
 
@@ -176,26 +201,28 @@ def _run(folder: Path, duration_s: float, every_s: float, block_s: float, quiet_
     windows: list[tuple[float, float]] = []
     latencies: list[tuple[float, float]] = []
 
-    t0 = 0.0
+    sent: list[float] = []
+    plain_reload = reloader.reload
 
-    def flip() -> None:
-        """SIGHUP every `every_s` in the reloading blocks, each after the previous reload
-        completed."""
-        while not daemon.stop_requested.is_set():
-            into = (time.monotonic() - t0) % (block_s + quiet_s)
-            if into >= block_s:
-                time.sleep(block_s + quiet_s - into)
-                continue
-            _point_at(path, b if len(windows) % 2 == 0 else a)
-            sent = time.monotonic()
-            os.kill(os.getpid(), signal.SIGHUP)
-            if not reloader.wait_completed(len(windows) + 1, 5.0) or reloader.last_times is None:
-                return
+    def reload_and_note() -> object:
+        """The reload thread's reload, noting its window (answer → last log line)."""
+        accepted = reloader.accepted
+        outcome = plain_reload()
+        if reloader.accepted > accepted and reloader.last_times is not None:
             answered, applied, logged = reloader.last_times
             windows.append((answered, logged))
-            latencies.append((sent, applied))
-            time.sleep(max(0.0, sent + every_s - time.monotonic()))
+            i = bisect.bisect_right(sent, answered)
+            if i:
+                latencies.append((sent[i - 1], applied))
+        return outcome
 
+    reloader.reload = reload_and_note  # type: ignore[method-assign]
+
+    def on_sighup(_n: int, _f: object) -> None:
+        sent.append(time.monotonic())
+        reloader.request()
+
+    old_hup = signal.signal(signal.SIGHUP, on_sighup)
     try:
         reloader.start()
         reloader.checker.load(path)  # the checker process is up (its imports take seconds)
@@ -204,13 +231,12 @@ def _run(folder: Path, duration_s: float, every_s: float, block_s: float, quiet_
         timer = threading.Timer(duration_s, daemon.stop_requested.set)
         timer.start()
         t0 = time.monotonic()
-        flipper = threading.Thread(target=flip, name="reload-flipper", daemon=True)
-        if reloads:
-            flipper.start()
+        flipper = _flipper(path, a, b, t0, duration_s, every_s, block_s, quiet_s) \
+            if reloads else None
         daemon.run()
         timer.cancel()
-        if reloads:
-            flipper.join()
+        if flipper is not None:
+            flipper.wait(timeout=10)
     finally:
         signal.signal(signal.SIGHUP, old_hup)
         logger.removeHandler(journal)
