@@ -17,6 +17,7 @@ from daemon.control import Gains
 from daemon.controllers import PurePursuitSettings
 from daemon.direct_state import ComplementaryGains
 from daemon.estimator import FilterSettings, ImuNoise
+from daemon.faults import SafetySettings
 from daemon.kinematics import VirtualModel
 from daemon.limits import SetpointLimits
 from daemon.paths import config_dir
@@ -281,6 +282,42 @@ class EstimatorSection(Strict):
     imu: ImuNoiseSection = ImuNoiseSection()
 
 
+Count = Annotated[int, Field(ge=1, le=10_000)]
+
+
+class SafetySection(Strict):
+    """Fault detection deadlines and reactions of the supervisor (daemon/faults.py,
+    README "Safety supervisor"). A timeout is how long a signal may be missing before the
+    fault is declared; detection happens in the first cycle after it."""
+
+    feedback_timeout_s: Positive = 0.01          # drive TPDO1 (speed/position) missing
+    feedback_frozen_s: Positive = 0.015          # position unchanged while commanded to move
+    frozen_min_speed_mps: Positive = 0.05        # ... at least this setpoint
+    drive_heartbeat_timeout_s: Positive = 0.25   # a drive's own heartbeat (0x1017) missing
+    can_send_fail_s: Positive = 0.005            # python-can refusing every send this long
+    can_error_frames_max: Count = 10             # this many error frames ...
+    can_error_window_s: Positive = 0.1           # ... within this window
+    gnss_timeout_s: Positive = 0.3               # 1.5 × the 5 Hz GNSS period
+    gnss_jump_rejections: Count = 3              # fixes in a row the estimator's gate rejected
+    imu_timeout_s: Positive = 0.025              # 5 periods of the 200 Hz IMU
+    imu_frozen_samples: Count = 10               # identical IMU samples in a row
+    mavlink_timeout_s: Positive = 2.5            # no HEARTBEAT (1 Hz) from the autopilot
+    max_position_sigma_m: Positive = 1.0         # estimator divergence: √(σx² + σy²)
+    max_tracking_error_m: Positive = 0.5         # |desired − estimated position|
+    overruns_max: Count = 50                     # missed loop deadlines ...
+    overrun_window_s: Positive = 1.0             # ... within this window
+    degraded_speed_ratio: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = 0.5
+    degraded_max_s: Positive = 3.0               # dead-reckoning time before stopping
+    stop_decel_mps2: Positive = 2.0              # controlled stop ramp (belt), then quick stop
+    recovery_hold_s: Positive = 0.5              # faults clear this long before re-enabling
+    recovery_timeout_s: Positive = 1.0           # re-enable walk must finish within this
+    reset_drive_faults: bool = True              # a drive fault may be reset automatically
+    max_recoveries: Annotated[int, Field(ge=0, le=10_000)] = 10   # per run
+
+    def resolve(self) -> SafetySettings:
+        return SafetySettings(**self.model_dump())
+
+
 class CrawlerdConfig(Strict):
     vehicle: VehicleSection = VehicleSection()
     loop: LoopSection = LoopSection()
@@ -291,6 +328,7 @@ class CrawlerdConfig(Strict):
     mavlink: MavlinkSection = MavlinkSection()
     trajectory: TrajectorySection = TrajectorySection()
     estimator: EstimatorSection = EstimatorSection()
+    safety: SafetySection = SafetySection()
 
 
 

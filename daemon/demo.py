@@ -15,8 +15,10 @@ import sys
 import threading
 import time
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import can
 
@@ -73,14 +75,18 @@ def demo_config(config: CrawlerdConfig) -> CrawlerdConfig:
 
 
 def start_vehicle(config: CrawlerdConfig, scenario: Scenario, port: int,
-                  stop: threading.Event) -> tuple[TruthRecorder, threading.Thread, list]:
+                  stop: threading.Event, wrap_bus: Callable[[can.BusABC], Any] | None = None
+                  ) -> tuple[TruthRecorder, threading.Thread, list]:
+    """The simulated vehicle in its real-time thread. `wrap_bus` wraps each drive's bus
+    handle (fault injection: sim/fault_bus.py)."""
     buses = [can.Bus(interface="virtual", channel=config.can.channel) for _ in range(2)]
     compile_plant(scenario.vehicle, scenario.soil)
     t0 = time.monotonic()
     origin = config.mavlink.origin() or (0.0, 0.0, 0.0)
     emitter = MavlinkEmitter(f"udpout:127.0.0.1:{port}", origin=origin, boot_time_s=t0)
     d = config.drives
-    vehicle = make_vehicle(scenario, scenario.sensors, buses[0], buses[1], t0,
+    wrap = wrap_bus or (lambda bus: bus)
+    vehicle = make_vehicle(scenario, scenario.sensors, wrap(buses[0]), wrap(buses[1]), t0,
                            left_node_id=d.left_node_id, right_node_id=d.right_node_id,
                            invert_left=d.invert_left, invert_right=d.invert_right,
                            emitter=emitter)

@@ -17,8 +17,10 @@ from typing import Protocol
 from daemon.estimate import Estimate, StateEstimator
 from daemon.kinematics import VirtualModel
 from daemon.limits import SetpointLimiter
+from daemon.safety import SafetyMonitor, ramp_down
 from daemon.samples import CrawlerSetpoint, GnssFix, ImuSample, Pose, TrackSample
 from daemon.stats import LoopStats
+from daemon.supervisor import MOVING, State
 from daemon.ticker import Ticker
 from daemon.trajectory import DesiredState, SplineTrajectory
 from drivers.drive_interface import TrackDrives
@@ -56,7 +58,8 @@ class ControlLoop:
 
     def __init__(self, drives: TrackDrives, sensors: SensorSource, estimator: StateEstimator,
                  controller: Controller, trajectory: SplineTrajectory, limiter: SetpointLimiter,
-                 stats: LoopStats, start_s: float) -> None:
+                 stats: LoopStats, start_s: float, safety: SafetyMonitor | None = None
+                 ) -> None:
         self.drives = drives
         self.sensors = sensors
         self.estimator = estimator
@@ -68,21 +71,37 @@ class ControlLoop:
         self.track: TrackSample | None = None
         self.fixes: deque[GnssFix] = deque(maxlen=8)
         self.stopping = False
+        self.stop_cause = "stop requested"
+        self.safety = safety
+        # The trajectory's clock runs only while tracking (at the reduced speed's rate while
+        # degraded), so after a stop and a recovery tracking resumes where it stopped.
+        self.elapsed_s = 0.0
+        self._last_now = start_s
 
     def trajectory_time(self, now: float) -> float:
-        return self.trajectory.start_s + now - self.start_s
+        return self.trajectory.start_s + self.elapsed_s
 
     def finished(self, now: float) -> bool:
         return self.trajectory_time(now) >= self.trajectory.end_s
 
-    def _drain_sensors(self) -> ImuSample | None:
+    def _drain_sensors(self) -> tuple[ImuSample | None, bool]:
         imu = None
+        fix_arrived = False
         for sample in self.sensors.poll():
             if isinstance(sample, ImuSample):
                 imu = sample
             elif isinstance(sample, GnssFix):
                 self.fixes.append(sample)
-        return imu
+                fix_arrived = True
+        return imu, fix_arrived
+
+    def _advance_clock(self, now: float, state: State) -> None:
+        dt = max(0.0, now - self._last_now)
+        self._last_now = now
+        if state is State.TRACKING:
+            self.elapsed_s += dt
+        elif state is State.DEGRADED and self.safety is not None:
+            self.elapsed_s += dt * self.safety.settings.degraded_speed_ratio
 
     def cycle(self, now: float) -> CycleRecord:
         """One period's work; returns what it did."""
@@ -91,22 +110,59 @@ class ControlLoop:
             self.stats.count("track_samples_missing")
         else:
             self.track = track
-        imu = self._drain_sensors()
-        estimate = desired = None
-        command = ZERO
+        imu, fix_arrived = self._drain_sensors()
+        safety = self.safety
+        state = State.TRACKING if safety is None else safety.state
+        enabled = state is State.READY and safety is not None and self.drives.recover_step()
+        self._advance_clock(now, state)
+        estimate = desired = fix = None
         if self.track is not None:
             fix = self.fixes.popleft() if self.fixes else None
             estimate = self.estimator.step(now, self.track, imu, fix)
-            if not self.stopping and not self.finished(now):
+            if state in MOVING and not self.stopping and not self.finished(now):
                 desired = self.trajectory.at(self.trajectory_time(now))
-                command = self.controller.command(desired.t_s, desired, estimate.pose,
-                                                  estimate.model)
-        setpoint = self.limiter.apply(command)
+        if safety is not None:
+            if self.stopping:
+                safety.supervisor.request_stop(now, self.stop_cause)
+            before = state
+            state = safety.step(now, imu, fix_arrived, fix is not None,
+                                self.estimator.gnss_rejected, estimate, desired,
+                                self.limiter.last, self.stats.deadline_misses, enabled)
+            self._on_transition(before, state)
+        setpoint = self.limiter.apply(self._command(state, desired, estimate))
         self.drives.send(setpoint)
         self.drives.sync()
         self.drives.heartbeat(now)
-        return CycleRecord(now, desired, estimate, setpoint, track,
-                           "stopping" if self.stopping else "tracking")
+        if state is State.TRACKING and self.stopping:
+            state = State.STOPPING
+        return CycleRecord(now, desired if state in MOVING else None, estimate, setpoint,
+                           track, str(state))
+
+    def _command(self, state: State, desired: DesiredState | None,
+                 estimate: Estimate | None) -> CrawlerSetpoint:
+        """This cycle's command before the limiter, by the supervisor's state."""
+        if self.stopping and self.safety is None:
+            return ZERO
+        if state is State.STOPPING and self.safety is not None:
+            step = self.safety.settings.stop_decel_mps2 * self.stats.period_s
+            return ramp_down(self.limiter.last, step)
+        if state not in MOVING or desired is None or estimate is None or self.stopping:
+            return ZERO
+        command = self.controller.command(desired.t_s, desired, estimate.pose, estimate.model)
+        if state is State.DEGRADED and self.safety is not None:
+            k = self.safety.settings.degraded_speed_ratio
+            command = CrawlerSetpoint(command.right_mps * k, command.left_mps * k)
+        return command
+
+    def _on_transition(self, before: State, after: State) -> None:
+        """Drive commands that go with a state change: quick stop once the ramp reached
+        zero; a fresh start for the rate limiter when tracking resumes."""
+        if before is after:
+            return
+        if after is State.FAULT:
+            self.drives.quick_stop()
+        elif after is State.TRACKING and before is State.READY:
+            self.limiter.reset()
 
 
 def run_fixed_rate(loop: ControlLoop, ticker: Ticker, should_stop: Callable[[], bool],

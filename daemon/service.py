@@ -24,8 +24,10 @@ from daemon.estimator import VirtualModelFilter
 from daemon.kinematics import ModelLimits
 from daemon.limits import SetpointLimiter
 from daemon.loop import ZERO, ControlLoop, CycleRecord, run_fixed_rate
+from daemon.safety import SafetyMonitor
 from daemon.samples import GnssFix, ImuSample, Pose
 from daemon.stats import LoopStats
+from daemon.supervisor import State
 from daemon.ticker import Ticker
 from daemon.trajectory import SplineTrajectory
 from drivers.can_bus import open_can_bus
@@ -37,7 +39,6 @@ from drivers.mavlink_source import MavlinkSensors
 log = logging.getLogger("crawlerd")
 
 EXIT_UNAVAILABLE = 69  # sysexits EX_UNAVAILABLE: drives would not enable, sensors silent
-DRIVE_CHECK_EVERY = 20  # cycles between checks that both drives are still enabled
 
 
 class StartError(RuntimeError):
@@ -75,6 +76,11 @@ class Daemon:
         self.stop_requested = threading.Event()
         self.start_s: float | None = None
         self.failure: str | None = None
+        self.safety: SafetyMonitor | None = None
+
+    def mavlink_heartbeat_s(self) -> float | None:
+        """Arrival of the latest MAVLink HEARTBEAT from any system (None before one)."""
+        return max((b.t_s for b in self.sensors.heartbeats.values()), default=None)
 
     def bring_up(self) -> None:
         # Everything allocated so far (libraries, config, buffers) lives for the run: out of the
@@ -126,43 +132,45 @@ class Daemon:
                                   Pose(d.x_m, d.y_m, d.theta_rad))
 
     def run(self, on_cycle: Callable[[CycleRecord], None] | None = None) -> LoopStats:
-        """Track until stopped or the trajectory ends, then ramp to zero and disable."""
+        """Track until stopped or the trajectory ends, then ramp to zero and disable.
+
+        Faults on the way are the supervisor's (daemon/supervisor.py): it stops the vehicle,
+        keeps the loop running and resumes where safe. `failure` is set when the run ends
+        with the vehicle stopped by a fault it did not recover from.
+        """
         c = self.config
         self.start_s = start_s = self.clock()
+        self.safety = safety = SafetyMonitor(c.safety.resolve(), self.drives,
+                                             self.mavlink_heartbeat_s, start_s)
+        safety.supervisor.ready(start_s)
         controller = build_controller(
             c.controller.kind, c.controller.gains.resolve(), c.vehicle.tread_m,
             self.trajectory, c.controller.pure_pursuit.resolve(), c.controller.fixed_icr.resolve())
         loop = ControlLoop(
             self.drives, self.sensors, self.make_estimator(start_s), controller,
             self.trajectory, SetpointLimiter(c.limits.resolve(), c.loop.period_s),
-            self.stats, start_s)
+            self.stats, start_s, safety)
         log.info("tracking at %.0f Hz", self.config.loop.rate_hz)
-
-        def each_cycle(record: CycleRecord) -> None:
-            if self.stats.cycles % DRIVE_CHECK_EVERY == 0 and self.failure is None:
-                self.check_drives()
-            if on_cycle is not None:
-                on_cycle(record)
-
+        safety.supervisor.start(self.clock())
         try:
             run_fixed_rate(loop, Ticker(self.config.loop.period_s, self.clock),
-                           self.stop_requested.is_set, each_cycle, self.clock)
+                           self.stop_requested.is_set, on_cycle, self.clock)
         finally:
             self.drives.disable()
+            self.failure = self.unrecovered_fault()
             log.info("stopped: %s", self.stats.summary())
         return self.stats
 
-    def check_drives(self) -> None:
-        """A drive that left operation enabled (its fault, its heartbeat timeout) ends the
-        run: the vehicle is no longer following the trajectory, so say so and stop."""
-        for d in (self.drives.status().left, self.drives.status().right):
-            if d.state != "operation enabled":
-                self.failure = (f"drive node {d.node_id} left operation enabled: now "
-                                f"{d.state!r}" + (f", EMCY 0x{d.last_emcy_code:04X}"
-                                                  if d.last_emcy_code else ""))
-                log.error("%s: stopping", self.failure)
-                self.stop_requested.set()
-                return
+    def unrecovered_fault(self) -> str | None:
+        """The cause of the last fault stop if tracking never resumed after it."""
+        if self.safety is None:
+            return None
+        for event in reversed(self.safety.supervisor.events):
+            if event.target is State.TRACKING:
+                return None
+            if event.target is State.STOPPING and event.faults:
+                return event.cause
+        return None
 
     def summary(self) -> dict[str, float | int | None]:
         """Loop statistics, the drives' frame counters, and `start_s`: when tracking began on
@@ -170,7 +178,11 @@ class Daemon:
         machine share, so another process's record of the vehicle scores against it)."""
         status = self.drives.status()
         drives = (status.left, status.right)
+        sup = self.safety.supervisor if self.safety is not None else None
         return {**self.stats.summary(),
+                "state": None if sup is None else str(sup.state),
+                "transitions": 0 if sup is None else len(sup.events),
+                "recoveries": 0 if sup is None else sup.recoveries,
                 "can_frames_rx": sum(d.frames_rx for d in drives),
                 "can_frames_tx": sum(d.frames_tx for d in drives),
                 "rejected_frames": sum(d.rejected for d in drives),

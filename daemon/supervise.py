@@ -84,7 +84,8 @@ class LoopWatchdog:
             self.notify.status(status)
 
     def status(self, record: CycleRecord) -> str:
-        state = "stopping" if self.daemon.stop_requested.is_set() else "tracking"
+        safety = self.daemon.safety
+        state = record.state if safety is None else safety.status()
         e = tracking_error_m(record)
         error = "n/a" if e is None else f"{e:.3f} m"
         s = self.daemon.stats

@@ -29,8 +29,10 @@ from daemon.samples import CrawlerSetpoint, TrackSample
 from drivers import cia402
 from drivers.cia402 import State, Verdict
 from drivers.drive_interface import (
+    BusHealth,
     DriveConfigError,
     DriveEnableError,
+    DriveHealth,
     DriveStatus,
     TrackDrives,
     TrackDrivesStatus,
@@ -180,19 +182,47 @@ def configuration_writes(node_id: int, units: cia402.DriveUnits, ramps: ProfileR
     ]
 
 
+class _BusCounters:
+    """Sends that python-can refused and error frames seen, shared by both drives and the
+    pair's own frames. A refused send is counted and dropped, never raised into the loop:
+    the next cycle sends a fresh setpoint anyway, which is the retry, and when the bus stays
+    away the drives' heartbeat consumers stop them."""
+
+    __slots__ = ("clock", "error_frames", "last_error_s", "last_ok_s", "send_errors")
+
+    def __init__(self, clock: Callable[[], float]) -> None:
+        self.clock = clock
+        self.error_frames = self.send_errors = 0
+        self.last_error_s: float | None = None
+        self.last_ok_s: float | None = None
+
+    def send(self, bus: can.BusABC, msg: can.Message) -> bool:
+        try:
+            bus.send(msg)
+        except (can.CanError, OSError):
+            self.send_errors += 1
+            self.last_error_s = self.clock()
+            return False
+        self.last_ok_s = self.clock()
+        return True
+
+
 class _Drive:
     """One drive's cyclic state: its reused RPDO1 frame, last feedback, counters."""
 
     __slots__ = (
-        "bus", "clamped", "clock", "controlword", "emcy_code", "fresh", "last_feedback_s",
+        "bus", "bus_counters", "clamped", "clock", "controlword", "emcy_code", "emcy_count",
+        "fresh", "last_feedback_s",
         "last_heartbeat_s", "limit_mps", "node", "node_id", "position_counts", "raw_position",
         "rejected", "rpdo", "rx", "speed_mps", "state", "state_changed", "statusword", "tx",
         "units",
     )
 
     def __init__(self, bus: can.BusABC, node: canopen.RemoteNode, units: cia402.DriveUnits,
-                 clock: Callable[[], float], state_changed: threading.Event) -> None:
+                 clock: Callable[[], float], state_changed: threading.Event,
+                 bus_counters: _BusCounters) -> None:
         self.bus = bus
+        self.bus_counters = bus_counters
         self.node = node
         self.node_id = node.id
         self.units = units
@@ -209,6 +239,7 @@ class _Drive:
         self.raw_position: int | None = None
         self.fresh = False
         self.emcy_code: int | None = None
+        self.emcy_count = 0
         self.last_feedback_s: float | None = None
         self.last_heartbeat_s: float | None = None
         self.rx = self.tx = self.rejected = self.clamped = 0
@@ -232,8 +263,8 @@ class _Drive:
 
     def _send(self, controlword: int, target_counts: int) -> None:
         cia402.RPDO1.pack_into(self.rpdo.data, 0, controlword, target_counts)
-        self.bus.send(self.rpdo)
-        self.tx += 1
+        if self.bus_counters.send(self.bus, self.rpdo):
+            self.tx += 1
 
     def on_tpdo1(self, msg: can.Message) -> None:
         decoded = cia402.decode_tpdo1(msg.data, self.units.feedback_limit_counts)
@@ -275,7 +306,16 @@ class _Drive:
     def on_emcy(self, entry: canopen.emcy.EmcyError) -> None:
         """canopen's EmcyConsumer keeps every EMCY in `log` forever: keep only the last few."""
         self.emcy_code = entry.code
+        if entry.code != 0:  # 0x0000 is "error reset", not an emergency
+            self.emcy_count += 1
         del self.node.emcy.log[:-16]
+
+    def health(self) -> DriveHealth:
+        sw = self.statusword
+        return DriveHealth(self.state is State.OPERATION_ENABLED,
+                           sw is not None and bool(sw & cia402.STATUSWORD_FAULT),
+                           self.emcy_count, self.emcy_code, self.last_feedback_s,
+                           self.last_heartbeat_s, self.raw_position)
 
     def status(self) -> DriveStatus:
         fault = self.statusword is not None and bool(self.statusword & cia402.STATUSWORD_FAULT)
@@ -331,6 +371,7 @@ class CanopenTrackDrives(TrackDrives):
         self._max_frames = max_frames_per_poll
         self._network = canopen.Network(bus)  # never connect(): no notifier thread of its own
         self._state_changed = threading.Event()
+        self._counters = _BusCounters(clock)
         self._left = self._make_drive(left_node_id, left_units, sdo_timeout_s)
         self._right = self._make_drive(right_node_id, right_units, sdo_timeout_s)
         self._drives = (self._left, self._right)
@@ -348,7 +389,7 @@ class CanopenTrackDrives(TrackDrives):
         node = canopen.RemoteNode(node_id, canopen.ObjectDictionary())
         node.sdo.RESPONSE_TIMEOUT = sdo_timeout_s
         self._network.add_node(node)
-        return _Drive(self._bus, node, units, self._clock, self._state_changed)
+        return _Drive(self._bus, node, units, self._clock, self._state_changed, self._counters)
 
     def _build_routes(self) -> dict[int, Callable[[can.Message], None]]:
         routes: dict[int, Callable[[can.Message], None]] = {}
@@ -381,8 +422,11 @@ class CanopenTrackDrives(TrackDrives):
 
     def _on_message(self, msg: can.Message) -> None:
         """Route one received frame; foreign frames are ignored, malformed ours counted."""
+        if msg.is_error_frame:
+            self._counters.error_frames += 1
+            return
         route = self._routes.get(msg.arbitration_id)
-        if route is None or msg.is_extended_id or msg.is_error_frame:
+        if route is None or msg.is_extended_id:
             return
         if msg.is_remote_frame:
             self._owner(msg.arbitration_id).rejected += 1
@@ -420,11 +464,11 @@ class CanopenTrackDrives(TrackDrives):
 
     def sync(self) -> None:
         self._sync_t = self._clock()
-        self._bus.send(self._sync_msg)
+        self._counters.send(self._bus, self._sync_msg)
 
     def heartbeat(self, now_s: float) -> None:
         if is_due(now_s, self._next_heartbeat_s):
-            self._bus.send(self._heartbeat_msg)
+            self._counters.send(self._bus, self._heartbeat_msg)
             self._next_heartbeat_s = next_due(self._next_heartbeat_s,
                                               self._hb.producer_period_s, now_s)
 
@@ -441,6 +485,25 @@ class CanopenTrackDrives(TrackDrives):
 
     def status(self) -> TrackDrivesStatus:
         return TrackDrivesStatus(left=self._left.status(), right=self._right.status())
+
+    def health(self) -> tuple[DriveHealth, DriveHealth, BusHealth]:
+        c = self._counters
+        return (self._left.health(), self._right.health(),
+                BusHealth(c.error_frames, c.send_errors, c.last_error_s, c.last_ok_s))
+
+    def recover_step(self) -> bool:
+        """The bring-up walk without blocking: each call picks the controlword that moves
+        each drive one step towards operation enabled (fault reset on a rising edge of bit
+        7 first); send() carries it, with a zero target until the drive reports enabled."""
+        ready = True
+        for drive in self._drives:
+            if drive.state is State.OPERATION_ENABLED and \
+                    drive.controlword == cia402.CW_ENABLE_OPERATION:
+                continue
+            ready = False
+            step = cia402.next_enable_command(drive.state, drive.controlword)
+            drive.controlword = cia402.CW_ENABLE_OPERATION if step is None else step
+        return ready
 
     # ---- bring-up (blocking) ------------------------------------------------------------
 

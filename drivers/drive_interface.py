@@ -52,6 +52,33 @@ class DriveStatus:
 
 
 @dataclass(frozen=True, slots=True)
+class DriveHealth:
+    """What the safety supervisor reads every cycle: cheap to build, no copies of logs.
+
+    `emcy_count` counts emergencies received (a repeated code is a new one); `position` is
+    the raw feedback position (a frozen encoder repeats it); times are the injected clock.
+    """
+
+    enabled: bool  # reported operation enabled
+    fault: bool  # statusword fault or fault reaction active
+    emcy_count: int
+    emcy_code: int | None
+    last_feedback_s: float | None
+    last_heartbeat_s: float | None
+    position: int | None
+
+
+@dataclass(frozen=True, slots=True)
+class BusHealth:
+    """Bus-level trouble since start: error frames received and sends python-can refused."""
+
+    error_frames: int
+    send_errors: int
+    last_send_error_s: float | None
+    last_send_ok_s: float | None
+
+
+@dataclass(frozen=True, slots=True)
 class TrackDrivesStatus:
     left: DriveStatus
     right: DriveStatus
@@ -96,3 +123,13 @@ class TrackDrives(ABC):
     @abstractmethod
     def status(self) -> TrackDrivesStatus:
         """Per-drive state, fault, emergency and frame counters."""
+
+    @abstractmethod
+    def health(self) -> tuple[DriveHealth, DriveHealth, BusHealth]:
+        """(left, right, bus) for the per-cycle fault detectors; cheap, never raises."""
+
+    @abstractmethod
+    def recover_step(self) -> bool:
+        """One non-blocking step of re-enabling both drives (fault reset, then the CiA 402
+        walk), for use from the loop after a stop; True once both are operation enabled
+        and streaming setpoints again."""

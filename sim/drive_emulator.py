@@ -288,6 +288,12 @@ class DriveEmulator:
         """Make the drive fault at the next process(): fault reaction, EMCY, then fault."""
         self._pending_fault = code
 
+    def drop_enable(self) -> None:
+        """Fall to switch on disabled as a lost enable input would: power stage off, no
+        fault; the master must walk it back up."""
+        if self.state is not State.FAULT:
+            self.state = State.SWITCH_ON_DISABLED
+
     def process(self, now_s: float) -> None:
         """Handle received frames, then the timers: ramps, heartbeats, timeouts, TPDOs."""
         dt = 0.0 if self._now_s is None else max(0.0, now_s - self._now_s)

@@ -126,7 +126,11 @@ class SimulatedVehicle:
         self._attitude_period_s = attitude_period_s
         self._next_attitude_s = t0_s
         self._t = t0_s
-        self._imu_on = self._gnss_on = True
+        self._imu_on = self._gnss_on = self._mavlink_on = True
+        self._imu_frozen: ImuSample | None = None
+        self._freeze_imu = False
+        self._gnss_offset = (0.0, 0.0)
+        self._efficiency = {"left": 1.0, "right": 1.0}
         self._frozen: set[Side] = set()
         self._lock = threading.Lock()  # truth() may be read from another thread
         self._report()
@@ -158,7 +162,9 @@ class SimulatedVehicle:
             n = math.ceil(span / MAX_SUBSTEP_S - 1e-9)
             start, h = self._t, span / n
             left, right = self._drives["left"], self._drives["right"]
-            demand = CrawlerSetpoint(right.target_speed_mps, left.target_speed_mps)
+            eff = self._efficiency
+            demand = CrawlerSetpoint(right.target_speed_mps * eff["right"],
+                                     left.target_speed_mps * eff["left"])
             for k in range(1, n + 1):
                 self.plant.step(h, demand)
                 self._sense(now_s if k == n else start + k * h)
@@ -166,7 +172,7 @@ class SimulatedVehicle:
             self._t = now_s
             self._report()
             self._serve(now_s)
-            if self._emitter is not None:
+            if self._emitter is not None and self._mavlink_on:
                 self._emitter.heartbeat(now_s)
 
     def _report(self) -> None:
@@ -184,10 +190,15 @@ class SimulatedVehicle:
     def _sense(self, t: float) -> None:
         """Sample the sensor models every substep (their noise streams do not depend on
         whether the output is on); send what they give."""
-        plant, emitter = self.plant, self._emitter
+        plant = self.plant
+        emitter = self._emitter if self._mavlink_on else None
         body = plant.body_velocity
         if self._imu is not None:
             imu = self._imu.sample(t, body.omega_radps, *plant.specific_force)
+            if imu is not None and self._freeze_imu:
+                held = self._imu_frozen = self._imu_frozen or imu
+                imu = ImuSample(imu.t_s, held.gyro_z_radps, held.accel_x_mps2,
+                                held.accel_y_mps2)
             if imu is not None and self._imu_on and emitter is not None:
                 emitter.send_imu(imu.t_s, imu.gyro_z_radps, imu.accel_x_mps2, imu.accel_y_mps2)
                 self.counters.imu_sent += 1
@@ -196,7 +207,8 @@ class SimulatedVehicle:
             fix = self._gnss.sample(t, pose.x_m, pose.y_m, pose.theta_rad, body.vx_mps,
                                     body.vy_mps)
             if fix is not None and self._gnss_on and emitter is not None:
-                emitter.send_gnss(fix.t_s, fix.east_m, fix.north_m, fix.vel_east_mps,
+                de, dn = self._gnss_offset
+                emitter.send_gnss(fix.t_s, fix.east_m + de, fix.north_m + dn, fix.vel_east_mps,
                                   fix.vel_north_mps, fix.sigma_m,
                                   sigma_vel_mps=fix.sigma_vel_mps)
                 self.counters.gnss_sent += 1
@@ -241,3 +253,28 @@ class SimulatedVehicle:
     def set_gnss_output(self, on: bool) -> None:
         """Stop (or resume) GNSS fixes, as a receiver that lost its antenna."""
         self._gnss_on = on
+
+    def freeze_imu(self, frozen: bool = True) -> None:
+        """A hung IMU: samples keep coming, all with the values of the first frozen one."""
+        self._freeze_imu = frozen
+        self._imu_frozen = None
+
+    def set_mavlink_output(self, on: bool) -> None:
+        """The flight controller goes silent (or comes back): no HEARTBEAT, IMU or GNSS."""
+        self._mavlink_on = on
+
+    def set_gnss_offset(self, east_m: float, north_m: float) -> None:
+        """Every fix from now on is off by this much: a receiver that jumped (multipath,
+        a lost RTK fix, a wrong correction stream)."""
+        self._gnss_offset = (east_m, north_m)
+
+    def set_track_efficiency(self, side: Side, factor: float) -> None:
+        """The belt moves at `factor` × the drive's speed demand (a slipping clutch, a
+        track caught on an obstacle): the encoder reports the slow belt truthfully."""
+        with self._lock:
+            self._efficiency[side] = factor
+
+    def drop_enable(self, side: Side) -> None:
+        """The drive leaves operation enabled by itself, without a fault (its enable input
+        or safe torque off dropped)."""
+        self._drives[side].drop_enable()

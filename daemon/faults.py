@@ -1,0 +1,281 @@
+"""Fault detectors: what the loop saw this cycle → the faults active now, each with a cause.
+
+Pure: no I/O, no clock of its own. The loop builds one `Observation` per cycle from what the
+drives, the sensor link and the estimator already hold (DriveHealth and BusHealth are cheap
+snapshots), and `FaultDetectors.check` compares it with the configured deadlines. A detector
+that needs history (a frozen encoder, a run of GNSS rejections, overruns in a window) keeps
+it here, bounded.
+
+Each fault has a reaction (DEGRADE: go on at reduced speed for a while; STOP: controlled stop)
+and a recovery rule (RECOVERABLE or NOT_ALLOWED); the state machine (daemon/supervisor.py)
+acts on them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from enum import Enum
+
+from daemon.samples import CrawlerSetpoint, ImuSample
+from drivers.drive_interface import BusHealth, DriveHealth
+
+
+class Reaction(Enum):
+    DEGRADE = "degrade"
+    STOP = "stop"
+
+
+class Fault(Enum):
+    """Every fault the supervisor knows; the value is the name used in logs and the matrix."""
+
+    DRIVE_FEEDBACK_LOST = "drive_feedback_lost"
+    DRIVE_FEEDBACK_FROZEN = "drive_feedback_frozen"
+    DRIVE_HEARTBEAT_LOST = "drive_heartbeat_lost"
+    DRIVE_FAULT = "drive_fault"
+    DRIVE_DISABLED = "drive_disabled"
+    CAN_SEND_FAILED = "can_send_failed"
+    CAN_ERROR_FRAMES = "can_error_frames"
+    GNSS_LOST = "gnss_lost"
+    GNSS_JUMP = "gnss_jump"
+    IMU_LOST = "imu_lost"
+    IMU_FROZEN = "imu_frozen"
+    MAVLINK_LOST = "mavlink_lost"
+    ESTIMATOR_DIVERGED = "estimator_diverged"
+    TRACKING_ERROR = "tracking_error"
+    LOOP_OVERRUN = "loop_overrun"
+
+
+DEGRADING = frozenset({Fault.GNSS_LOST, Fault.IMU_LOST, Fault.IMU_FROZEN})
+"""Faults the vehicle rides out at reduced speed (odometry + the remaining sensor); all the
+others stop it."""
+
+NOT_RECOVERABLE = frozenset({Fault.GNSS_JUMP, Fault.ESTIMATOR_DIVERGED, Fault.TRACKING_ERROR})
+"""After these the vehicle is not where the daemon thinks (or cannot tell): driving on would
+steer by a wrong pose, so it stays stopped until an operator restarts it."""
+
+DRIVE_STATE = frozenset({Fault.DRIVE_FAULT, Fault.DRIVE_DISABLED})
+"""Cleared by the recovery itself (fault reset + re-enable), so not waited out before it."""
+
+
+def reaction(fault: Fault) -> Reaction:
+    return Reaction.DEGRADE if fault in DEGRADING else Reaction.STOP
+
+
+@dataclass(frozen=True, slots=True)
+class SafetySettings:
+    """Detection deadlines and reactions (config `safety:`; README "Safety supervisor")."""
+
+    feedback_timeout_s: float = 0.01
+    feedback_frozen_s: float = 0.015
+    frozen_min_speed_mps: float = 0.05
+    drive_heartbeat_timeout_s: float = 0.25
+    can_send_fail_s: float = 0.005
+    can_error_frames_max: int = 10
+    can_error_window_s: float = 0.1
+    gnss_timeout_s: float = 0.3
+    gnss_jump_rejections: int = 3
+    imu_timeout_s: float = 0.025
+    imu_frozen_samples: int = 10
+    mavlink_timeout_s: float = 2.5
+    max_position_sigma_m: float = 1.0
+    max_tracking_error_m: float = 0.5
+    overruns_max: int = 50
+    overrun_window_s: float = 1.0
+    degraded_speed_ratio: float = 0.5
+    degraded_max_s: float = 3.0
+    stop_decel_mps2: float = 2.0
+    recovery_hold_s: float = 0.5
+    recovery_timeout_s: float = 1.0
+    reset_drive_faults: bool = True
+    max_recoveries: int = 10
+
+    def recoverable(self, fault: Fault) -> bool:
+        if fault is Fault.DRIVE_FAULT:
+            return self.reset_drive_faults
+        return fault not in NOT_RECOVERABLE
+
+
+@dataclass(frozen=True, slots=True)
+class Observation:
+    """One cycle's inputs to the detectors; times on the loop's injected clock, None = never."""
+
+    t_s: float
+    left: DriveHealth
+    right: DriveHealth
+    bus: BusHealth
+    setpoint: CrawlerSetpoint  # last sent (frozen feedback is judged while commanding motion)
+    last_fix_s: float | None
+    last_imu_s: float | None
+    imu: ImuSample | None  # arrived this cycle
+    gnss_fixes: int  # fixes handed to the estimator so far
+    gnss_rejected: int  # of them, rejected by its gate
+    mavlink_heartbeat_s: float | None
+    position_sigma_m: float | None  # √(σx² + σy²) of the estimate; nan if not finite
+    tracking_error_m: float | None
+    deadline_misses: int
+
+
+@dataclass(frozen=True, slots=True)
+class Detection:
+    fault: Fault
+    detail: str
+
+
+class _Frozen:
+    """A feedback position that has not changed while the track is commanded to move."""
+
+    __slots__ = ("position", "since_s")
+
+    def __init__(self) -> None:
+        self.position: int | None = None
+        self.since_s = 0.0
+
+    def stuck_for(self, t: float, position: int | None, moving: bool) -> float:
+        if position != self.position or not moving:
+            self.position = position
+            self.since_s = t
+        return t - self.since_s
+
+
+class FaultDetectors:
+    """`check(obs, engaged)` → the faults active now. `engaged`: the drives are meant to be
+    enabled and following setpoints (TRACKING, DEGRADED, STOPPING); drive-state faults and
+    frozen feedback are only judged then."""
+
+    def __init__(self, settings: SafetySettings, start_s: float) -> None:
+        self.s = settings
+        self.start_s = start_s
+        self._frozen = {"left": _Frozen(), "right": _Frozen()}
+        self._emcy = {"left": 0, "right": 0}
+        self._error_frames: deque[float] = deque(maxlen=max(settings.can_error_frames_max, 1))
+        self._error_frames_seen = 0
+        self._overruns: deque[float] = deque(maxlen=max(settings.overruns_max, 1))
+        self._misses_seen = 0
+        self._fixes_seen = self._rejected_seen = 0
+        self._rejection_run = 0
+        self._imu_last: tuple[float, float, float] | None = None
+        self._imu_repeats = 0
+
+    def rearm(self, obs: Observation) -> None:
+        """Forget past EMCYs and rejection runs (after a recovery); keep counters aligned."""
+        self._emcy = {"left": obs.left.emcy_count, "right": obs.right.emcy_count}
+        self._rejection_run = 0
+
+    def _age(self, t: float, last: float | None) -> float:
+        return t - (self.start_s if last is None else last)
+
+    def check(self, obs: Observation, engaged: bool) -> list[Detection]:
+        found: list[Detection] = []
+        self._drives(obs, engaged, found)
+        self._bus(obs, found)
+        self._sensors(obs, found)
+        self._estimate(obs, engaged, found)
+        self._loop(obs, found)
+        return found
+
+    def _drives(self, obs: Observation, engaged: bool, found: list[Detection]) -> None:
+        s, t = self.s, obs.t_s
+        for side, d, speed in (("left", obs.left, obs.setpoint.left_mps),
+                               ("right", obs.right, obs.setpoint.right_mps)):
+            if self._age(t, d.last_feedback_s) > s.feedback_timeout_s:
+                found.append(Detection(Fault.DRIVE_FEEDBACK_LOST,
+                                       f"{side} drive: no TPDO1 for "
+                                       f"{self._age(t, d.last_feedback_s) * 1e3:.0f} ms"))
+            stuck = self._frozen[side].stuck_for(
+                t, d.position, engaged and abs(speed) >= s.frozen_min_speed_mps)
+            if stuck > s.feedback_frozen_s:
+                found.append(Detection(Fault.DRIVE_FEEDBACK_FROZEN,
+                                       f"{side} drive: position frozen {stuck * 1e3:.0f} ms "
+                                       f"at {speed:.2f} m/s commanded"))
+            if self._age(t, d.last_heartbeat_s) > s.drive_heartbeat_timeout_s:
+                found.append(Detection(Fault.DRIVE_HEARTBEAT_LOST,
+                                       f"{side} drive: no heartbeat for "
+                                       f"{self._age(t, d.last_heartbeat_s):.2f} s"))
+            new_emcy = d.emcy_count > self._emcy[side]
+            self._emcy[side] = d.emcy_count
+            if engaged and (d.fault or new_emcy):
+                code = "" if d.emcy_code is None else f", EMCY 0x{d.emcy_code:04X}"
+                found.append(Detection(Fault.DRIVE_FAULT, f"{side} drive: "
+                                       f"{'fault' if d.fault else 'emergency'}{code}"))
+            elif engaged and not d.enabled:
+                found.append(Detection(Fault.DRIVE_DISABLED,
+                                       f"{side} drive left operation enabled"))
+
+    def _bus(self, obs: Observation, found: list[Detection]) -> None:
+        s, t, b = self.s, obs.t_s, obs.bus
+        if b.last_send_error_s is not None and (
+                b.last_send_ok_s is None or b.last_send_ok_s < b.last_send_error_s):
+            failing = t - b.last_send_error_s
+            ok_s = self.start_s if b.last_send_ok_s is None else b.last_send_ok_s
+            if t - ok_s > s.can_send_fail_s:
+                found.append(Detection(Fault.CAN_SEND_FAILED,
+                                       f"CAN sends failing for {(t - ok_s) * 1e3:.0f} ms "
+                                       f"({b.send_errors} refused, last {failing * 1e3:.0f} ms "
+                                       "ago)"))
+        for _ in range(min(b.error_frames - self._error_frames_seen, s.can_error_frames_max)):
+            self._error_frames.append(t)
+        self._error_frames_seen = b.error_frames
+        window = self._error_frames
+        if (len(window) >= s.can_error_frames_max
+                and t - window[0] <= s.can_error_window_s):
+            found.append(Detection(Fault.CAN_ERROR_FRAMES,
+                                   f"{len(window)} CAN error frames within "
+                                   f"{s.can_error_window_s * 1e3:.0f} ms"))
+
+    def _sensors(self, obs: Observation, found: list[Detection]) -> None:
+        s, t = self.s, obs.t_s
+        if self._age(t, obs.last_fix_s) > s.gnss_timeout_s:
+            found.append(Detection(Fault.GNSS_LOST, f"no GNSS fix for "
+                                   f"{self._age(t, obs.last_fix_s):.2f} s"))
+        if obs.gnss_fixes > self._fixes_seen:
+            rejected = obs.gnss_rejected > self._rejected_seen
+            self._rejection_run = self._rejection_run + 1 if rejected else 0
+            self._fixes_seen, self._rejected_seen = obs.gnss_fixes, obs.gnss_rejected
+        if self._rejection_run >= s.gnss_jump_rejections:
+            found.append(Detection(Fault.GNSS_JUMP, f"{self._rejection_run} GNSS fixes in a "
+                                   "row rejected by the estimator's gate"))
+        if self._age(t, obs.last_imu_s) > s.imu_timeout_s:
+            found.append(Detection(Fault.IMU_LOST, f"no IMU sample for "
+                                   f"{self._age(t, obs.last_imu_s) * 1e3:.0f} ms"))
+        if obs.imu is not None:
+            values = (obs.imu.gyro_z_radps, obs.imu.accel_x_mps2, obs.imu.accel_y_mps2)
+            self._imu_repeats = self._imu_repeats + 1 if values == self._imu_last else 0
+            self._imu_last = values
+        if self._imu_repeats >= s.imu_frozen_samples:
+            found.append(Detection(Fault.IMU_FROZEN, f"IMU repeated the same sample "
+                                   f"{self._imu_repeats} times"))
+        if self._age(t, obs.mavlink_heartbeat_s) > s.mavlink_timeout_s:
+            found.append(Detection(Fault.MAVLINK_LOST, f"no MAVLink HEARTBEAT for "
+                                   f"{self._age(t, obs.mavlink_heartbeat_s):.1f} s"))
+
+    def _estimate(self, obs: Observation, engaged: bool, found: list[Detection]) -> None:
+        sigma = obs.position_sigma_m
+        if sigma is not None and not sigma <= self.s.max_position_sigma_m:
+            found.append(Detection(Fault.ESTIMATOR_DIVERGED,
+                                   f"position σ {sigma:.2f} m beyond "
+                                   f"{self.s.max_position_sigma_m} m"))
+        e = obs.tracking_error_m
+        if engaged and e is not None and not e <= self.s.max_tracking_error_m:
+            found.append(Detection(Fault.TRACKING_ERROR, f"tracking error {e:.2f} m beyond "
+                                   f"{self.s.max_tracking_error_m} m"))
+
+    def _loop(self, obs: Observation, found: list[Detection]) -> None:
+        s, t = self.s, obs.t_s
+        if obs.deadline_misses > self._misses_seen:
+            for _ in range(min(obs.deadline_misses - self._misses_seen, s.overruns_max)):
+                self._overruns.append(t)
+            self._misses_seen = obs.deadline_misses
+        w = self._overruns
+        if len(w) >= s.overruns_max and t - w[0] <= s.overrun_window_s:
+            found.append(Detection(Fault.LOOP_OVERRUN, f"{len(w)} missed deadlines within "
+                                   f"{s.overrun_window_s:.1f} s"))
+
+
+def position_sigma(covariance: object) -> float | None:
+    """√(σx² + σy²) from a pose covariance over (x, y, θ); nan when not finite."""
+    if covariance is None:
+        return None
+    value = float(covariance[0, 0] + covariance[1, 1])  # type: ignore[index]
+    return math.sqrt(value) if value >= 0 else math.nan
