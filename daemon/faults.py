@@ -81,7 +81,7 @@ class SafetySettings:
     mavlink_timeout_s: float = 2.5
     max_position_sigma_m: float = 1.0
     max_tracking_error_m: float = 0.5
-    overruns_max: int = 50
+    overruns_max: int = 20
     overrun_window_s: float = 1.0
     degraded_speed_ratio: float = 0.5
     degraded_max_s: float = 3.0
@@ -164,7 +164,9 @@ class FaultDetectors:
         self._rejection_run = 0
 
     def _age(self, t: float, last: float | None) -> float:
-        return t - (self.start_s if last is None else last)
+        """Time since `last`, counted from the start at the earliest (what came before it,
+        during bring-up, was polled at another rate)."""
+        return t - (self.start_s if last is None else max(last, self.start_s))
 
     def check(self, obs: Observation, engaged: bool) -> list[Detection]:
         found: list[Detection] = []
@@ -263,14 +265,13 @@ class FaultDetectors:
 
     def _loop(self, obs: Observation, found: list[Detection]) -> None:
         s, t = self.s, obs.t_s
-        if obs.deadline_misses > self._misses_seen:
-            for _ in range(min(obs.deadline_misses - self._misses_seen, s.overruns_max)):
-                self._overruns.append(t)
+        if obs.deadline_misses > self._misses_seen:  # one late cycle, however late
+            self._overruns.append(t)
             self._misses_seen = obs.deadline_misses
         w = self._overruns
         if len(w) >= s.overruns_max and t - w[0] <= s.overrun_window_s:
-            found.append(Detection(Fault.LOOP_OVERRUN, f"{len(w)} missed deadlines within "
-                                   f"{s.overrun_window_s:.1f} s"))
+            found.append(Detection(Fault.LOOP_OVERRUN, f"{len(w)} cycles overran their "
+                                   f"period within {s.overrun_window_s:.1f} s"))
 
 
 def position_sigma(covariance: object) -> float | None:

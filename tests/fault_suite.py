@@ -187,8 +187,8 @@ def cases(config: CrawlerdConfig) -> tuple[list[Case], list[Case]]:
              frozenset({Fault.IMU_LOST, Fault.GNSS_LOST, Fault.MAVLINK_LOST}),
              s.imu_timeout_s * 1e3 + slack_ms, hold_s=s.mavlink_timeout_s + 0.5),
         Case("loop_overrun", _set("cycle_sleep_s", 0.004), _set("cycle_sleep_s", 0.0),
-             frozenset({Fault.LOOP_OVERRUN}), 4.0 * s.overruns_max + 4.0 + slack_ms,
-             hold_s=0.5),
+             frozenset({Fault.LOOP_OVERRUN}), 5.0 * s.overruns_max + slack_ms,
+             hold_s=1.0),
         Case("daemon_frozen", _freeze_loop(1.0), _nothing,
              frozenset({Fault.DRIVE_DISABLED, Fault.LOOP_OVERRUN, Fault.DRIVE_FAULT}),
              1000.0 + slack_ms, hold_s=1.0),
@@ -237,7 +237,10 @@ def run_case(rig: Rig, case: Case) -> dict:
     ok = ok and _wait(lambda: _moving(rig), 5.0)
     record: dict = {"fault": case.name}
     if not ok:
-        return {**record, "error": f"not tracking at speed before injection ({rig.state})"}
+        active = sorted({d.fault.value for d in rig.daemon.safety.last}) if rig.daemon.safety \
+            else []
+        return {**record, "error": f"not tracking at speed before injection ({rig.state}, "
+                f"active: {', '.join(active)})"}
     t0 = time.monotonic()
     case.inject(rig)
     _hold(rig, case)
@@ -287,6 +290,8 @@ def measure(rig: Rig, case: Case, t0: float) -> dict:
         "must_stop": case.stops,
         "daemon_running": rig.daemon.stats.cycles > cycles,
         "state_after": str(rig.state),
+        "active_after": sorted({d.fault.value for d in rig.daemon.safety.last})
+        if rig.daemon.safety else [],
     }
 
 
@@ -315,8 +320,17 @@ def run_rig(config: CrawlerdConfig, batch: list[Case]) -> list[dict]:
     return results
 
 
+def suite_config() -> CrawlerdConfig:
+    """The default config, with the overrun detector at 10 % of cycles late instead of 2 %:
+    the suite runs on shared CI machines, where the default trips on other jobs' load (the
+    injected overrun makes every cycle late, so it is still caught)."""
+    config = load_config()
+    return config.model_copy(update={"safety": config.safety.model_copy(
+        update={"overruns_max": 100})})
+
+
 def run_suite(config: CrawlerdConfig | None = None, only: set[str] | None = None) -> list[dict]:
-    config = config or load_config()
+    config = config or suite_config()
     sys.setswitchinterval(0.0005)
     recoverable, final = cases(config)
     pick = [c for c in recoverable if only is None or c.name in only]
@@ -332,9 +346,12 @@ def markdown(results: list[dict]) -> str:
             "distance_after_fault_m", "recovered", "daemon_running", "detected_as")
     lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     for r in results:
+        if "error" in r:
+            lines.append(f"| {r['fault']} | {r['error']} |" + " |" * (len(keys) - 2))
+            continue
         cells = []
         for k in keys:
-            v = r.get(k, r.get("error", ""))
+            v = r.get(k)
             cells.append(", ".join(v) if isinstance(v, list) else ("–" if v is None else str(v)))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

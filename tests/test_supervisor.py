@@ -1,0 +1,304 @@
+"""The supervisor's state machine and fault detectors on synthetic observations (injected time).
+
+Each detector is driven at its deadline: quiet one cycle before, firing in the cycle after.
+The demo-level figures (detection in a running daemon, the vehicle stopped by truth) are
+tests/test_fault_matrix.py.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from daemon.estimate import Estimate
+from daemon.faults import (
+    Detection,
+    Fault,
+    FaultDetectors,
+    Observation,
+    SafetySettings,
+    position_sigma,
+)
+from daemon.kinematics import VirtualModel
+from daemon.safety import ramp_down
+from daemon.samples import BodyVelocity, CrawlerSetpoint, ImuSample, Pose
+from daemon.supervisor import State, Supervisor
+from drivers.drive_interface import BusHealth, DriveHealth
+
+S = SafetySettings()
+PERIOD = 0.001
+
+
+def healthy(t: float, position: int = 0) -> DriveHealth:
+    return DriveHealth(True, False, 0, None, t, t, position)
+
+
+def obs(t: float, **changes) -> Observation:
+    base = Observation(
+        t_s=t, left=healthy(t, round(t * 1e5)), right=healthy(t, round(t * 1e5)),
+        bus=BusHealth(0, 0, None, t), setpoint=CrawlerSetpoint(0.4, 0.4), last_fix_s=t,
+        last_imu_s=t, imu=None, gnss_fixes=0, gnss_rejected=0, mavlink_heartbeat_s=t,
+        position_sigma_m=0.02, tracking_error_m=0.01, deadline_misses=0)
+    return replace(base, **changes)
+
+
+def faults(found: list[Detection]) -> set[Fault]:
+    return {d.fault for d in found}
+
+
+def test_a_healthy_cycle_has_no_fault():
+    d = FaultDetectors(S, 0.0)
+    for k in range(1, 200):
+        assert d.check(obs(k * PERIOD), engaged=True) == []
+
+
+def test_drive_feedback_loss_is_detected_in_the_first_cycle_past_its_timeout():
+    d = FaultDetectors(S, 0.0)
+    last = 1.0
+    seen = []
+    for k in range(1, 40):
+        t = last + k * PERIOD
+        left = replace(healthy(t, 5), last_feedback_s=last)
+        seen.append((t - last, Fault.DRIVE_FEEDBACK_LOST in faults(
+            d.check(obs(t, left=left), engaged=True))))
+    first = next(age for age, hit in seen if hit)
+    assert S.feedback_timeout_s < first <= S.feedback_timeout_s + PERIOD + 1e-9
+    assert first * 1e3 <= 20  # the issue's target: drive feedback loss ≤ 20 ms
+
+
+def test_frozen_feedback_is_caught_only_while_the_track_is_commanded_to_move():
+    d = FaultDetectors(S, 0.0)
+    hits = []
+    for k in range(1, 40):
+        t = 1.0 + k * PERIOD
+        right = replace(healthy(t), position=1234)  # TPDO1 keeps coming, position stuck
+        hits.append(Fault.DRIVE_FEEDBACK_FROZEN in faults(d.check(obs(t, right=right), True)))
+    assert not any(hits[:14]) and all(hits[16:])
+    d = FaultDetectors(S, 0.0)
+    for k in range(1, 40):  # standing still: an unchanged position is right
+        t = 1.0 + k * PERIOD
+        still = replace(healthy(t), position=1234)
+        assert not d.check(obs(t, right=still, left=still, setpoint=CrawlerSetpoint(0, 0)), True)
+
+
+def test_a_drive_fault_or_emergency_is_detected_in_the_cycle_that_received_it():
+    d = FaultDetectors(S, 0.0)
+    assert not d.check(obs(1.0), True)
+    emcy = replace(healthy(1.001, 100), emcy_count=1, emcy_code=0x2310)
+    found = d.check(obs(1.001, left=emcy), True)
+    assert faults(found) == {Fault.DRIVE_FAULT} and "0x2310" in found[0].detail
+    fault_bit = replace(healthy(1.002, 200), fault=True, enabled=False)
+    assert Fault.DRIVE_FAULT in faults(d.check(obs(1.002, right=fault_bit), True))
+
+
+def test_a_drive_that_left_operation_enabled_is_a_fault_only_while_engaged():
+    d = FaultDetectors(S, 0.0)
+    off = replace(healthy(1.0, 5), enabled=False)
+    assert faults(d.check(obs(1.0, left=off), True)) == {Fault.DRIVE_DISABLED}
+    assert d.check(obs(1.001, left=off, setpoint=CrawlerSetpoint(0, 0)), False) == []
+
+
+def test_heartbeat_gnss_imu_and_mavlink_timeouts():
+    d = FaultDetectors(S, 0.0)
+    t = 10.0
+    late = {
+        Fault.DRIVE_HEARTBEAT_LOST: dict(left=replace(
+            healthy(t, 7), last_heartbeat_s=t - S.drive_heartbeat_timeout_s - PERIOD)),
+        Fault.GNSS_LOST: dict(last_fix_s=t - S.gnss_timeout_s - PERIOD),
+        Fault.IMU_LOST: dict(last_imu_s=t - S.imu_timeout_s - PERIOD),
+        Fault.MAVLINK_LOST: dict(mavlink_heartbeat_s=t - S.mavlink_timeout_s - PERIOD),
+    }
+    for fault, change in late.items():
+        assert faults(d.check(obs(t, **change), True)) == {fault}
+        t += PERIOD
+    on_time = dict(last_fix_s=t - S.gnss_timeout_s + PERIOD)
+    assert d.check(obs(t, **on_time), True) == []
+    assert S.gnss_timeout_s <= 1.5 * 0.2  # 1.5 × the 5 Hz GNSS period
+
+
+def test_gnss_jump_is_a_run_of_gate_rejections():
+    d = FaultDetectors(S, 0.0)
+    t, fixes, rejected = 1.0, 0, 0
+    for k in range(S.gnss_jump_rejections):
+        fixes, rejected = fixes + 1, rejected + 1
+        found = faults(d.check(obs(t + k * 0.2, gnss_fixes=fixes, gnss_rejected=rejected), True))
+        assert (Fault.GNSS_JUMP in found) == (k == S.gnss_jump_rejections - 1)
+    # an accepted fix ends the run
+    fixes += 1
+    assert d.check(obs(2.0, gnss_fixes=fixes, gnss_rejected=rejected), True) == []
+
+
+def test_a_frozen_imu_repeats_its_sample():
+    d = FaultDetectors(S, 0.0)
+    hits = []
+    for k in range(S.imu_frozen_samples + 2):
+        t = 1.0 + k * 0.005
+        hits.append(Fault.IMU_FROZEN in faults(
+            d.check(obs(t, imu=ImuSample(t, 0.01, 0.2, -0.1)), True)))
+    assert hits.index(True) == S.imu_frozen_samples
+
+
+def test_can_send_failures_and_error_frame_bursts():
+    d = FaultDetectors(S, 0.0)
+    t = 1.0
+    failing = BusHealth(0, 7, t, t - S.can_send_fail_s - PERIOD)
+    assert faults(d.check(obs(t, bus=failing), True)) == {Fault.CAN_SEND_FAILED}
+    back = BusHealth(0, 7, t, t + PERIOD)  # a send went through again
+    assert d.check(obs(t + PERIOD, bus=back), True) == []
+    burst = BusHealth(S.can_error_frames_max, 7, t, t + 2 * PERIOD)
+    assert faults(d.check(obs(t + 2 * PERIOD, bus=burst), True)) == {Fault.CAN_ERROR_FRAMES}
+    later = t + 2 * PERIOD + S.can_error_window_s + PERIOD
+    assert d.check(obs(later, bus=replace(burst, last_send_ok_s=later)), True) == []
+
+
+def test_estimator_divergence_tracking_error_and_overruns():
+    d = FaultDetectors(S, 0.0)
+    assert faults(d.check(obs(1.0, position_sigma_m=math.nan), True)) == {
+        Fault.ESTIMATOR_DIVERGED}
+    assert faults(d.check(obs(1.001, position_sigma_m=S.max_position_sigma_m * 1.1), True)) \
+        == {Fault.ESTIMATOR_DIVERGED}
+    assert faults(d.check(obs(1.002, tracking_error_m=S.max_tracking_error_m + 0.01), True)) \
+        == {Fault.TRACKING_ERROR}
+    # late cycles, not skipped deadlines, count: one long stall is one overrun
+    assert d.check(obs(1.003, deadline_misses=500), True) == []
+    hits = [Fault.LOOP_OVERRUN in faults(d.check(obs(1.004 + k * 0.002,
+                                                     deadline_misses=501 + k), True))
+            for k in range(S.overruns_max)]
+    assert hits.index(True) == S.overruns_max - 2
+
+
+def test_position_sigma_from_the_pose_covariance():
+    assert position_sigma(np.diag([0.09, 0.16, 0.01])) == pytest.approx(0.5)
+    assert math.isnan(position_sigma(np.full((3, 3), math.nan)))
+
+
+# ---- state machine ---------------------------------------------------------------------------
+
+def D(fault: Fault) -> Detection:
+    return Detection(fault, "test")
+
+
+def tracking() -> Supervisor:
+    sup = Supervisor(S)
+    sup.ready(0.0)
+    sup.start(0.0)
+    assert sup.state is State.TRACKING
+    return sup
+
+
+def run(sup: Supervisor, t0: float, t1: float, found=(), at_zero=True, enabled=False):
+    t = t0
+    while t < t1:
+        sup.update(t, list(found), at_zero, enabled)
+        t += PERIOD
+    return sup.state
+
+
+def test_stop_fault_stops_then_faults_then_recovers_after_the_hold_time():
+    sup = tracking()
+    assert sup.update(1.0, [D(Fault.DRIVE_FEEDBACK_LOST)], False, True) is State.STOPPING
+    assert sup.update(1.1, [D(Fault.DRIVE_FEEDBACK_LOST)], False, True) is State.STOPPING
+    assert sup.update(1.2, [], True, False) is State.FAULT
+    assert run(sup, 1.2, 1.2 + S.recovery_hold_s - 0.01) is State.FAULT
+    assert run(sup, 1.7, 1.72) is State.READY
+    assert sup.update(1.75, [D(Fault.DRIVE_DISABLED)], True, False) is State.READY
+    assert sup.update(1.76, [], True, True) is State.TRACKING
+    assert [e.target for e in sup.events] == [
+        State.READY, State.TRACKING, State.STOPPING, State.FAULT, State.READY, State.TRACKING]
+    assert sup.events[2].faults == (Fault.DRIVE_FEEDBACK_LOST,)
+    assert "drive_feedback_lost" in sup.events[2].cause
+
+
+def test_a_fault_that_comes_back_restarts_the_hold_time():
+    sup = tracking()
+    sup.update(1.0, [D(Fault.CAN_SEND_FAILED)], False, True)
+    sup.update(1.1, [], True, False)
+    run(sup, 1.1, 1.5)
+    sup.update(1.5, [D(Fault.CAN_SEND_FAILED)], True, False)
+    assert run(sup, 1.501, 1.95) is State.FAULT
+    assert run(sup, 1.95, 2.1) is State.READY
+
+
+def test_gnss_loss_degrades_then_stops_after_the_dead_reckoning_time():
+    sup = tracking()
+    lost = [D(Fault.GNSS_LOST)]
+    assert sup.update(1.0, lost, False, True) is State.DEGRADED
+    assert run(sup, 1.0, 1.0 + S.degraded_max_s - 0.01, lost, False) is State.DEGRADED
+    assert run(sup, 1.0 + S.degraded_max_s, 1.0 + S.degraded_max_s + 0.01, lost, False) \
+        is State.STOPPING
+
+
+def test_degraded_returns_to_tracking_when_the_sensor_is_back():
+    sup = tracking()
+    sup.update(1.0, [D(Fault.IMU_LOST)], False, True)
+    assert sup.update(1.5, [], False, True) is State.TRACKING
+    assert sup.update(1.6, [D(Fault.TRACKING_ERROR)], False, True) is State.STOPPING
+
+
+@pytest.mark.parametrize("fault", [Fault.GNSS_JUMP, Fault.TRACKING_ERROR,
+                                   Fault.ESTIMATOR_DIVERGED])
+def test_no_recovery_where_the_vehicle_may_not_be_where_it_thinks(fault):
+    sup = tracking()
+    sup.update(1.0, [D(fault)], False, True)
+    sup.update(1.2, [], True, False)
+    assert run(sup, 1.2, 5.0) is State.FAULT
+    assert not sup.recoverable
+
+
+def test_drive_fault_reset_may_be_forbidden_by_config():
+    sup = Supervisor(replace(S, reset_drive_faults=False))
+    sup.ready(0.0)
+    sup.start(0.0)
+    sup.update(1.0, [D(Fault.DRIVE_FAULT)], False, True)
+    sup.update(1.2, [], True, False)
+    assert run(sup, 1.2, 3.0) is State.FAULT
+
+
+def test_re_enable_that_does_not_finish_falls_back_to_fault():
+    sup = tracking()
+    sup.update(1.0, [D(Fault.DRIVE_FAULT)], False, True)
+    sup.update(1.1, [], True, False)
+    run(sup, 1.1, 1.7)
+    assert sup.state is State.READY
+    assert run(sup, 1.7, 1.7 + S.recovery_timeout_s + 0.01, [D(Fault.DRIVE_FAULT)]) \
+        is State.FAULT
+
+
+def test_a_stop_request_ends_in_stopping_and_never_recovers():
+    sup = tracking()
+    sup.request_stop(1.0, "SIGTERM")
+    assert sup.state is State.STOPPING
+    assert run(sup, 1.0, 3.0) is State.STOPPING
+
+
+def test_the_event_list_is_bounded():
+    sup = Supervisor(S, max_events=8)
+    sup.ready(0.0)
+    sup.start(0.0)
+    for k in range(50):
+        sup.update(1.0 + k, [D(Fault.IMU_LOST)], False, True)
+        sup.update(1.5 + k, [], False, True)
+    assert len(sup.events) == 8
+
+
+# ---- the stop ramp -------------------------------------------------------------------------
+
+def test_ramp_down_keeps_the_curvature_and_reaches_zero_at_the_configured_deceleration():
+    step = S.stop_decel_mps2 * PERIOD
+    sp = CrawlerSetpoint(0.8, 0.4)
+    n = 0
+    while sp.right_mps or sp.left_mps:
+        nxt = ramp_down(sp, step)
+        assert nxt.right_mps * 0.4 == pytest.approx(nxt.left_mps * 0.8)
+        assert abs(sp.right_mps) - abs(nxt.right_mps) <= step + 1e-12
+        sp, n = nxt, n + 1
+    assert n == math.ceil(0.8 / step)
+
+
+def test_estimate_fields_used_by_the_monitor_exist():
+    e = Estimate(0.0, Pose(0, 0, 0), BodyVelocity(0, 0, 0), VirtualModel(0, 0, 0.3),
+                 np.eye(3) * 1e-4)
+    assert position_sigma(e.pose_covariance) == pytest.approx(math.sqrt(2e-4))
