@@ -73,3 +73,12 @@ hil: hil-setup
 
 clean:
 	rm -rf $(VENV) out bench-results.json
+
+# Each fault injected into a running demo: fault-matrix.json / .md at the repo root (~2 min).
+.PHONY: faults soak
+faults: venv
+	$(BIN)/python -m tests.fault_suite --out-dir .
+
+# 30 minutes at 1 kHz with random faults: memory growth, deadline misses over time.
+soak: venv
+	$(BIN)/python -m tests.soak --minutes 30 --interval-s 60 --out out/soak/soak.json

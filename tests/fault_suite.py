@@ -34,9 +34,11 @@ import can
 from daemon.config import CrawlerdConfig, load_config
 from daemon.demo import demo_config, start_vehicle
 from daemon.faults import Fault
+from daemon.loop import CycleRecord
 from daemon.paths import config_dir
 from daemon.service import Daemon
 from daemon.supervisor import State
+from daemon.trajectory import SplineTrajectory
 from sim.drive_emulator import EMCY_OVERCURRENT
 from sim.fault_bus import FaultBus
 from sim.hardware import VehicleTruth
@@ -53,8 +55,11 @@ MIN_SPEED_MPS = 0.2
 class Rig:
     """One demo: daemon + simulated vehicle, every bus handle wrapped in a FaultBus."""
 
-    def __init__(self, config: CrawlerdConfig) -> None:
+    def __init__(self, config: CrawlerdConfig, trajectory: SplineTrajectory | None = None
+                 ) -> None:
         self.scenario = load_scenario(SCENARIO)
+        if trajectory is not None:
+            self.scenario.trajectory = trajectory
         self.config = config = demo_config(config)
         self.daemon_bus = FaultBus(can.Bus(interface="virtual", channel=config.can.channel))
         self.daemon = Daemon(config, self.scenario.trajectory, bus=self.daemon_bus)  # type: ignore[arg-type]
@@ -70,6 +75,12 @@ class Rig:
         self.vehicle = self.recorder.vehicle
         self.cycle_sleep_s = 0.0  # the loop overruns by this much every cycle
         self.freeze_until = 0.0  # the loop is frozen (as if killed) until then
+        limits = config.limits
+        self.max_speed = limits.max_speed_mps
+        self.max_step = limits.max_accel_mps2 * config.loop.period_s * (1 + 1e-9)
+        self.last_setpoint = (0.0, 0.0)
+        self.violations = 0  # setpoints not finite, too fast or changed too much in a period
+        self.states_seen: set[str] = set()
 
     def bus(self, side: str) -> FaultBus:
         return self.drive_buses[0 if side == "left" else 1]
@@ -78,7 +89,14 @@ class Rig:
         d = self.config.drives
         return d.left_node_id if side == "left" else d.right_node_id
 
-    def on_cycle(self, _record: object) -> None:
+    def on_cycle(self, record: CycleRecord) -> None:
+        sp = record.setpoint
+        now = (sp.right_mps, sp.left_mps)
+        if not all(math.isfinite(v) and abs(v) <= self.max_speed and abs(v - w) <= self.max_step
+                   for v, w in zip(now, self.last_setpoint, strict=True)):
+            self.violations += 1
+        self.last_setpoint = now
+        self.states_seen.add(record.state)
         if self.cycle_sleep_s:
             time.sleep(self.cycle_sleep_s)
         while time.monotonic() < self.freeze_until:
@@ -242,6 +260,7 @@ def run_case(rig: Rig, case: Case) -> dict:
         return {**record, "error": f"not tracking at speed before injection ({rig.state}, "
                 f"active: {', '.join(active)})"}
     t0 = time.monotonic()
+    violations = rig.violations
     case.inject(rig)
     _hold(rig, case)
     case.clear(rig)
@@ -250,7 +269,9 @@ def run_case(rig: Rig, case: Case) -> dict:
                           for e in rig.events()), 5.0)
     else:
         time.sleep(1.0)
-    return {**record, **measure(rig, case, t0)}
+    return {**record, **measure(rig, case, t0),
+            "setpoint_violations": rig.violations - violations,
+            "states_seen": sorted(rig.states_seen)}
 
 
 def measure(rig: Rig, case: Case, t0: float) -> dict:
@@ -330,9 +351,22 @@ def suite_config() -> CrawlerdConfig:
 
 
 def run_suite(config: CrawlerdConfig | None = None, only: set[str] | None = None) -> list[dict]:
+    """Every case; a case that could not start (the vehicle was not tracking at speed, e.g.
+    after a spurious stop on a loaded machine) is run once more in a fresh demo."""
     config = config or suite_config()
     sys.setswitchinterval(0.0005)
     recoverable, final = cases(config)
+    results = _run_batches(config, recoverable, final, only)
+    again = {r["fault"] for r in results if "error" in r}
+    if again:
+        log.warning("running again in a fresh demo: %s", ", ".join(sorted(again)))
+        retried = {r["fault"]: r for r in _run_batches(config, recoverable, final, again)}
+        results = [retried.get(r["fault"], r) if "error" in r else r for r in results]
+    return results
+
+
+def _run_batches(config: CrawlerdConfig, recoverable: list[Case], final: list[Case],
+                 only: set[str] | None) -> list[dict]:
     pick = [c for c in recoverable if only is None or c.name in only]
     results = run_rig(config, pick) if pick else []
     for case in final:

@@ -1,0 +1,173 @@
+"""Soak (make soak): the demo at 1 kHz for a long run, faults injected at random times.
+
+One daemon + simulated vehicle (tests/fault_suite.py's Rig) follows laps of a circle for the
+whole run; an injector picks a random recoverable fault from the fault suite at random times
+(seeded) and waits for its recovery. Every interval a sampler records the process's RSS
+(/proc/self/status VmRSS), the Python heap (tracemalloc would slow a 1 kHz loop by itself, so
+the gc's object count stands in), and the share of the interval's deadlines that were missed.
+
+Report (JSON, stdout and --out): memory growth from the end of the first interval (warm-up:
+caches, histograms, the first GNSS anchor) to the end, the miss ratio per interval and its
+trend (least-squares slope per interval, and second half vs. first half), and the faults
+handled (detected, recovered).
+
+    python -m tests.soak --minutes 30 [--interval-s 60] [--out out/soak/soak.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import logging
+import math
+import random
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from daemon.trajectory import SplineTrajectory
+from tests.fault_suite import Rig, cases, run_case, suite_config
+
+log = logging.getLogger("crawlerd.soak")
+RADIUS_M = 2.0
+SPEED_MPS = 0.3
+RAMP_S = 2.0
+SOAK_FAULTS = ("drive_tpdo_stop", "drive_feedback_frozen", "drive_fault_emcy",
+               "drive_left_enabled", "can_send_failing", "can_error_frames", "gnss_lost",
+               "imu_lost", "imu_frozen", "loop_overrun")
+
+
+def circle_laps(duration_s: float) -> SplineTrajectory:
+    """Laps of a circle through the origin, heading +x at the start, from rest over RAMP_S."""
+    rows = []
+    for t in np.arange(0.0, duration_s + 5.0, 0.5):
+        # arc length with a linear speed ramp: s = v t² / (2 ramp), then v (t − ramp / 2)
+        s = SPEED_MPS * t * t / (2 * RAMP_S) if t < RAMP_S else SPEED_MPS * (t - RAMP_S / 2)
+        phi = s / RADIUS_M
+        rows.append((float(t), RADIUS_M * math.sin(phi), RADIUS_M * (1 - math.cos(phi))))
+    return SplineTrajectory(rows)
+
+
+def rss_mb() -> float:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return math.nan
+
+
+def trend(values: list[float]) -> float:
+    """Least-squares slope per interval (0 for fewer than two points)."""
+    if len(values) < 2:
+        return 0.0
+    x = np.arange(len(values), dtype=float)
+    return float(np.polyfit(x, np.asarray(values), 1)[0])
+
+
+def soak(minutes: float, interval_s: float, seed: int = 5) -> dict:
+    duration = minutes * 60.0
+    config = suite_config()
+    rig = Rig(config, circle_laps(duration + 30.0))
+    pool = [c for c in cases(config)[0] if c.name in SOAK_FAULTS]
+    rng = random.Random(seed)
+    samples: list[dict] = []
+    faults: list[dict] = []
+    done = threading.Event()
+
+    def sample() -> None:
+        stats = rig.daemon.stats
+        last_cycles, last_misses = stats.cycles, stats.deadline_misses
+        while not done.wait(interval_s):
+            cycles, misses = stats.cycles, stats.deadline_misses
+            due = (cycles - last_cycles) + (misses - last_misses)
+            samples.append({"t_s": round(time.monotonic() - start, 1), "rss_mb": round(rss_mb(), 2),
+                            "gc_objects": len(gc.get_objects()),
+                            "miss_ratio": round((misses - last_misses) / max(due, 1), 5),
+                            "cycles": cycles - last_cycles})
+            last_cycles, last_misses = cycles, misses
+            log.info("soak sample %s", samples[-1])
+
+    def inject() -> None:
+        try:
+            while time.monotonic() - start < duration - 10.0:
+                if done.wait(rng.uniform(2.0, 12.0)):
+                    return
+                if time.monotonic() - start >= duration - 10.0:
+                    return
+                case = rng.choice(pool)
+                faults.append(run_case(rig, case))
+                log.info("soak fault %s", faults[-1])
+        finally:
+            rest = duration - (time.monotonic() - start)
+            if rest > 0:
+                done.wait(rest)
+            done.set()
+            rig.daemon.stop_requested.set()
+
+    try:
+        rig.daemon.bring_up()
+        rig.daemon.wait_for_sensors()
+        start = time.monotonic()
+        threads = [threading.Thread(target=f, daemon=True) for f in (sample, inject)]
+        for t in threads:
+            t.start()
+        rig.daemon.run(rig.on_cycle)
+        done.set()
+        for t in threads:
+            t.join()
+    finally:
+        rig.close()
+    return report(samples, faults, rig.daemon.summary(), minutes)
+
+
+def report(samples: list[dict], faults: list[dict], summary: dict, minutes: float) -> dict:
+    ratios = [s["miss_ratio"] for s in samples]
+    half = len(ratios) // 2
+    base = samples[0] if samples else None
+    handled = [f for f in faults if "error" not in f]
+    return {
+        "minutes": minutes,
+        "intervals": len(samples),
+        "rss_first_mb": None if base is None else base["rss_mb"],
+        "rss_last_mb": samples[-1]["rss_mb"] if samples else None,
+        "rss_growth_mb": round(samples[-1]["rss_mb"] - base["rss_mb"], 2) if base else None,
+        "gc_objects_growth": samples[-1]["gc_objects"] - base["gc_objects"] if base else None,
+        "miss_ratio_per_interval": ratios,
+        "miss_ratio_slope_per_interval": trend(ratios),
+        "miss_ratio_first_half": float(np.mean(ratios[:half])) if half else None,
+        "miss_ratio_second_half": float(np.mean(ratios[half:])) if half else None,
+        "faults_injected": len(faults),
+        "faults_detected": sum(1 for f in handled if f["detected_after_ms"] is not None),
+        "faults_recovered": sum(1 for f in handled if f["recovered"] is True),
+        "faults_not_started": len(faults) - len(handled),
+        "setpoint_violations": sum(f.get("setpoint_violations", 0) for f in handled),
+        "by_fault": sorted({f["fault"] for f in faults}),
+        "cycles": summary["cycles"],
+        "deadline_misses": summary["deadline_misses"],
+        "samples": samples,
+        "faults": faults,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--minutes", type=float, default=30.0)
+    parser.add_argument("--interval-s", type=float, default=60.0)
+    parser.add_argument("--seed", type=int, default=5)
+    parser.add_argument("--out", type=Path, default=Path("out/soak/soak.json"))
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(relativeCreated)8.0f %(name)s %(message)s")
+    sys.setswitchinterval(0.0005)
+    result = soak(args.minutes, args.interval_s, args.seed)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    brief = {k: v for k, v in result.items() if k not in ("samples", "faults")}
+    print(json.dumps(brief, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
