@@ -77,7 +77,7 @@ clean:
 # Each fault injected into a running demo: fault-matrix.json / .md at the repo root (~2 min).
 .PHONY: faults soak
 faults: venv
-	$(BIN)/python -m tests.fault_suite --out-dir .
+	$(BIN)/python -m tests.fault_suite --out-dir . --with-kill
 
 # 30 minutes at 1 kHz with random faults: memory growth, deadline misses over time.
 soak: venv

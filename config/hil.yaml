@@ -32,3 +32,11 @@ trajectory:
 estimator:
   imu:
     rate_hz: 25           # the HIL scenario's IMU (config/hil-scenario.yaml says why)
+safety:                   # deadlines for the emulated guest: 50 Hz loop, 25 Hz IMU, slow steps
+  feedback_timeout_s: 0.3         # TPDO1 comes once per SYNC (per 20 ms cycle) when on time
+  feedback_frozen_s: 0.4
+  drive_heartbeat_timeout_s: 1.25 # 2.5 × the drives' 0.5 s heartbeat
+  can_send_fail_s: 0.1
+  gnss_timeout_s: 0.6
+  imu_timeout_s: 0.3              # 7.5 periods of the 25 Hz IMU
+  overruns_max: 25                # late cycles of the 50 per second

@@ -330,6 +330,24 @@ class CrawlerdConfig(Strict):
     estimator: EstimatorSection = EstimatorSection()
     safety: SafetySection = SafetySection()
 
+    @model_validator(mode="after")
+    def _deadlines_fit_the_loop(self) -> CrawlerdConfig:
+        """The detectors sample once per cycle and TPDO1 comes once per SYNC (per cycle): a
+        timeout under two periods would fire on one late cycle."""
+        s, period = self.safety, self.loop.period_s
+        short = [name for name in ("feedback_timeout_s", "feedback_frozen_s", "imu_timeout_s",
+                                   "can_send_fail_s") if getattr(s, name) < 2 * period]
+        if short:
+            raise ValueError(f"safety: {', '.join(short)} must be at least two loop periods "
+                             f"({2 * period:g} s at {self.loop.rate_hz:g} Hz)")
+        if s.imu_timeout_s <= 1.0 / self.estimator.imu.rate_hz:
+            raise ValueError(f"safety: imu_timeout_s ({s.imu_timeout_s}) must be longer than "
+                             f"the IMU period ({1.0 / self.estimator.imu.rate_hz:g} s)")
+        if s.drive_heartbeat_timeout_s <= self.drives.heartbeat.drive_period_s:
+            raise ValueError("safety: drive_heartbeat_timeout_s must be longer than "
+                             "drives.heartbeat.drive_period_s (the drives' heartbeat period)")
+        return self
+
 
 
 def load_config(path: Path | None = None) -> CrawlerdConfig:

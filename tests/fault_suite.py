@@ -375,6 +375,48 @@ def _run_batches(config: CrawlerdConfig, recoverable: list[Case], final: list[Ca
     return results
 
 
+def kill_record(out: Path) -> dict:
+    """kill -9 of `crawlerd run` as its own process (tests/hil/hil_scenario.py --phase kill,
+    python-can udp_multicast in a private loopback-only network namespace): the drives stop
+    on their own heartbeat consumer timeout. Needs root and iproute2."""
+    import subprocess
+
+    from sim.truth_trace import read_truth
+    from tests.netns import NetnsUnavailable, in_netns, private_netns
+    from tests.test_hil_run import multicast_configs
+
+    out.mkdir(parents=True, exist_ok=True)
+    daemon_config, sim_config = multicast_configs(out)
+    cmd = [sys.executable, "tests/hil/hil_scenario.py", "--phase", "kill", "--out", str(out),
+           "--config", str(daemon_config), "--sim-config", str(sim_config)]
+    record: dict = {"fault": "daemon_kill_9"}
+    try:
+        with private_netns() as netns:
+            done = subprocess.run(in_netns(netns, cmd), cwd=REPO, capture_output=True,
+                                  text=True, timeout=300)
+    except NetnsUnavailable as exc:
+        return {**record, "error": f"no private network namespace: {exc}"}
+    try:
+        summary = json.loads(done.stdout.splitlines()[-1])
+    except (IndexError, json.JSONDecodeError):
+        return {**record, "error": f"hil_scenario exited {done.returncode}: {done.stderr[-300:]}"}
+    truth = read_truth(out / "truth-kill.csv")
+    stop_ms = summary.get("kill_stop_after_ms")
+    distance = None
+    if stop_ms is not None:
+        moving = [r.t_s for r in truth if max(abs(r.left_mps), abs(r.right_mps)) >= AT_REST_MPS]
+        rest_s = moving[-1] if moving else truth[-1].t_s
+        killed_s = rest_s - stop_ms / 1e3
+        path = [r for r in truth if killed_s <= r.t_s <= rest_s]
+        distance = round(sum(math.hypot(b.x_m - a.x_m, b.y_m - a.y_m)
+                             for a, b in itertools.pairwise(path)), 3)
+    return {**record, "detected_after_ms": None, "detected_as": ["drive heartbeat consumer"],
+            "deadline_ms": summary.get("kill_stop_bound_ms"),  # consumer timeout + ramp + margin
+            "vehicle_stopped_after_ms": stop_ms, "distance_after_fault_m": distance,
+            "recovered": False, "daemon_running": False,
+            "kill_speed_mps": summary.get("kill_speed_mps"), "passed": summary.get("passed")}
+
+
 def markdown(results: list[dict]) -> str:
     keys = ("fault", "detected_after_ms", "deadline_ms", "vehicle_stopped_after_ms",
             "distance_after_fault_m", "recovered", "daemon_running", "detected_as")
@@ -395,10 +437,14 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out-dir", type=Path, default=REPO)
     parser.add_argument("--only", default=None, help="comma-separated case names")
+    parser.add_argument("--with-kill", action="store_true",
+                        help="also kill -9 a crawlerd run process (network namespace, root)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(relativeCreated)8.0f %(name)s %(message)s")
     only = set(args.only.split(",")) if args.only else None
     results = run_suite(only=only)
+    if args.with_kill:
+        results.append(kill_record(REPO / "out" / "faults-kill"))
     args.out_dir.mkdir(parents=True, exist_ok=True)
     (args.out_dir / "fault-matrix.json").write_text(json.dumps(results, indent=2) + "\n")
     (args.out_dir / "fault-matrix.md").write_text(markdown(results))
