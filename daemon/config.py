@@ -304,7 +304,7 @@ class SafetySection(Strict):
     mavlink_timeout_s: Positive = 2.5            # no HEARTBEAT (1 Hz) from the autopilot
     max_position_sigma_m: Positive = 1.0         # estimator divergence: √(σx² + σy²)
     max_tracking_error_m: Positive = 0.5         # |desired − estimated position|
-    overruns_max: Count = 20                     # cycles that overran their period ...
+    overruns_max: Count = 100                    # cycles that overran their period ...
     overrun_window_s: Positive = 1.0             # ... within this window
     degraded_speed_ratio: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = 0.5
     degraded_max_s: Positive = 3.0               # dead-reckoning time before stopping

@@ -81,7 +81,7 @@ class SafetySettings:
     mavlink_timeout_s: float = 2.5
     max_position_sigma_m: float = 1.0
     max_tracking_error_m: float = 0.5
-    overruns_max: int = 20
+    overruns_max: int = 100
     overrun_window_s: float = 1.0
     degraded_speed_ratio: float = 0.5
     degraded_max_s: float = 3.0

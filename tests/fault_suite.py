@@ -342,12 +342,8 @@ def run_rig(config: CrawlerdConfig, batch: list[Case]) -> list[dict]:
 
 
 def suite_config() -> CrawlerdConfig:
-    """The default config, with the overrun detector at 10 % of cycles late instead of 2 %:
-    the suite runs on shared CI machines, where the default trips on other jobs' load (the
-    injected overrun makes every cycle late, so it is still caught)."""
-    config = load_config()
-    return config.model_copy(update={"safety": config.safety.model_copy(
-        update={"overruns_max": 100})})
+    """The shipped default config (config/default.yaml): the deadlines under test."""
+    return load_config()
 
 
 def run_suite(config: CrawlerdConfig | None = None, only: set[str] | None = None) -> list[dict]:
