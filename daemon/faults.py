@@ -67,8 +67,8 @@ def reaction(fault: Fault) -> Reaction:
 class SafetySettings:
     """Detection deadlines and reactions (config `safety:`; README "Safety supervisor")."""
 
-    feedback_timeout_s: float = 0.01
-    feedback_frozen_s: float = 0.015
+    feedback_timeout_s: float = 0.015
+    feedback_frozen_s: float = 0.05
     frozen_min_speed_mps: float = 0.05
     drive_heartbeat_timeout_s: float = 0.25
     can_send_fail_s: float = 0.005

@@ -71,14 +71,15 @@ def test_drive_feedback_loss_is_detected_in_the_first_cycle_past_its_timeout():
 
 def test_frozen_feedback_is_caught_only_while_the_track_is_commanded_to_move():
     d = FaultDetectors(S, 0.0)
+    n = round(S.feedback_frozen_s / PERIOD)
     hits = []
-    for k in range(1, 40):
+    for k in range(1, n + 5):
         t = 1.0 + k * PERIOD
         right = replace(healthy(t), position=1234)  # TPDO1 keeps coming, position stuck
         hits.append(Fault.DRIVE_FEEDBACK_FROZEN in faults(d.check(obs(t, right=right), True)))
-    assert not any(hits[:14]) and all(hits[16:])
+    assert not any(hits[:n - 1]) and all(hits[n + 1:])
     d = FaultDetectors(S, 0.0)
-    for k in range(1, 40):  # standing still: an unchanged position is right
+    for k in range(1, n + 5):  # standing still: an unchanged position is right
         t = 1.0 + k * PERIOD
         still = replace(healthy(t), position=1234)
         assert not d.check(obs(t, right=still, left=still, setpoint=CrawlerSetpoint(0, 0)), True)
