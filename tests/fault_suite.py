@@ -313,6 +313,7 @@ def measure(rig: Rig, case: Case, t0: float) -> dict:
         "state_after": str(rig.state),
         "active_after": sorted({d.fault.value for d in rig.daemon.safety.last})
         if rig.daemon.safety else [],
+        "latched_after": sorted(f.value for f in sup.latched) if sup else [],
     }
 
 
