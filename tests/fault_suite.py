@@ -259,6 +259,9 @@ def run_case(rig: Rig, case: Case) -> dict:
             else []
         return {**record, "error": f"not tracking at speed before injection ({rig.state}, "
                 f"active: {', '.join(active)})"}
+    # Earlier truth is not needed: a long list would only lengthen the gc's full collections,
+    # which stall the loop and the simulator alike.
+    del rig.recorder.samples[:-100]
     t0 = time.monotonic()
     violations = rig.violations
     case.inject(rig)
