@@ -304,11 +304,13 @@ class _Drive:
         self.last_heartbeat_s = self.clock()
 
     def on_emcy(self, entry: canopen.emcy.EmcyError) -> None:
-        """canopen's EmcyConsumer keeps every EMCY in `log` forever: keep only the last few."""
+        """canopen's EmcyConsumer keeps every EMCY in `log` forever, and in `active` until an
+        error reset, which a heartbeat-lost EMCY never gets: keep only the last few."""
         self.emcy_code = entry.code
         if entry.code != 0:  # 0x0000 is "error reset", not an emergency
             self.emcy_count += 1
         del self.node.emcy.log[:-16]
+        del self.node.emcy.active[:-16]
 
     def health(self) -> DriveHealth:
         sw = self.statusword

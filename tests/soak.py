@@ -4,7 +4,7 @@ One daemon + simulated vehicle (tests/fault_suite.py's Rig) follows laps of a ci
 whole run; an injector picks a random recoverable fault from the fault suite at random times
 (seeded) and waits for its recovery. Every interval a sampler records the process's RSS
 (/proc/self/status VmRSS), the Python heap (tracemalloc would slow a 1 kHz loop by itself, so
-the gc's object count stands in; the harness trims its own truth record to the last minute
+the gc's object count stands in; the harness trims its own truth record to the last 20 s
 first), and the share of the interval's deadlines that were missed.
 
 Report (JSON, stdout and --out): memory growth from the end of the first interval (warm-up:
@@ -18,6 +18,7 @@ handled (detected, recovered).
 from __future__ import annotations
 
 import argparse
+import bisect
 import gc
 import json
 import logging
@@ -37,7 +38,7 @@ log = logging.getLogger("crawlerd.soak")
 RADIUS_M = 2.0
 SPEED_MPS = 0.3
 RAMP_S = 2.0
-TRUTH_KEPT = 6000  # truth samples (10 ms apart) the harness keeps for measuring a fault
+TRUTH_KEPT_S = 20.0  # truth the harness keeps for measuring a fault (longer than a case)
 SOAK_FAULTS = ("drive_tpdo_stop", "drive_feedback_frozen", "drive_fault_emcy",
                "drive_left_enabled", "can_send_failing", "can_error_frames", "gnss_lost",
                "imu_lost", "imu_frozen", "loop_overrun")
@@ -83,8 +84,11 @@ def soak(minutes: float, interval_s: float, seed: int = 5) -> dict:
         stats = rig.daemon.stats
         last_cycles, last_misses = stats.cycles, stats.deadline_misses
         while not done.wait(interval_s):
-            # The harness's truth record is not the daemon's memory: keep its last minute.
-            del rig.recorder.samples[:-TRUTH_KEPT]
+            # The harness's truth record is not the daemon's memory: keep its last seconds.
+            truth = rig.recorder.samples
+            old = bisect.bisect_left(truth, time.monotonic() - TRUTH_KEPT_S,
+                                     key=lambda sample: sample.t_s)
+            del truth[:old]
             gc.collect()
             cycles, misses = stats.cycles, stats.deadline_misses
             due = (cycles - last_cycles) + (misses - last_misses)
