@@ -46,6 +46,7 @@ class DirectStateEstimator:
         self.model = model.observer.model
         self.history: deque[tuple[float, float, float, float]] = deque(
             maxlen=max(2, round(gains.history_s / period_s)))
+        self.gnss_accepted = 0
         self.gnss_rejected = 0
 
     def step(self, t: float, track: TrackSample, imu: ImuSample | None,
@@ -77,6 +78,7 @@ class DirectStateEstimator:
                                                       fix.vel_east_mps, fix.vel_north_mps))):
             self.gnss_rejected += 1
             return
+        self.gnss_accepted += 1
         g = self.gains
         _, px, py, th = past
         self.x += g.position * (fix.east_m - px)

@@ -32,6 +32,7 @@ class Estimate:
 
 
 class StateEstimator(Protocol):
+    gnss_accepted: int
     gnss_rejected: int
 
     def step(self, t: float, track: TrackSample, imu: ImuSample | None,

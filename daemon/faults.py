@@ -109,8 +109,8 @@ class Observation:
     last_fix_s: float | None
     last_imu_s: float | None
     imu: ImuSample | None  # arrived this cycle
-    gnss_fixes: int  # fixes handed to the estimator so far
-    gnss_rejected: int  # of them, rejected by its gate
+    gnss_accepted: int  # fixes the estimator fused so far
+    gnss_rejected: int  # fixes its gate rejected so far
     mavlink_heartbeat_s: float | None
     position_sigma_m: float | None  # √(σx² + σy²) of the estimate; nan if not finite
     tracking_error_m: float | None
@@ -153,7 +153,7 @@ class FaultDetectors:
         self._error_frames_seen = 0
         self._overruns: deque[float] = deque(maxlen=max(settings.overruns_max, 1))
         self._misses_seen = 0
-        self._fixes_seen = self._rejected_seen = 0
+        self._accepted_seen = self._rejected_seen = 0
         self._rejection_run = 0
         self._imu_last: tuple[float, float, float] | None = None
         self._imu_repeats = 0
@@ -231,10 +231,10 @@ class FaultDetectors:
         if self._age(t, obs.last_fix_s) > s.gnss_timeout_s:
             found.append(Detection(Fault.GNSS_LOST, f"no GNSS fix for "
                                    f"{self._age(t, obs.last_fix_s):.2f} s"))
-        if obs.gnss_fixes > self._fixes_seen:
-            rejected = obs.gnss_rejected > self._rejected_seen
-            self._rejection_run = self._rejection_run + 1 if rejected else 0
-            self._fixes_seen, self._rejected_seen = obs.gnss_fixes, obs.gnss_rejected
+        if obs.gnss_accepted > self._accepted_seen:  # a fix fused again: the run ends
+            self._rejection_run = 0
+        self._rejection_run += obs.gnss_rejected - self._rejected_seen
+        self._accepted_seen, self._rejected_seen = obs.gnss_accepted, obs.gnss_rejected
         if self._rejection_run >= s.gnss_jump_rejections:
             found.append(Detection(Fault.GNSS_JUMP, f"{self._rejection_run} GNSS fixes in a "
                                    "row rejected by the estimator's gate"))

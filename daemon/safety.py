@@ -49,23 +49,21 @@ class SafetyMonitor:
         self.supervisor = Supervisor(settings)
         self.last_fix_s: float | None = None
         self.last_imu_s: float | None = None
-        self.gnss_fixes = 0
         self.last: list[Detection] = []
 
     @property
     def state(self) -> State:
         return self.supervisor.state
 
-    def step(self, now: float, imu: ImuSample | None, fix_arrived: bool, fix_used: bool,
-             gnss_rejected: int, estimate: Estimate | None, desired: DesiredState | None,
-             setpoint: CrawlerSetpoint, deadline_misses: int, drives_enabled: bool) -> State:
+    def step(self, now: float, imu: ImuSample | None, fix_arrived: bool,
+             gnss_accepted: int, gnss_rejected: int, estimate: Estimate | None,
+             desired: DesiredState | None, setpoint: CrawlerSetpoint, deadline_misses: int,
+             drives_enabled: bool) -> State:
         """Judge this cycle; returns the supervisor's state for it."""
         if imu is not None:
             self.last_imu_s = now
         if fix_arrived:
             self.last_fix_s = now
-        if fix_used:
-            self.gnss_fixes += 1
         left, right, bus = self.drives.health()
         sigma = None
         if estimate is not None:
@@ -73,7 +71,7 @@ class SafetyMonitor:
             finite = math.isfinite(pose.x_m + pose.y_m + pose.theta_rad)
             sigma = position_sigma(estimate.pose_covariance) if finite else math.nan
         obs = Observation(now, left, right, bus, setpoint, self.last_fix_s, self.last_imu_s,
-                          imu, self.gnss_fixes, gnss_rejected, self.mavlink_heartbeat_s(),
+                          imu, gnss_accepted, gnss_rejected, self.mavlink_heartbeat_s(),
                           sigma, tracking_error_m(desired, estimate), deadline_misses)
         sup = self.supervisor
         before = sup.state

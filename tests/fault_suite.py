@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import can
+import numpy as np
 
 from daemon.config import CrawlerdConfig, load_config
 from daemon.demo import demo_config, start_vehicle
@@ -50,6 +51,23 @@ SCENARIO = config_dir() / "scenarios" / "s_curve.yaml"
 AT_REST_MPS = 0.01  # both belts below this: the vehicle is stopped
 WARMUP_S = 0.8  # tracking at speed before an injection
 MIN_SPEED_MPS = 0.2
+RADIUS_M = 2.0
+SPEED_MPS = 0.3
+RAMP_S = 2.0
+SUITE_TRAJECTORY_S = 300.0  # longer than any demo of the suite tracks (its clock pauses)
+
+
+def circle_laps(duration_s: float) -> SplineTrajectory:
+    """Laps of a circle through the origin, heading +x at the start, from rest over RAMP_S."""
+    rows = []
+    for t in np.arange(0.0, duration_s + 5.0, 0.5):
+        # arc length with a linear speed ramp: s = v t² / (2 ramp), then v (t − ramp / 2)
+        s = SPEED_MPS * t * t / (2 * RAMP_S) if t < RAMP_S else SPEED_MPS * (t - RAMP_S / 2)
+        phi = s / RADIUS_M
+        rows.append((float(t), RADIUS_M * math.sin(phi), RADIUS_M * (1 - math.cos(phi))))
+    return SplineTrajectory(rows)
+
+
 
 
 class Rig:
@@ -57,9 +75,8 @@ class Rig:
 
     def __init__(self, config: CrawlerdConfig, trajectory: SplineTrajectory | None = None
                  ) -> None:
-        self.scenario = load_scenario(SCENARIO)
-        if trajectory is not None:
-            self.scenario.trajectory = trajectory
+        self.scenario = load_scenario(SCENARIO)  # its vehicle, soil and sensors
+        self.scenario.trajectory = trajectory or circle_laps(SUITE_TRAJECTORY_S)
         self.config = config = demo_config(config)
         self.daemon_bus = FaultBus(can.Bus(interface="virtual", channel=config.can.channel))
         self.daemon = Daemon(config, self.scenario.trajectory, bus=self.daemon_bus)  # type: ignore[arg-type]

@@ -31,28 +31,13 @@ from pathlib import Path
 
 import numpy as np
 
-from daemon.trajectory import SplineTrajectory
-from tests.fault_suite import Rig, cases, run_case, suite_config
+from tests.fault_suite import Rig, cases, circle_laps, run_case, suite_config
 
 log = logging.getLogger("crawlerd.soak")
-RADIUS_M = 2.0
-SPEED_MPS = 0.3
-RAMP_S = 2.0
 TRUTH_KEPT_S = 20.0  # truth the harness keeps for measuring a fault (longer than a case)
 SOAK_FAULTS = ("drive_tpdo_stop", "drive_feedback_frozen", "drive_fault_emcy",
                "drive_left_enabled", "can_send_failing", "can_error_frames", "gnss_lost",
                "imu_lost", "imu_frozen", "loop_overrun")
-
-
-def circle_laps(duration_s: float) -> SplineTrajectory:
-    """Laps of a circle through the origin, heading +x at the start, from rest over RAMP_S."""
-    rows = []
-    for t in np.arange(0.0, duration_s + 5.0, 0.5):
-        # arc length with a linear speed ramp: s = v t² / (2 ramp), then v (t − ramp / 2)
-        s = SPEED_MPS * t * t / (2 * RAMP_S) if t < RAMP_S else SPEED_MPS * (t - RAMP_S / 2)
-        phi = s / RADIUS_M
-        rows.append((float(t), RADIUS_M * math.sin(phi), RADIUS_M * (1 - math.cos(phi))))
-    return SplineTrajectory(rows)
 
 
 def rss_mb() -> float:

@@ -40,7 +40,7 @@ def obs(t: float, **changes) -> Observation:
     base = Observation(
         t_s=t, left=healthy(t, round(t * 1e5)), right=healthy(t, round(t * 1e5)),
         bus=BusHealth(0, 0, None, t), setpoint=CrawlerSetpoint(0.4, 0.4), last_fix_s=t,
-        last_imu_s=t, imu=None, gnss_fixes=0, gnss_rejected=0, mavlink_heartbeat_s=t,
+        last_imu_s=t, imu=None, gnss_accepted=0, gnss_rejected=0, mavlink_heartbeat_s=t,
         position_sigma_m=0.02, tracking_error_m=0.01, deadline_misses=0)
     return replace(base, **changes)
 
@@ -122,14 +122,15 @@ def test_heartbeat_gnss_imu_and_mavlink_timeouts():
 
 def test_gnss_jump_is_a_run_of_gate_rejections():
     d = FaultDetectors(S, 0.0)
-    t, fixes, rejected = 1.0, 0, 0
+    t, accepted, rejected = 1.0, 7, 0
+    assert d.check(obs(t, gnss_accepted=accepted), True) == []
     for k in range(S.gnss_jump_rejections):
-        fixes, rejected = fixes + 1, rejected + 1
-        found = faults(d.check(obs(t + k * 0.2, gnss_fixes=fixes, gnss_rejected=rejected), True))
+        rejected += 1
+        found = faults(d.check(obs(t + k * 0.2, gnss_accepted=accepted,
+                                   gnss_rejected=rejected), True))
         assert (Fault.GNSS_JUMP in found) == (k == S.gnss_jump_rejections - 1)
-    # an accepted fix ends the run
-    fixes += 1
-    assert d.check(obs(2.0, gnss_fixes=fixes, gnss_rejected=rejected), True) == []
+    # a fused fix ends the run
+    assert d.check(obs(2.0, gnss_accepted=accepted + 1, gnss_rejected=rejected), True) == []
 
 
 def test_a_frozen_imu_repeats_its_sample():
