@@ -226,7 +226,7 @@ def cases(config: CrawlerdConfig) -> tuple[list[Case], list[Case]]:
              hold_s=1.0),
         Case("daemon_frozen", _freeze_loop(1.0), _nothing,
              frozenset({Fault.DRIVE_DISABLED, Fault.LOOP_OVERRUN, Fault.DRIVE_FAULT}),
-             1000.0 + slack_ms, hold_s=1.0),
+             1000.0 + slack_ms, hold_s=1.3),  # held past the freeze: the loop is back
     ]
     final = [
         Case("gnss_jump", lambda r: r.vehicle.set_gnss_offset(3.0, -2.0),
