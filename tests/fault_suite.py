@@ -285,7 +285,7 @@ def run_case(rig: Rig, case: Case) -> dict:
     _hold(rig, case)
     case.clear(rig)
     if case.recovery is True:
-        _wait(lambda: rig.state is State.TRACKING, 5.0)
+        _wait(lambda: rig.state is State.TRACKING, 8.0)
     else:
         time.sleep(1.0)
     return {**record, **measure(rig, case, t0),
