@@ -59,6 +59,15 @@ DRIVE_STATE = frozenset({Fault.DRIVE_FAULT, Fault.DRIVE_DISABLED})
 """Cleared by the recovery itself (fault reset + re-enable), so not waited out before it."""
 
 
+LOOP_STALL_S = 0.02
+"""A gap this long between two cycles is a stall of the loop (not a late cycle)..."""
+STALL_SETTLE_S = 1.0
+"""... after which the estimator's gate rejections do not count as a GNSS jump for this long:
+the fixes whose time of validity fell in the stall have no history rows to be compared with
+(the EKF compares them with the pose before the stall), so a few in a row are rejected
+although the receiver is right."""
+
+
 def reaction(fault: Fault) -> Reaction:
     return Reaction.DEGRADE if fault in DEGRADING else Reaction.STOP
 
@@ -155,6 +164,8 @@ class FaultDetectors:
         self._misses_seen = 0
         self._accepted_seen = self._rejected_seen = 0
         self._rejection_run = 0
+        self._last_t = start_s
+        self._settle_until = -math.inf
         self._imu_last: tuple[float, float, float] | None = None
         self._imu_repeats = 0
 
@@ -170,6 +181,9 @@ class FaultDetectors:
 
     def check(self, obs: Observation, engaged: bool) -> list[Detection]:
         found: list[Detection] = []
+        if obs.t_s - self._last_t > LOOP_STALL_S:
+            self._settle_until = obs.t_s + STALL_SETTLE_S
+        self._last_t = obs.t_s
         self._drives(obs, engaged, found)
         self._bus(obs, found)
         self._sensors(obs, found)
@@ -231,8 +245,8 @@ class FaultDetectors:
         if self._age(t, obs.last_fix_s) > s.gnss_timeout_s:
             found.append(Detection(Fault.GNSS_LOST, f"no GNSS fix for "
                                    f"{self._age(t, obs.last_fix_s):.2f} s"))
-        if obs.gnss_accepted > self._accepted_seen:  # a fix fused again: the run ends
-            self._rejection_run = 0
+        if obs.gnss_accepted > self._accepted_seen or t < self._settle_until:
+            self._rejection_run = 0  # a fix fused again, or just after a stall: no run
         self._rejection_run += obs.gnss_rejected - self._rejected_seen
         self._accepted_seen, self._rejected_seen = obs.gnss_accepted, obs.gnss_rejected
         if self._rejection_run >= s.gnss_jump_rejections:

@@ -121,14 +121,16 @@ def test_heartbeat_gnss_imu_and_mavlink_timeouts():
 
 
 def test_gnss_jump_is_a_run_of_gate_rejections():
-    d = FaultDetectors(S, 0.0)
-    t, accepted, rejected = 1.0, 7, 0
-    assert d.check(obs(t, gnss_accepted=accepted), True) == []
-    for k in range(S.gnss_jump_rejections):
-        rejected += 1
-        found = faults(d.check(obs(t + k * 0.2, gnss_accepted=accepted,
-                                   gnss_rejected=rejected), True))
-        assert (Fault.GNSS_JUMP in found) == (k == S.gnss_jump_rejections - 1)
+    d = FaultDetectors(S, 1.0)
+    accepted, rejected = 7, 0
+    hits = []
+    for k in range(1, 1000):  # a fix every 200 cycles, each rejected
+        t = 1.0 + k * PERIOD
+        if k % 200 == 0:
+            rejected += 1
+        hits.append(Fault.GNSS_JUMP in faults(d.check(
+            obs(t, gnss_accepted=accepted, gnss_rejected=rejected), True)))
+    assert hits.index(True) == 200 * S.gnss_jump_rejections - 1
     # a fused fix ends the run
     assert d.check(obs(2.0, gnss_accepted=accepted + 1, gnss_rejected=rejected), True) == []
 
@@ -304,3 +306,23 @@ def test_estimate_fields_used_by_the_monitor_exist():
     e = Estimate(0.0, Pose(0, 0, 0), BodyVelocity(0, 0, 0), VirtualModel(0, 0, 0.3),
                  np.eye(3) * 1e-4)
     assert position_sigma(e.pose_covariance) == pytest.approx(math.sqrt(2e-4))
+
+
+def test_gate_rejections_right_after_a_loop_stall_are_not_a_gnss_jump():
+    from daemon.faults import STALL_SETTLE_S
+
+    d = FaultDetectors(S, 0.0)
+    assert d.check(obs(1.0), True) == []
+    t0 = 2.0  # the loop stalled for a second; then cycles every 1 ms, fixes rejected
+    n = round(STALL_SETTLE_S / PERIOD)
+    rejected = 0
+    for k in range(n):
+        if k % 100 == 0:
+            rejected += 1
+        assert d.check(obs(t0 + k * PERIOD, gnss_rejected=rejected), True) == []
+    later = []
+    for k in range(S.gnss_jump_rejections):
+        rejected += 1
+        later.append(Fault.GNSS_JUMP in faults(d.check(
+            obs(t0 + (n + 1 + k) * PERIOD, gnss_rejected=rejected), True)))
+    assert later == [False] * (S.gnss_jump_rejections - 1) + [True]
