@@ -86,6 +86,19 @@ class Supervisor:
 
     def update(self, t: float, found: Sequence[Detection], at_zero: bool,
                drives_enabled: bool) -> State:
+        """One cycle. A fault first seen while the state does not change (already stopping,
+        stopped or degraded) is recorded too, as an event from the state to itself."""
+        new = [d for d in found if d.fault not in self.latched
+               and not (self.state is State.READY and d.fault in DRIVE_STATE)]
+        events = len(self.events), self.events[-1] if self.events else None
+        self._step(t, found, at_zero, drives_enabled)
+        if new and (len(self.events), self.events[-1] if self.events else None) == events:
+            self.latched.update(d.fault for d in new)
+            self._go(t, self.state, "also: " + _cause(new), new)
+        return self.state
+
+    def _step(self, t: float, found: Sequence[Detection], at_zero: bool,
+              drives_enabled: bool) -> None:
         state = self.state
         if state in MOVING:
             self._moving(t, found)
@@ -98,7 +111,6 @@ class Supervisor:
             self._fault(t, found)
         elif state is State.READY and self.recoveries:
             self._recovering(t, found, drives_enabled)
-        return self.state
 
     def _moving(self, t: float, found: Sequence[Detection]) -> None:
         stops = [d for d in found if reaction(d.fault) is Reaction.STOP]

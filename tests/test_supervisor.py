@@ -210,10 +210,21 @@ def test_stop_fault_stops_then_faults_then_recovers_after_the_hold_time():
     assert run(sup, 1.7, 1.72) is State.READY
     assert sup.update(1.75, [D(Fault.DRIVE_DISABLED)], True, False) is State.READY
     assert sup.update(1.76, [], True, True) is State.TRACKING
-    assert [e.target for e in sup.events] == [
+    assert [e.target for e in sup.events if e.source is not e.target] == [
         State.READY, State.TRACKING, State.STOPPING, State.FAULT, State.READY, State.TRACKING]
     assert sup.events[2].faults == (Fault.DRIVE_FEEDBACK_LOST,)
     assert "drive_feedback_lost" in sup.events[2].cause
+
+
+def test_a_fault_first_seen_while_stopped_is_recorded_once():
+    sup = tracking()
+    sup.update(1.0, [D(Fault.DRIVE_FEEDBACK_LOST)], False, True)
+    sup.update(1.1, [], True, False)
+    for k in range(5):
+        sup.update(1.2 + k * PERIOD, [D(Fault.DRIVE_HEARTBEAT_LOST)], True, False)
+    also = [e for e in sup.events if e.source is e.target]
+    assert len(also) == 1 and also[0].faults == (Fault.DRIVE_HEARTBEAT_LOST,)
+    assert also[0].target is State.FAULT and also[0].cause.startswith("also: ")
 
 
 def test_a_fault_that_comes_back_restarts_the_hold_time():
