@@ -290,7 +290,7 @@ class SafetySection(Strict):
     README "Safety supervisor"). A timeout is how long a signal may be missing before the
     fault is declared; detection happens in the first cycle after it."""
 
-    feedback_timeout_s: Positive = 0.015         # drive TPDO1 (speed/position) missing
+    feedback_timeout_s: Positive = 0.018         # drive TPDO1 (speed/position) missing
     feedback_frozen_s: Positive = 0.05           # position unchanged while commanded to move
     frozen_min_speed_mps: Positive = 0.05        # ... at least this setpoint
     drive_heartbeat_timeout_s: Positive = 0.25   # a drive's own heartbeat (0x1017) missing

@@ -76,7 +76,7 @@ def reaction(fault: Fault) -> Reaction:
 class SafetySettings:
     """Detection deadlines and reactions (config `safety:`; README "Safety supervisor")."""
 
-    feedback_timeout_s: float = 0.015
+    feedback_timeout_s: float = 0.018
     feedback_frozen_s: float = 0.05
     frozen_min_speed_mps: float = 0.05
     drive_heartbeat_timeout_s: float = 0.25
