@@ -59,10 +59,12 @@ DRIVE_STATE = frozenset({Fault.DRIVE_FAULT, Fault.DRIVE_DISABLED})
 """Cleared by the recovery itself (fault reset + re-enable), so not waited out before it."""
 
 
-LOOP_STALL_S = 0.02
-"""A gap this long between two cycles is a stall of the loop (not a late cycle)..."""
-STALL_SETTLE_S = 1.0
-"""... after which the estimator's gate rejections do not count as a GNSS jump for this long:
+LOOP_STALL_S = 0.1
+"""A gap this long between two cycles is a stall of the loop: at 0.4 m/s the pose moves 4 cm,
+twice an RTK fix's σ, without a history row in between ..."""
+STALL_SETTLE_S = 0.6
+"""... after which the estimator's gate rejections do not count as a GNSS jump for this long
+(the estimator's GNSS history, history_s):
 the fixes whose time of validity fell in the stall have no history rows to be compared with
 (the EKF compares them with the pose before the stall), so a few in a row are rejected
 although the receiver is right."""
