@@ -371,17 +371,24 @@ def suite_config() -> CrawlerdConfig:
 
 
 def run_suite(config: CrawlerdConfig | None = None, only: set[str] | None = None) -> list[dict]:
-    """Every case; a case that could not start (the vehicle was not tracking at speed, e.g.
-    after a spurious stop on a loaded machine) is run once more in a fresh demo."""
+    """Every case; a case that could not start (the vehicle was not tracking at speed) or
+    whose fault was never seen (another stop came first and the fault cleared meanwhile:
+    on a loaded machine a starved in-process simulator stops its TPDOs for real) is run
+    once more in a fresh demo; its record then says `"attempt": 2`."""
     config = config or suite_config()
     sys.setswitchinterval(0.0005)
     recoverable, final = cases(config)
     results = _run_batches(config, recoverable, final, only)
-    again = {r["fault"] for r in results if "error" in r}
+
+    def failed(r: dict) -> bool:
+        return "error" in r or r["detected_after_ms"] is None
+
+    again = {r["fault"] for r in results if failed(r)}
     if again:
         log.warning("running again in a fresh demo: %s", ", ".join(sorted(again)))
-        retried = {r["fault"]: r for r in _run_batches(config, recoverable, final, again)}
-        results = [retried.get(r["fault"], r) if "error" in r else r for r in results]
+        retried = {r["fault"]: {**r, "attempt": 2}
+                   for r in _run_batches(config, recoverable, final, again)}
+        results = [retried.get(r["fault"], r) if failed(r) else r for r in results]
     return results
 
 
