@@ -17,6 +17,7 @@ from daemon.control import Gains
 from daemon.controllers import PurePursuitSettings
 from daemon.direct_state import ComplementaryGains
 from daemon.estimator import FilterSettings, ImuNoise
+from daemon.faults import SafetySettings
 from daemon.kinematics import VirtualModel
 from daemon.limits import SetpointLimits
 from daemon.paths import config_dir
@@ -346,6 +347,42 @@ class TelemetrySection(Strict):
         return self
 
 
+Count = Annotated[int, Field(ge=1, le=10_000)]
+
+
+class SafetySection(Strict):
+    """Fault detection deadlines and reactions of the supervisor (daemon/faults.py,
+    README "Safety supervisor"). A timeout is how long a signal may be missing before the
+    fault is declared; detection happens in the first cycle after it."""
+
+    feedback_timeout_s: Positive = 0.018         # drive TPDO1 (speed/position) missing
+    feedback_frozen_s: Positive = 0.05           # position unchanged while commanded to move
+    frozen_min_speed_mps: Positive = 0.05        # ... at least this setpoint
+    drive_heartbeat_timeout_s: Positive = 0.25   # a drive's own heartbeat (0x1017) missing
+    can_send_fail_s: Positive = 0.005            # python-can refusing every send this long
+    can_error_frames_max: Count = 10             # this many error frames ...
+    can_error_window_s: Positive = 0.1           # ... within this window
+    gnss_timeout_s: Positive = 0.3               # 1.5 × the 5 Hz GNSS period
+    gnss_jump_rejections: Count = 3              # fixes in a row the estimator's gate rejected
+    imu_timeout_s: Positive = 0.025              # 5 periods of the 200 Hz IMU
+    imu_frozen_samples: Count = 10               # identical IMU samples in a row
+    mavlink_timeout_s: Positive = 2.5            # no HEARTBEAT (1 Hz) from the autopilot
+    max_position_sigma_m: Positive = 1.0         # estimator divergence: √(σx² + σy²)
+    max_tracking_error_m: Positive = 0.5         # |desired − estimated position|
+    overruns_max: Count = 100                    # cycles that overran their period ...
+    overrun_window_s: Positive = 1.0             # ... within this window
+    degraded_speed_ratio: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = 0.5
+    degraded_max_s: Positive = 3.0               # dead-reckoning time before stopping
+    stop_decel_mps2: Positive = 2.0              # controlled stop ramp (belt), then quick stop
+    recovery_hold_s: Positive = 0.5              # faults clear this long before re-enabling
+    recovery_timeout_s: Positive = 1.0           # re-enable walk must finish within this
+    reset_drive_faults: bool = True              # a drive fault may be reset automatically
+    max_recoveries: Annotated[int, Field(ge=0, le=10_000)] = 10   # per run
+
+    def resolve(self) -> SafetySettings:
+        return SafetySettings(**self.model_dump())
+
+
 class CrawlerdConfig(Strict):
     vehicle: VehicleSection = VehicleSection()
     loop: LoopSection = LoopSection()
@@ -357,6 +394,25 @@ class CrawlerdConfig(Strict):
     trajectory: TrajectorySection = TrajectorySection()
     estimator: EstimatorSection = EstimatorSection()
     telemetry: TelemetrySection = TelemetrySection()
+    safety: SafetySection = SafetySection()
+
+    @model_validator(mode="after")
+    def _deadlines_fit_the_loop(self) -> CrawlerdConfig:
+        """The detectors sample once per cycle and TPDO1 comes once per SYNC (per cycle): a
+        timeout under two periods would fire on one late cycle."""
+        s, period = self.safety, self.loop.period_s
+        short = [name for name in ("feedback_timeout_s", "feedback_frozen_s", "imu_timeout_s",
+                                   "can_send_fail_s") if getattr(s, name) < 2 * period]
+        if short:
+            raise ValueError(f"safety: {', '.join(short)} must be at least two loop periods "
+                             f"({2 * period:g} s at {self.loop.rate_hz:g} Hz)")
+        if s.imu_timeout_s <= 1.0 / self.estimator.imu.rate_hz:
+            raise ValueError(f"safety: imu_timeout_s ({s.imu_timeout_s}) must be longer than "
+                             f"the IMU period ({1.0 / self.estimator.imu.rate_hz:g} s)")
+        if s.drive_heartbeat_timeout_s <= self.drives.heartbeat.drive_period_s:
+            raise ValueError("safety: drive_heartbeat_timeout_s must be longer than "
+                             "drives.heartbeat.drive_period_s (the drives' heartbeat period)")
+        return self
 
 
 

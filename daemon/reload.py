@@ -191,6 +191,9 @@ RULES: list[Rule] = [
     Rule("estimator.direct", "the direct method's per-fix gains", _direct),
     Rule("telemetry", "the log files and the writer's buffer are set up at start, the CAN "
          "log's listener attached to the bus then"),
+    Rule("safety", "the fault detectors are armed with their deadlines and windows at start "
+         "(and checked against the loop period): a deadline changed under a running detector "
+         "could miss a fault or invent one"),
 ]
 
 UNDECLARED = "not declared live (daemon/reload.py RULES)"
