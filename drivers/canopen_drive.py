@@ -632,9 +632,12 @@ class CanopenTrackDrives(TrackDrives):
                         f"0x{sent[drive.node_id]:04X} for {now - since:.2f} s")
             if changed or now >= next_send:
                 for drive in pending:
-                    sent[drive.node_id] = cia402.next_enable_command(drive.state,
-                                                                     sent[drive.node_id])
-                    drive.write_controlword(sent[drive.node_id])
+                    # drive.state is the receive thread's: it may have reached operation
+                    # enabled since `pending` was taken (then there is no next step)
+                    step = cia402.next_enable_command(drive.state, sent[drive.node_id])
+                    if step is not None:
+                        sent[drive.node_id] = step
+                        drive.write_controlword(step)
                 next_send = now + _WALK_RESEND_S
             self._state_changed.wait(0.002)
             self._state_changed.clear()
