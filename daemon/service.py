@@ -41,6 +41,9 @@ from drivers.mavlink_source import MavlinkSensors
 
 log = logging.getLogger("crawlerd")
 
+MAVLINK_REJECTIONS = ("bad_data", "unknown_msg", "truncated", "oversize", "garbage_dropped",
+                      "decode_error", "io_error", "nonfinite", "out_of_range", "absurd_velocity",
+                      "time_missing", "time_backwards", "time_repeated", "time_jump", "stale")
 EXIT_UNAVAILABLE = 69  # sysexits EX_UNAVAILABLE: drives would not enable, sensors silent
 
 
@@ -82,6 +85,7 @@ class Daemon:
         self.start_s: float | None = None
         self.failure: str | None = None
         self.safety: SafetyMonitor | None = None
+        self.loop: ControlLoop | None = None
 
     def mavlink_heartbeat_s(self) -> float | None:
         """Arrival of the latest MAVLink HEARTBEAT from any system (None before one)."""
@@ -155,6 +159,7 @@ class Daemon:
             self.drives, self.sensors, self.make_estimator(start_s), controller,
             self.trajectory, SetpointLimiter(c.limits.resolve(), c.loop.period_s),
             self.stats, start_s, safety)
+        self.loop = loop
         log.info("tracking at %.0f Hz", self.config.loop.rate_hz)
 
         def each_cycle(record: CycleRecord) -> None:
@@ -202,8 +207,23 @@ class Daemon:
                 "can_frames_rx": sum(d.frames_rx for d in drives),
                 "can_frames_tx": sum(d.frames_tx for d in drives),
                 "rejected_frames": sum(d.rejected for d in drives),
+                **self.rejections(),
                 **(self.telemetry.counters() if self.telemetry is not None else {}),
                 "start_s": self.start_s}
+
+    def rejections(self) -> dict[str, int]:
+        """What the daemon refused from outside, by where, besides the drives' frames: MAVLink
+        bytes and messages (by reason, drivers/mavlink_decode.py), samples the estimator
+        would not take, GNSS fixes its gate rejected, and controller outputs the limiter
+        replaced by a stop (non-finite)."""
+        mavlink = self.sensors.stats
+        out = {f"mavlink_{k}": mavlink.get(k, 0) for k in MAVLINK_REJECTIONS}
+        if self.loop is not None:
+            estimator = self.loop.estimator
+            out["estimator_inputs_rejected"] = getattr(estimator, "inputs_rejected", 0)
+            out["gnss_rejected"] = estimator.gnss_rejected
+            out["setpoints_rejected"] = self.loop.limiter.rejected
+        return out
 
     def close(self) -> None:
         if self.telemetry is not None:

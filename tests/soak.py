@@ -3,9 +3,11 @@
 One daemon + simulated vehicle (tests/fault_suite.py's Rig) follows laps of a circle for the
 whole run; an injector picks a random recoverable fault from the fault suite at random times
 (seeded) and waits for its recovery. Every interval a sampler records the process's RSS
-(/proc/self/status VmRSS), the Python heap (tracemalloc would slow a 1 kHz loop by itself, so
-the gc's object count stands in; the harness trims its own truth record to the last 20 s
-first), and the share of the interval's deadlines that were missed.
+(/proc/self/status VmRSS; the harness trims its own truth record to the last 20 s first) and
+the share of the interval's deadlines that were missed, less those an injected loop overrun
+missed on purpose. The sampler takes no heap census while the loop runs (gc.collect() and
+gc.get_objects() held the GIL for tens of ms each interval: the loop missed deadlines of the
+harness's making); the gc's object count is taken before and after the run.
 
 Report (JSON, stdout and --out): memory growth from the end of the first interval (warm-up:
 caches, histograms, the first GNSS anchor) to the end, the miss ratio per interval and its
@@ -65,20 +67,29 @@ def soak(minutes: float, interval_s: float, seed: int = 5) -> dict:
     faults: list[dict] = []
     done = threading.Event()
 
+    injected = [0]  # deadlines missed on purpose by finished loop_overrun cases
+    overrun_from: list[int | None] = [None]  # stats.deadline_misses when one started
+    books = threading.Lock()  # the two above change together
+
+    def own_misses() -> int:
+        """Deadline misses so far, less those of injected overruns (one may be running)."""
+        with books:
+            misses = rig.daemon.stats.deadline_misses
+            running = overrun_from[0]
+            return misses - injected[0] - (misses - running if running is not None else 0)
+
     def sample() -> None:
         stats = rig.daemon.stats
-        last_cycles, last_misses = stats.cycles, stats.deadline_misses
+        last_cycles, last_misses = stats.cycles, own_misses()
         while not done.wait(interval_s):
             # The harness's truth record is not the daemon's memory: keep its last seconds.
             truth = rig.recorder.samples
             old = bisect.bisect_left(truth, time.monotonic() - TRUTH_KEPT_S,
                                      key=lambda sample: sample.t_s)
             del truth[:old]
-            gc.collect()
-            cycles, misses = stats.cycles, stats.deadline_misses
+            cycles, misses = stats.cycles, own_misses()
             due = (cycles - last_cycles) + (misses - last_misses)
             samples.append({"t_s": round(time.monotonic() - start, 1), "rss_mb": round(rss_mb(), 2),
-                            "gc_objects": len(gc.get_objects()),
                             "miss_ratio": round((misses - last_misses) / max(due, 1), 5),
                             "cycles": cycles - last_cycles})
             last_cycles, last_misses = cycles, misses
@@ -92,7 +103,15 @@ def soak(minutes: float, interval_s: float, seed: int = 5) -> dict:
                 if time.monotonic() - start >= duration - 10.0:
                     return
                 case = rng.choice(pool)
+                overrun = case.name == "loop_overrun"
+                if overrun:
+                    with books:
+                        overrun_from[0] = rig.daemon.stats.deadline_misses
                 faults.append(run_case(rig, case))
+                if overrun:
+                    with books:
+                        injected[0] += rig.daemon.stats.deadline_misses - overrun_from[0]
+                        overrun_from[0] = None
                 log.info("soak fault %s", faults[-1])
         finally:
             rest = duration - (time.monotonic() - start)
@@ -104,6 +123,8 @@ def soak(minutes: float, interval_s: float, seed: int = 5) -> dict:
     try:
         rig.daemon.bring_up()
         rig.daemon.wait_for_sensors()
+        gc.collect()
+        objects_before = len(gc.get_objects())
         start = time.monotonic()
         threads = [threading.Thread(target=f, daemon=True) for f in (sample, inject)]
         for t in threads:
@@ -112,9 +133,12 @@ def soak(minutes: float, interval_s: float, seed: int = 5) -> dict:
         done.set()
         for t in threads:
             t.join()
+        gc.collect()
+        objects_growth = len(gc.get_objects()) - objects_before
     finally:
         rig.close()
-    return report(samples, faults, rig.daemon.summary(), minutes)
+    return {**report(samples, faults, rig.daemon.summary(), minutes),
+            "gc_objects_growth": objects_growth, "deadline_misses_injected": injected[0]}
 
 
 def report(samples: list[dict], faults: list[dict], summary: dict, minutes: float) -> dict:
@@ -128,7 +152,6 @@ def report(samples: list[dict], faults: list[dict], summary: dict, minutes: floa
         "rss_first_mb": None if base is None else base["rss_mb"],
         "rss_last_mb": samples[-1]["rss_mb"] if samples else None,
         "rss_growth_mb": round(samples[-1]["rss_mb"] - base["rss_mb"], 2) if base else None,
-        "gc_objects_growth": samples[-1]["gc_objects"] - base["gc_objects"] if base else None,
         "miss_ratio_per_interval": ratios,
         "miss_ratio_slope_per_interval": trend(ratios),
         "miss_ratio_first_half": float(np.mean(ratios[:half])) if half else None,

@@ -28,6 +28,9 @@ def test_demo_tracks_the_scenario_and_stops(tmp_path):
     # 6 s of 1 kHz deadlines, each run or counted as missed (a loaded machine misses some)
     assert s["cycles"] + s["deadline_misses"] > 5500
     assert s["rejected_frames"] == 0
+    # a clean run refuses nothing: every rejection counter is in the summary, and at zero
+    assert s["setpoints_rejected"] == s["estimator_inputs_rejected"] == 0
+    assert not {k: v for k, v in s.items() if k.startswith("mavlink_") and v}
     assert s["can_frames_rx"] > 1.5 * s["cycles"]  # a TPDO1 per drive per cycle
     assert (tmp_path / "demo-s_curve.png").exists()
 
