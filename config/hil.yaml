@@ -32,11 +32,13 @@ trajectory:
 estimator:
   imu:
     rate_hz: 25           # the HIL scenario's IMU (config/hil-scenario.yaml says why)
-safety:                   # deadlines for the emulated guest: 50 Hz loop, 25 Hz IMU, slow steps
-  feedback_timeout_s: 0.3         # TPDO1 comes once per SYNC (per 20 ms cycle) when on time
-  feedback_frozen_s: 0.4
-  drive_heartbeat_timeout_s: 1.25 # 2.5 × the drives' 0.5 s heartbeat
-  can_send_fail_s: 0.1
-  gnss_timeout_s: 0.6
-  imu_timeout_s: 0.3              # 7.5 periods of the 25 Hz IMU
-  overruns_max: 25                # late cycles of the 50 per second
+safety:                   # deadlines for the emulated guest: 50 Hz loop, 25 Hz IMU, and a
+                          # simulator that under TCG steps 1.5-5x slower than real time, so
+                          # its TPDOs and sensor messages pause for 0.3 s and more
+  feedback_timeout_s: 2.0         # TPDO1 comes once per SYNC (per 20 ms cycle) when on time
+  feedback_frozen_s: 3.0
+  drive_heartbeat_timeout_s: 2.5  # 5 × the drives' 0.5 s heartbeat
+  can_send_fail_s: 0.5
+  gnss_timeout_s: 3.0
+  imu_timeout_s: 2.0              # 50 periods of the 25 Hz IMU
+  overruns_max: 40                # late cycles of the 50 per second

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import gc
 import logging
+import math
 import signal
 import threading
 import time
@@ -44,6 +45,7 @@ log = logging.getLogger("crawlerd")
 MAVLINK_REJECTIONS = ("bad_data", "unknown_msg", "truncated", "oversize", "garbage_dropped",
                       "decode_error", "io_error", "nonfinite", "out_of_range", "absurd_velocity",
                       "time_missing", "time_backwards", "time_repeated", "time_jump", "stale")
+AT_START_M = 0.1  # a first fix this close to the trajectory's start (or 3 σ) starts there
 EXIT_UNAVAILABLE = 69  # sysexits EX_UNAVAILABLE: drives would not enable, sensors silent
 
 
@@ -86,6 +88,7 @@ class Daemon:
         self.failure: str | None = None
         self.safety: SafetyMonitor | None = None
         self.loop: ControlLoop | None = None
+        self.resume: tuple[float, Pose] | None = None  # start_point(): trajectory time, pose
 
     def mavlink_heartbeat_s(self) -> float | None:
         """Arrival of the latest MAVLink HEARTBEAT from any system (None before one)."""
@@ -129,16 +132,41 @@ class Daemon:
             time.sleep(0.005)
         log.info("sensors live: GNSS fix at (%.2f, %.2f) m, σ %.2f m", fix.east_m, fix.north_m,
                  fix.sigma_m)
+        self.resume = self.start_point(fix)
         return fix, imu
 
-    def make_estimator(self, start_s: float) -> StateEstimator:
-        """The EKF, started at the trajectory's start pose (the vehicle is placed there)."""
+    def start_point(self, fix: GnssFix) -> tuple[float, Pose]:
+        """Where tracking starts: the trajectory's start if the first fix puts the vehicle
+        there; else (after a restart mid-run, say) the trajectory time nearest the vehicle,
+        with the estimator at the fix and the path's heading there. A vehicle off the path
+        by more than safety.max_tracking_error_m does not start (StartError)."""
+        traj = self.trajectory
+        d = traj.at(traj.start_s)
+        off = math.hypot(fix.east_m - d.x_m, fix.north_m - d.y_m)
+        if off <= max(AT_START_M, 3.0 * fix.sigma_m):
+            return traj.start_s, Pose(d.x_m, d.y_m, d.theta_rad)
+        t, dist = traj.nearest(fix.east_m, fix.north_m)
+        bound = self.config.safety.max_tracking_error_m
+        if dist > bound:
+            raise StartError(f"the vehicle is at ({fix.east_m:.2f}, {fix.north_m:.2f}) m, "
+                             f"{dist:.2f} m from the trajectory (safety.max_tracking_error_m "
+                             f"= {bound} m): place it on the path")
+        d = traj.at(t)
+        log.warning("the vehicle is %.2f m from the trajectory's start, %.2f m from its path at "
+                    "t = %.2f s: resuming there", off, dist, t)
+        return t, Pose(fix.east_m, fix.north_m, d.theta_rad)
+
+    def start_pose(self) -> Pose:
+        """The trajectory's start pose (a run that skipped wait_for_sensors: tests)."""
         d = self.trajectory.at(self.trajectory.start_s)
+        return Pose(d.x_m, d.y_m, d.theta_rad)
+
+    def make_estimator(self, start_s: float, pose: Pose) -> StateEstimator:
+        """The EKF, started at `pose` (start_point's)."""
         c = self.config
         return VirtualModelFilter(c.estimator.filter.resolve(),
                                   ModelLimits(c.vehicle.tread_m, c.vehicle.track_length_m),
-                                  c.estimator.imu.resolve(), c.loop.period_s, start_s,
-                                  Pose(d.x_m, d.y_m, d.theta_rad))
+                                  c.estimator.imu.resolve(), c.loop.period_s, start_s, pose)
 
     def run(self, on_cycle: Callable[[CycleRecord], None] | None = None) -> LoopStats:
         """Track until stopped or the trajectory ends, then ramp to zero and disable.
@@ -155,10 +183,12 @@ class Daemon:
         controller = build_controller(
             c.controller.kind, c.controller.gains.resolve(), c.vehicle.tread_m,
             self.trajectory, c.controller.pure_pursuit.resolve(), c.controller.fixed_icr.resolve())
+        resume_t, pose = self.resume or (self.trajectory.start_s, self.start_pose())
         loop = ControlLoop(
-            self.drives, self.sensors, self.make_estimator(start_s), controller,
+            self.drives, self.sensors, self.make_estimator(start_s, pose), controller,
             self.trajectory, SetpointLimiter(c.limits.resolve(), c.loop.period_s),
             self.stats, start_s, safety)
+        loop.elapsed_s = resume_t - self.trajectory.start_s
         self.loop = loop
         log.info("tracking at %.0f Hz", self.config.loop.rate_hz)
 

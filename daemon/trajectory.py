@@ -80,6 +80,17 @@ class SplineTrajectory:
         speed = math.sqrt(v2)
         return DesiredState(t, x, y, math.atan2(dy, dx), speed, omega, dot / speed, omega_dot)
 
+    def nearest(self, x_m: float, y_m: float, step_s: float = 0.02) -> tuple[float, float]:
+        """The time whose desired position is nearest (x, y), on a step_s grid, and that
+        distance: where a vehicle that is on the path but not at its start resumes."""
+        best_t, best_d2 = self.start_s, math.inf
+        for t in np.arange(self.start_s, self.end_s, step_s):
+            d = self.derivatives(float(t))
+            d2 = (d[0] - x_m) ** 2 + (d[4] - y_m) ** 2
+            if d2 < best_d2:
+                best_t, best_d2 = float(t), d2
+        return best_t, math.sqrt(best_d2)
+
     def _check_speed(self, min_speed_mps: float) -> None:
         """Reject a path that stops or reverses: Kanayama's law needs V_od > 0 (§1)."""
         for i, t0 in enumerate(self._breaks):

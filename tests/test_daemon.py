@@ -11,6 +11,7 @@ from daemon.cli import EXIT_UNAVAILABLE, main
 from daemon.config import load_config
 from daemon.demo import demo_config, start_vehicle
 from daemon.paths import config_dir
+from daemon.samples import GnssFix
 from daemon.service import Daemon, StartError
 from sim.scenario import load_scenario
 
@@ -90,3 +91,31 @@ def test_run_exits_69_when_no_drive_answers(tmp_path, capsys):
     # nobody on the bus: the drives do not answer
     assert main(["run", "--config", str(config)]) == EXIT_UNAVAILABLE
     assert "drives did not enable" in capsys.readouterr().err
+
+
+def _fix(x_m: float, y_m: float) -> GnssFix:
+    return GnssFix(0.0, x_m, y_m, 0.0, 0.0, sigma_m=0.02)
+
+
+def test_a_vehicle_found_partway_along_the_path_resumes_there_and_one_off_it_does_not_start():
+    """After a restart mid-run (the watchdog's) the vehicle is not at the trajectory's start:
+    the daemon resumes the trajectory where the vehicle is, with the estimator there, instead
+    of chasing the start (its gate then refused the fixes as a 'GNSS jump'). A vehicle off
+    the path by more than safety.max_tracking_error_m is not started."""
+    daemon = Daemon(demo_config(load_config(CONFIG_PATH)), SCENARIO.trajectory)
+    try:
+        traj = SCENARIO.trajectory
+        start = traj.at(traj.start_s)
+        t, pose = daemon.start_point(_fix(start.x_m + 0.01, start.y_m))
+        assert t == traj.start_s and (pose.x_m, pose.y_m) == (start.x_m, start.y_m)
+
+        later = traj.at(traj.start_s + 6.0)
+        t, pose = daemon.start_point(_fix(later.x_m, later.y_m + 0.02))
+        assert abs(t - later.t_s) < 0.1
+        assert (pose.x_m, pose.y_m) == (later.x_m, later.y_m + 0.02)
+        assert abs(pose.theta_rad - later.theta_rad) < 0.05
+
+        with pytest.raises(StartError, match=r"from the trajectory .* place it on the path"):
+            daemon.start_point(_fix(later.x_m, later.y_m + 2.0))
+    finally:
+        daemon.close()
