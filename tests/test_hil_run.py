@@ -73,7 +73,8 @@ def vcan_somewhere() -> None:
     except run_in_vm.HilSetupError as exc:
         if os.environ.get("CI"):
             pytest.fail(f"CI must run the HIL tests: {exc}")
-        pytest.skip(f"no vcan on this host and no HIL VM provisioned (make hil-setup): {exc}")
+        pytest.skip(reason=f"no vcan on this host and no HIL VM provisioned "
+                           f"(make hil-setup): {exc}")
 
 
 def test_hil_run_on_vcan0_tracks_stops_cleanly_and_stops_on_its_own_after_kill_9(
@@ -114,7 +115,7 @@ def test_hil_run_across_processes_on_the_host_in_a_loopback_only_namespace(tmp_p
             done = subprocess.run(in_netns(netns, cmd), cwd=REPO, capture_output=True,
                                   text=True, timeout=TIMEOUT_S)
     except NetnsUnavailable as exc:
-        pytest.skip(f"no private network namespace here: {exc}")
+        pytest.skip(reason=f"no private network namespace here: {exc}")
     print(done.stdout)
     assert done.returncode == 0, done.stdout + done.stderr
     summary = json.loads(done.stdout.splitlines()[-1])
