@@ -16,7 +16,6 @@ watchdog fires. It exists to test the watchdog under a real systemd (make system
 from __future__ import annotations
 
 import logging
-import math
 import os
 import signal
 import threading
@@ -25,6 +24,7 @@ import time
 from daemon.loop import CycleRecord
 from daemon.notify import SdNotify
 from daemon.reloader import Reloader
+from daemon.safety import tracking_error_m
 from daemon.service import Daemon, install_signal_handlers
 from daemon.stats import LoopStats
 
@@ -32,14 +32,6 @@ log = logging.getLogger("crawlerd")
 
 STATUS_INTERVAL_S = 1.0  # STATUS= refresh when systemd set no watchdog
 STALL_ENV = "CRAWLERD_TEST_STALL_S"
-
-
-def tracking_error_m(record: CycleRecord) -> float | None:
-    """|p_od − p̂|: the position error the controller sees (desired vs. estimated)."""
-    if record.desired is None or record.estimate is None:
-        return None
-    p = record.estimate.pose
-    return math.hypot(record.desired.x_m - p.x_m, record.desired.y_m - p.y_m)
 
 
 class LoopWatchdog:
@@ -88,7 +80,7 @@ class LoopWatchdog:
     def status(self, record: CycleRecord) -> str:
         safety = self.daemon.safety
         state = record.state if safety is None else safety.status()
-        e = tracking_error_m(record)
+        e = tracking_error_m(record.desired, record.estimate)
         error = "n/a" if e is None else f"{e:.3f} m"
         s = self.daemon.stats
         return f"{state}, cycles {s.cycles}, |e| {error}, deadline misses {s.deadline_misses}"
