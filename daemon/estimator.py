@@ -75,6 +75,11 @@ MAX_INPUT_SPEED_MPS = 100.0
 MAX_INPUT_RATE_RADPS = 100.0
 MAX_INPUT_ACCEL_MPS2 = 1000.0
 MAX_INPUT_DISTANCE_M = 1e9
+# A gyro sample further than this many output intervals after the last one fused starts a
+# new interval instead of closing one: its Δ̄ would average the whole gap (an outage or a
+# freeze), several turns' worth of motion compared with one rate, which put the bias 0.1 rad/s
+# off and had the fixes rejected for seconds after the IMU came back.
+MAX_IMU_GAP_INTERVALS = 4
 
 
 @dataclass(frozen=True, slots=True)
@@ -134,6 +139,7 @@ class FilterTuning:
     r_gyro: float
     gate_gyro: float
     gate2: float
+    imu_gap_s: float
 
     @staticmethod
     def of(settings: FilterSettings, imu: ImuNoise) -> FilterTuning:
@@ -148,7 +154,7 @@ class FilterTuning:
                       imu.gyro_bias_walk_radps_per_rts]) ** 2,
             s.odometry_sigma_m_per_rtm ** 2, s.heading_sigma_rad_per_rtm ** 2,
             imu.gyro_sigma_radps ** 2, float(chi2.isf(s.gyro_inflation_probability, 1)),
-            float(chi2.ppf(s.gate_probability, 2)))
+            float(chi2.ppf(s.gate_probability, 2)), MAX_IMU_GAP_INTERVALS / imu.rate_hz)
 
 
 class VirtualModelFilter:
@@ -176,7 +182,8 @@ class VirtualModelFilter:
         self._steps = 0
         self._t_flush = t0
         self._track: tuple[float, float] | None = None
-        self._imu_ref: tuple[float, int] | None = None
+        self._imu_ref: tuple[float, float, int] | None = None  # (t_s, Σ Δ, count) at the last
+        self._imu_last: tuple[float, float, float] | None = None  # ... and its values
         self._corr = [0.0, 0.0, 0.0]
         rows = max(2, round(s.history_s / period_s))
         self._rows: deque[tuple[float, ...]] = deque(maxlen=rows)
@@ -202,6 +209,7 @@ class VirtualModelFilter:
         self.gnss_resets = 0
         self.gyro_rejected = 0
         self.gyro_inflations = 0
+        self.gyro_repeats = 0
         self.inputs_rejected = 0
         self._speeds_now = (0.0, 0.0)
 
@@ -216,6 +224,7 @@ class VirtualModelFilter:
         self._r_gyro = tuning.r_gyro
         self._gate_gyro = tuning.gate_gyro
         self._gate2 = tuning.gate2
+        self._imu_gap_s = tuning.imu_gap_s
 
     # -- per cycle ------------------------------------------------------------------------
     def step(self, t: float, track: TrackSample, imu: ImuSample | None,
@@ -361,13 +370,24 @@ class VirtualModelFilter:
     # -- measurements ---------------------------------------------------------------------
     def _gyro(self, imu: ImuSample) -> None:
         """z = a Δ̄ + b_g with Δ̄ the mean of the drives' speed differences sampled in the
-        IMU's output interval, by their time of validity."""
-        ref = self._imu_ref
-        now = self._speed_sum_at(imu.t_s)
-        self._imu_ref = now
-        if ref is None or now[1] <= ref[1]:
+        IMU's output interval, by their time of validity.
+
+        A sample equal to the last in all three axes is not fused but counted in
+        `gyro_repeats`: a frozen IMU repeats its last output (with fresh times), while a live
+        one's noise all but never does; fused, a frozen turn rate steers the heading off and
+        the fixes are then rejected as a jump. After a gap (MAX_IMU_GAP_INTERVALS) the sample
+        only opens the next interval."""
+        values = (imu.gyro_z_radps, imu.accel_x_mps2, imu.accel_y_mps2)
+        if values == self._imu_last:
+            self.gyro_repeats += 1
             return
-        delta = (now[0] - ref[0]) / (now[1] - ref[1])
+        self._imu_last = values
+        ref = self._imu_ref
+        total, count = self._speed_sum_at(imu.t_s)
+        self._imu_ref = (imu.t_s, total, count)
+        if ref is None or count <= ref[2] or imu.t_s - ref[0] > self._imu_gap_s:
+            return
+        delta = (total - ref[1]) / (count - ref[2])
         x = self.x
         P = self.P
         ph = delta * P[:, A] + P[:, BG]

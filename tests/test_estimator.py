@@ -269,3 +269,32 @@ def test_fixes_are_fused_when_every_cycle_has_a_gyro_sample(turning_truth) -> No
     assert est.gnss_accepted == sum(f.fix is not None for f in frames)
     shipped = replay(draw(turning_truth[:20_000]))[0]
     assert rms(np.asarray(errors[600:])) <= 1.5 * rms(shipped[3000:])
+
+
+def _imu_fault(frames: list[SensorFrame], t0: float, duration: float, kind: str
+               ) -> list[SensorFrame]:
+    """The IMU frozen (its first output held, with fresh times, as sim/hardware.py freezes
+    it) or silent from t0 for `duration`."""
+    held = None
+    out = []
+    for f in frames:
+        if f.imu is not None and t0 <= f.t_s < t0 + duration:
+            held = held or f.imu
+            f = dataclasses.replace(f, imu=None if kind == "lost" else
+                                    dataclasses.replace(held, t_s=f.imu.t_s))
+        out.append(f)
+    return out
+
+
+@pytest.mark.parametrize("kind", ["frozen", "lost"])
+def test_a_frozen_or_lost_imu_mid_turn_costs_no_fix(turning_truth, kind: str) -> None:
+    """3 s without a live gyro while the turn reverses (the supervisor's degraded time): the
+    fixes go on being fused, so the vehicle is not stopped for a GNSS jump afterwards. Before,
+    the held rate was fused and the first sample after the gap compared with 3 s of motion:
+    4–6 fixes were rejected here in the 3 s after (over the whole 30 s drive 64–73, and the
+    error reached 0.35–0.66 m)."""
+    frames = draw(turning_truth[:14_000])
+    clean_errors, clean = replay(frames)
+    errors, est = replay(_imu_fault(frames, 8.0, 3.0, kind))
+    assert est.gnss_rejected == clean.gnss_rejected
+    assert np.max(errors[8000:]) < np.max(clean_errors[8000:]) + 0.01
