@@ -50,9 +50,9 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from statistics import NormalDist
 
 import numpy as np
-from scipy.stats import chi2
 
 from daemon.estimate import Estimate
 from daemon.kinematics import ModelLimits, VirtualModel
@@ -122,7 +122,7 @@ class FilterSettings:
 @dataclass(frozen=True, slots=True)
 class FilterTuning:
     """What the filter derives from its settings and the gyro's figures. Built apart from
-    the filter (χ² quantiles are scipy calls) so that a live retune, on the loop thread, is
+    the filter (on the reload thread) so that a live retune, on the loop thread, is
     a few assignments: `VirtualModelFilter.retune`.
 
     `cap`: the slip parameters' and the bias's prior variances, which their variance never
@@ -153,8 +153,19 @@ class FilterTuning:
                       s.icr_ratio_walk_per_rts, s.icr_ratio_walk_per_rts,
                       imu.gyro_bias_walk_radps_per_rts]) ** 2,
             s.odometry_sigma_m_per_rtm ** 2, s.heading_sigma_rad_per_rtm ** 2,
-            imu.gyro_sigma_radps ** 2, float(chi2.isf(s.gyro_inflation_probability, 1)),
-            float(chi2.ppf(s.gate_probability, 2)), MAX_IMU_GAP_INTERVALS / imu.rate_hz)
+            imu.gyro_sigma_radps ** 2, chi2_1_isf(s.gyro_inflation_probability),
+            chi2_2_ppf(s.gate_probability), MAX_IMU_GAP_INTERVALS / imu.rate_hz)
+
+
+def chi2_1_isf(p: float) -> float:
+    """χ²(1) quantile exceeded with probability p: the square of the normal's two-sided
+    one. In closed form, as scipy's chi2 took 140 µs of the reload thread's GIL per retune."""
+    return NormalDist().inv_cdf(0.5 * p) ** 2
+
+
+def chi2_2_ppf(p: float) -> float:
+    """χ²(2) quantile below which probability p lies: −2 ln(1 − p) (an exponential)."""
+    return -2.0 * math.log1p(-p)
 
 
 class VirtualModelFilter:
