@@ -67,7 +67,11 @@ STALL_SETTLE_S = 0.6
 (the estimator's GNSS history, history_s):
 the fixes whose time of validity fell in the stall have no history rows to be compared with
 (the EKF compares them with the pose before the stall), so a few in a row are rejected
-although the receiver is right."""
+although the receiver is right. The same holds while a drive's feedback is lost or frozen,
+and this long after: the odometry missed motion, so the fixes disagree with it (the EKF
+re-anchors on them after its own run of rejections); counted, that run stopped the 30-minute
+soak's vehicle for good after an injected TPDO loss."""
+ODOMETRY_FAULTS = frozenset({Fault.DRIVE_FEEDBACK_LOST, Fault.DRIVE_FEEDBACK_FROZEN})
 
 
 def reaction(fault: Fault) -> Reaction:
@@ -187,6 +191,8 @@ class FaultDetectors:
             self._settle_until = obs.t_s + STALL_SETTLE_S
         self._last_t = obs.t_s
         self._drives(obs, engaged, found)
+        if any(d.fault in ODOMETRY_FAULTS for d in found):
+            self._settle_until = obs.t_s + STALL_SETTLE_S
         self._bus(obs, found)
         self._sensors(obs, found)
         self._estimate(obs, engaged, found)
@@ -248,7 +254,7 @@ class FaultDetectors:
             found.append(Detection(Fault.GNSS_LOST, f"no GNSS fix for "
                                    f"{self._age(t, obs.last_fix_s):.2f} s"))
         if obs.gnss_accepted > self._accepted_seen or t < self._settle_until:
-            self._rejection_run = 0  # a fix fused again, or just after a stall: no run
+            self._rejection_run = 0  # a fix fused again, or the odometry settling: no run
         self._rejection_run += obs.gnss_rejected - self._rejected_seen
         self._accepted_seen, self._rejected_seen = obs.gnss_accepted, obs.gnss_rejected
         if self._rejection_run >= s.gnss_jump_rejections:

@@ -337,3 +337,23 @@ def test_gate_rejections_right_after_a_loop_stall_are_not_a_gnss_jump():
         later.append(Fault.GNSS_JUMP in faults(d.check(
             obs(t0 + (n + 1 + k) * PERIOD, gnss_rejected=rejected), True)))
     assert later == [False] * (S.gnss_jump_rejections - 1) + [True]
+
+
+def test_gate_rejections_while_a_drive_s_feedback_is_lost_are_not_a_gnss_jump():
+    """The odometry missed motion, not the receiver: the fixes disagree with the pose until
+    the EKF re-anchors. A GNSS jump (not recoverable) would stop the vehicle for good."""
+    from daemon.faults import STALL_SETTLE_S
+
+    d = FaultDetectors(S, 0.0)
+    rejected, lost_from, seen = 0, 1.0, set()
+    for k in range(1, round((0.5 + STALL_SETTLE_S) / PERIOD)):
+        t = lost_from + k * PERIOD  # feedback lost for 0.5 s, a fix rejected every 50 ms
+        rejected += k % 50 == 0
+        left = replace(healthy(t, 5), last_feedback_s=lost_from) if k < 500 else healthy(t)
+        seen |= faults(d.check(obs(t, left=left, gnss_rejected=rejected), True))
+    assert Fault.DRIVE_FEEDBACK_LOST in seen and Fault.GNSS_JUMP not in seen
+    n = round(STALL_SETTLE_S / PERIOD)
+    for k in range(1, n + 4):  # settled: a run of rejections is a jump again
+        hit = Fault.GNSS_JUMP in faults(d.check(
+            obs(t + k * PERIOD, gnss_rejected=rejected + max(0, k - n)), True))
+        assert hit == (k - n >= S.gnss_jump_rejections)
