@@ -441,7 +441,9 @@ def kill_record(out: Path) -> dict:
             "deadline_ms": summary.get("kill_stop_bound_ms"),  # consumer timeout + ramp + margin
             "vehicle_stopped_after_ms": stop_ms, "distance_after_fault_m": distance,
             "recovered": False, "daemon_running": False,
-            "kill_speed_mps": summary.get("kill_speed_mps"), "passed": summary.get("passed")}
+            "kill_speed_mps": summary.get("kill_speed_mps"),
+            "quick_stop_after_last_heartbeat_ms": summary.get("kill_emcy_after_last_heartbeat_ms"),
+            "passed": summary.get("passed")}
 
 
 def markdown(results: list[dict]) -> str:

@@ -20,7 +20,10 @@ from the speed at the kill + --kill-margin; kill_stop_after_ms is the figure.
 
 At the end the candump log must replay with can.LogReader and hold the RPDOs, TPDO1s,
 SYNC and the daemon's heartbeat of the configured nodes (and, after a kill, the drives'
-heartbeat-lost EMCY). The last stdout line is the summary as JSON; exit 0 only if all passed.
+heartbeat-lost EMCY: kill_emcy_after_last_heartbeat_ms, from the daemon's last heartbeat on
+the bus to the later of the two, is when the drives' consumers fired and began their quick
+stops, the consumer timeout + their detection latency). The last stdout line is the summary
+as JSON; exit 0 only if all passed.
 
 Under emulation a process needs ~20 s for its imports, so the children start before this
 script imports anything heavy, and each phase starts the simulator and the daemon together:
@@ -346,14 +349,20 @@ def log_problems(path: Path, config: CrawlerdConfig, min_sync: int, killed: bool
     import can
 
     counts: Counter[int] = Counter()
-    emcy_lost: set[int] = set()
+    emcy_lost: dict[int, float] = {}  # node → its heartbeat-lost EMCY after the last heartbeat
     d = config.drives
     nodes = (d.left_node_id, d.right_node_id)
+    heartbeat = 0x700 + d.heartbeat.daemon_node_id
+    last_heartbeat = None
     for msg in can.LogReader(path):
         counts[msg.arbitration_id] += 1
-        if msg.arbitration_id - 0x80 in nodes and bytes(msg.data[:2]) == EMCY_HEARTBEAT_LOST:
-            emcy_lost.add(msg.arbitration_id - 0x80)
-    wanted = {"sync": 0x080, "heartbeat": 0x700 + d.heartbeat.daemon_node_id}
+        node = msg.arbitration_id - 0x80
+        if msg.arbitration_id == heartbeat:
+            last_heartbeat = msg.timestamp
+        elif (node in nodes and node not in emcy_lost and last_heartbeat is not None
+              and bytes(msg.data[:2]) == EMCY_HEARTBEAT_LOST):
+            emcy_lost[node] = msg.timestamp - last_heartbeat
+    wanted = {"sync": 0x080, "heartbeat": heartbeat}
     for side, node in zip(("left", "right"), nodes, strict=True):
         wanted[f"rpdo_{side}"] = 0x200 + node
         wanted[f"tpdo1_{side}"] = 0x180 + node
@@ -361,10 +370,14 @@ def log_problems(path: Path, config: CrawlerdConfig, min_sync: int, killed: bool
     problems = [f"no {name} frames in {path}" for name, n in found.items() if n == 0]
     if counts[0x080] < min_sync:
         problems.append(f"{counts[0x080]} SYNC frames in the log, the daemon sent {min_sync}")
-    if killed and emcy_lost != set(nodes):
+    figures = {"log_frames": sum(counts.values()), **found}
+    if killed and set(emcy_lost) != set(nodes):
         problems.append(f"heartbeat-lost EMCY (0x8130) from nodes {sorted(emcy_lost)}, "
                         f"expected {list(nodes)}")
-    return {"log_frames": sum(counts.values()), **found}, problems
+    elif killed:
+        # when the drives' consumers fired (and their quick stops began), on the bus's clock
+        figures["kill_emcy_after_last_heartbeat_ms"] = round(max(emcy_lost.values()) * 1e3, 1)
+    return figures, problems
 
 
 # ---- the run ------------------------------------------------------------------------------
