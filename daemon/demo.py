@@ -80,9 +80,28 @@ def demo_config(config: CrawlerdConfig) -> CrawlerdConfig:
         "mavlink": config.mavlink.model_copy(update={"connection": "udpin:127.0.0.1:0"})})
 
 
+@dataclass
+class DemoVehicle:
+    """The simulated vehicle of an in-process run: its truth, its real-time thread, and the
+    bus handles and MAVLink socket it holds."""
+
+    recorder: TruthRecorder
+    thread: threading.Thread
+    stop: threading.Event
+    closers: list[Callable[[], None]]
+
+    def close_with(self, daemon: Daemon) -> None:
+        """The end of a run: the vehicle's thread stops, the daemon closes (its last frames
+        still have a bus to go to), then the vehicle's handles."""
+        self.stop.set()
+        self.thread.join()
+        daemon.close()
+        for close in self.closers:
+            close()
+
+
 def start_vehicle(config: CrawlerdConfig, scenario: Scenario, port: int,
-                  stop: threading.Event, wrap_bus: Callable[[can.BusABC], Any] | None = None
-                  ) -> tuple[TruthRecorder, threading.Thread, list]:
+                  wrap_bus: Callable[[can.BusABC], Any] | None = None) -> DemoVehicle:
     """The simulated vehicle in its real-time thread. `wrap_bus` wraps each drive's bus
     handle (fault injection: sim/fault_bus.py)."""
     bus = can.Bus(interface="virtual", channel=config.can.channel)
@@ -99,6 +118,7 @@ def start_vehicle(config: CrawlerdConfig, scenario: Scenario, port: int,
                            emitter=emitter)
     recorder = TruthRecorder(vehicle)
     priority = max(0, config.loop.realtime_priority - 1)  # the hardware, just below the loop
+    stop = threading.Event()
 
     def pace() -> None:
         with realtime(priority, lock_memory=False):
@@ -106,7 +126,7 @@ def start_vehicle(config: CrawlerdConfig, scenario: Scenario, port: int,
 
     thread = threading.Thread(target=pace, name="simulated-vehicle", daemon=True)
     thread.start()
-    return recorder, thread, [emitter.close, *(b.shutdown for b in buses)]
+    return DemoVehicle(recorder, thread, stop, [emitter.close, *(b.shutdown for b in buses)])
 
 
 def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None,
@@ -134,9 +154,7 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
     can_log = out_dir / "can.log" if config.telemetry.can_log else None
     daemon = Daemon(config, scenario.trajectory, telemetry=open_telemetry(
         config.telemetry, telemetry_path, can_log, config.can.bus_kwargs()))
-    stop_vehicle = threading.Event()
-    recorder, thread, closers = start_vehicle(config, scenario, daemon.sensors.local_address[1],
-                                              stop_vehicle)
+    vehicle = start_vehicle(config, scenario, daemon.sensors.local_address[1])
     estimates: list[CycleRecord] = []
     reloader = Reloader(config_path, started, daemon.tuning)
     reloader.start()
@@ -159,16 +177,12 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
     finally:
         signal.signal(signal.SIGHUP, old_hup)
         reloader.close()
-        stop_vehicle.set()
-        thread.join()
-        daemon.close()
-        for close in closers:
-            close()
+        vehicle.close_with(daemon)
         if notifier is not None:
             notifier.stop()
             monitor_handle.shutdown()
     summary = {"scenario": scenario.name, "duration_s": round(duration, 3),
-               **score(daemon, recorder.samples, until), **daemon.summary(),
+               **score(daemon, vehicle.recorder.samples, until), **daemon.summary(),
                "reloads_applied": reloader.accepted, "reloads_refused": reloader.refused,
                "failure": daemon.failure, "telemetry": str(telemetry_path)}
     if monitor is not None:
@@ -176,7 +190,7 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
     out_dir.mkdir(parents=True, exist_ok=True)
     from sim.plots import plot_demo
 
-    plot_demo(daemon, recorder.samples, estimates, out_dir / f"demo-{scenario.name}.png")
+    plot_demo(daemon, vehicle.recorder.samples, estimates, out_dir / f"demo-{scenario.name}.png")
     text = json.dumps(summary, indent=2) + "\n"
     if json_path is not None:
         json_path.write_text(text)

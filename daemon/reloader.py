@@ -8,8 +8,11 @@ Three parties:
   needs every period (in-process, a parse held it for milliseconds at a time). It runs
   under SCHED_IDLE, so on a busy machine it does not take CPU from the loop either;
 - the reload thread of this process waits for SIGHUP, asks the child, plans the reload
-  (about 0.1 ms of Python: the child's JSON back into the config model, a diff of two dumps,
-  the swaps' preparation) and offers the plan in the single-slot TuningSlot;
+  (about 0.15 ms of Python: the child's JSON back into the config model, 30 µs; a diff of
+  the changed sections' dumps; the swaps' preparation, the filter's 15 µs) and offers the
+  plan in the single-slot TuningSlot. That work starts just after a cycle ended
+  (TuningSlot.wait_for_boundary), and so do the log lines (the loop applies the plan there),
+  so both run while the loop sleeps;
 - the loop thread calls `TuningSlot.apply` between cycles: a check of an empty deque, or the
   plan's O(1) swaps. The log lines (one per changed key, old → new) come from the reload
   thread, once the loop has taken the plan.

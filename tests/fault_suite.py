@@ -81,14 +81,14 @@ class Rig:
         self.daemon_bus = FaultBus(can.Bus(interface="virtual", channel=config.can.channel))
         self.daemon = Daemon(config, self.scenario.trajectory, bus=self.daemon_bus)  # type: ignore[arg-type]
         self.drive_buses: list[FaultBus] = []
-        self.stop = threading.Event()
 
         def wrap(bus: can.BusABC) -> FaultBus:
             self.drive_buses.append(FaultBus(bus))
             return self.drive_buses[-1]
 
-        self.recorder, self.thread, self.closers = start_vehicle(
-            config, self.scenario, self.daemon.sensors.local_address[1], self.stop, wrap)
+        self.sim = start_vehicle(config, self.scenario, self.daemon.sensors.local_address[1],
+                                 wrap)
+        self.recorder = self.sim.recorder
         self.vehicle = self.recorder.vehicle
         self.cycle_sleep_s = 0.0  # the loop overruns by this much every cycle
         self.freeze_until = 0.0  # the loop is frozen (as if killed) until then
@@ -132,11 +132,7 @@ class Rig:
         return list(self.recorder.samples)
 
     def close(self) -> None:
-        self.stop.set()
-        self.thread.join()
-        self.daemon.close()
-        for close in self.closers:
-            close()
+        self.sim.close_with(self.daemon)
 
 
 Lever = Callable[[Rig], None]

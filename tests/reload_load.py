@@ -181,9 +181,7 @@ def _run(folder: Path, duration_s: float, every_s: float, block_s: float, quiet_
     scenario = load_scenario(scenario_path)
     sys.setswitchinterval(0.0005)  # as crawlerd demo: two busy threads share the GIL
     daemon = Daemon(config, scenario.trajectory)
-    stop_vehicle = threading.Event()
-    _, thread, closers = start_vehicle(config, scenario, daemon.sensors.local_address[1],
-                                       stop_vehicle)
+    vehicle = start_vehicle(config, scenario, daemon.sensors.local_address[1])
     reloader = Reloader(path, started, daemon.tuning)
     logger = logging.getLogger("crawlerd")
     journal = logging.FileHandler(folder / "journal.log")
@@ -243,11 +241,7 @@ def _run(folder: Path, duration_s: float, every_s: float, block_s: float, quiet_
         logger.setLevel(level)
         journal.close()
         reloader.close()
-        stop_vehicle.set()
-        thread.join()
-        daemon.close()
-        for close in closers:
-            close()
+        vehicle.close_with(daemon)
     lines = (folder / "journal.log").read_text().splitlines()
     return {"duration_s": duration_s, "reload_every_s": every_s, "block_s": block_s,
             "quiet_s": quiet_s,

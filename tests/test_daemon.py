@@ -3,7 +3,6 @@ python-can virtual bus, MAVLink over UDP on 127.0.0.1."""
 
 import json
 import math
-import threading
 
 import pytest
 
@@ -40,15 +39,9 @@ def test_demo_tracks_the_scenario_and_stops(tmp_path):
 def rig():
     config = demo_config(load_config(CONFIG_PATH))
     daemon = Daemon(config, SCENARIO.trajectory)
-    stop = threading.Event()
-    recorder, thread, closers = start_vehicle(config, SCENARIO, daemon.sensors.local_address[1],
-                                              stop)
-    yield daemon, recorder
-    stop.set()
-    thread.join()
-    daemon.close()
-    for close in closers:
-        close()
+    vehicle = start_vehicle(config, SCENARIO, daemon.sensors.local_address[1])
+    yield daemon, vehicle.recorder
+    vehicle.close_with(daemon)
 
 
 def test_a_drive_that_refuses_to_enable_stops_the_start_and_nothing_moves(rig):
@@ -67,19 +60,14 @@ def test_silent_sensors_stop_the_start_with_the_link_named():
     config = config.model_copy(update={
         "mavlink": config.mavlink.model_copy(update={"sensor_timeout_s": 0.5})})
     daemon = Daemon(config, SCENARIO.trajectory)
-    stop = threading.Event()
     # the vehicle's MAVLink goes to a port nobody listens on
-    _, thread, closers = start_vehicle(config, SCENARIO, 9, stop)
+    vehicle = start_vehicle(config, SCENARIO, 9)
     try:
         daemon.bring_up()
         with pytest.raises(StartError, match=r"no GNSS fix on udpin:127.0.0.1:0 within 0.5 s"):
             daemon.wait_for_sensors()
     finally:
-        stop.set()
-        thread.join()
-        daemon.close()
-        for close in closers:
-            close()
+        vehicle.close_with(daemon)
 
 
 def test_run_exits_69_when_no_drive_answers(tmp_path, capsys):

@@ -133,11 +133,9 @@ def supervised_rig():
     config = config.model_copy(update={
         "drives": config.drives.model_copy(update={"heartbeat": heartbeat})})
     daemon = Daemon(config, SCENARIO.trajectory)
-    stop = threading.Event()
-    recorder, thread, closers = start_vehicle(config, SCENARIO, daemon.sensors.local_address[1],
-                                              stop)
+    vehicle = start_vehicle(config, SCENARIO, daemon.sensors.local_address[1])
     folder = Path(tempfile.mkdtemp(prefix="crawlerd-notify-"))  # short: sun_path ≤ 108 bytes
-    manager = FakeManager(str(folder / "notify"), recorder.vehicle)
+    manager = FakeManager(str(folder / "notify"), vehicle.recorder.vehicle)
     notify = SdNotify(env={"NOTIFY_SOCKET": str(folder / "notify"),
                            "WATCHDOG_USEC": str(int(WATCHDOG_S * 1e6)),
                            "WATCHDOG_PID": str(os.getpid())})
@@ -147,11 +145,7 @@ def supervised_rig():
     sys.setswitchinterval(switch)
     manager.close()
     notify.close()
-    stop.set()
-    thread.join()
-    daemon.close()
-    for close in closers:
-        close()
+    vehicle.close_with(daemon)
     (folder / "notify").unlink(missing_ok=True)
     folder.rmdir()
 

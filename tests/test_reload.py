@@ -176,9 +176,7 @@ def scripted(tmp_path_factory):
     started = load_config(path)
     config = demo_config(started)
     daemon = Daemon(config, load_scenario(SCENARIO).trajectory)
-    stop = threading.Event()
-    _, thread, closers = start_vehicle(config, load_scenario(SCENARIO),
-                                       daemon.sensors.local_address[1], stop)
+    vehicle = start_vehicle(config, load_scenario(SCENARIO), daemon.sensors.local_address[1])
     reloader = Reloader(path, started, daemon.tuning)
     captured = Captured()
     logger = logging.getLogger("crawlerd")
@@ -211,11 +209,7 @@ def scripted(tmp_path_factory):
         logger.removeHandler(captured)
         logger.setLevel(level)
         reloader.close()
-        stop.set()
-        thread.join()
-        daemon.close()
-        for close in closers:
-            close()
+        vehicle.close_with(daemon)
     return {"records": records, "sent": sent, "reloader": reloader, "log": captured.lines,
             "path": path, "limits": config.limits.resolve(), "period_s": config.loop.period_s,
             "old": started.controller.gains.resolve()}
@@ -296,8 +290,7 @@ def test_crawlerd_run_reloads_on_sighup_and_restores_the_handler_after(tmp_path)
     config = demo_config(started)
     scenario = load_scenario(SCENARIO)
     daemon = Daemon(config, scenario.trajectory)
-    stop = threading.Event()
-    _, thread, closers = start_vehicle(config, scenario, daemon.sensors.local_address[1], stop)
+    vehicle = start_vehicle(config, scenario, daemon.sensors.local_address[1])
     reloader = Reloader(path, started, daemon.tuning)
     before = signal.getsignal(signal.SIGHUP)
 
@@ -316,11 +309,7 @@ def test_crawlerd_run_reloads_on_sighup_and_restores_the_handler_after(tmp_path)
     try:
         serve(daemon, SdNotify(env={}), reloader=reloader)
     finally:
-        stop.set()
-        thread.join()
-        daemon.close()
-        for close in closers:
-            close()
+        vehicle.close_with(daemon)
     side.join(timeout=5)
     assert daemon.failure is None
     assert (reloader.accepted, reloader.refused) == (1, 0)
