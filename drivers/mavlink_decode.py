@@ -40,6 +40,7 @@ _HIGHRES_XACC = mavlink.HIGHRES_IMU_UPDATED_XACC
 _HIGHRES_YACC = mavlink.HIGHRES_IMU_UPDATED_YACC
 _HIGHRES_ZGYRO = mavlink.HIGHRES_IMU_UPDATED_ZGYRO
 _PARSER_RESET_LENGTH = mavlink.HEADER_LEN_V1 + 2
+_FRAME_V2_OVERHEAD = mavlink.HEADER_LEN_V2 + 2  # header and CRC around the payload
 
 STAT_KEYS = (
     # framing
@@ -187,13 +188,33 @@ class MavlinkDecoder:
                 self.stats["oversize"] += 1
                 return out
         try:
-            self._parse(data, arrival_s, out)
-            if datagram:
-                self._flush_datagram(arrival_s, out)
+            if not (datagram and self._single_frame(data, arrival_s, out)):
+                self._parse(data, arrival_s, out)
+                if datagram:
+                    self._flush_datagram(arrival_s, out)
         except Exception:  # a fault inside pymavlink's parser must not reach the loop
             self.stats["decode_error"] += 1
             self._drop_buffer()
         return out
+
+    def _single_frame(self, data: bytes, arrival_s: float, out: list[Sample]) -> bool:
+        """A datagram that is exactly one unsigned MAVLink 2 frame of a known message (what
+        a flight controller sends): pymavlink's decode alone, which checks the CRC, without
+        its byte-stream framing, which costs as much again. False, with nothing done, for
+        anything else (a bad CRC included): the general path frames and counts it."""
+        if len(data) < _FRAME_V2_OVERHEAD or data[0] != mavlink.PROTOCOL_MARKER_V2 \
+                or data[2] != 0 or len(data) != data[1] + _FRAME_V2_OVERHEAD:
+            return False
+        try:
+            msg = self._parser.decode(bytearray(data))
+        except mavlink.MAVError:
+            return False
+        if msg.get_type().startswith("UNKNOWN_"):
+            return False
+        sample = self._on_message(msg, arrival_s)
+        if sample is not None:
+            out.append(sample)
+        return True
 
     def _parse(self, data: bytes, arrival_s: float, out: list[Sample]) -> None:
         msg = self._parser.parse_char(data)
