@@ -364,6 +364,7 @@ class SafetySection(Strict):
     can_error_window_s: Positive = 0.1           # ... within this window
     gnss_timeout_s: Positive = 0.3               # 1.5 × the 5 Hz GNSS period
     gnss_jump_rejections: Count = 3              # fixes in a row the estimator's gate rejected
+    gnss_jump_min_m: Positive = 0.25             # ... each at least this far from the estimate
     imu_timeout_s: Positive = 0.025              # 5 periods of the 200 Hz IMU
     imu_frozen_samples: Count = 10               # identical IMU samples in a row
     mavlink_timeout_s: Positive = 2.5            # no HEARTBEAT (1 Hz) from the autopilot

@@ -48,6 +48,7 @@ class DirectStateEstimator:
             maxlen=max(2, round(gains.history_s / period_s)))
         self.gnss_accepted = 0
         self.gnss_rejected = 0
+        self.gnss_rejected_offset_m = math.nan  # it refuses only unusable fixes
 
     def step(self, t: float, track: TrackSample, imu: ImuSample | None,
              fix: GnssFix | None) -> Estimate:

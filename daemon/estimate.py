@@ -34,6 +34,9 @@ class Estimate:
 class StateEstimator(Protocol):
     gnss_accepted: int
     gnss_rejected: int
+    gnss_rejected_offset_m: float
+    """How far the last rejected fix lay from the estimate of its time (nan: not a distance,
+    e.g. a fix refused for a non-finite value)."""
 
     def step(self, t: float, track: TrackSample, imu: ImuSample | None,
              fix: GnssFix | None) -> Estimate:

@@ -215,6 +215,7 @@ class VirtualModelFilter:
         self.model = self._model()
         self.gnss_accepted = 0
         self.gnss_rejected = 0
+        self.gnss_rejected_offset_m = math.nan
         self.gnss_velocity_rejected = 0
         self.gnss_stale = 0
         self.gnss_resets = 0
@@ -531,6 +532,7 @@ class VirtualModelFilter:
             self.gnss_accepted += 1
         else:
             self.gnss_rejected += 1
+            self.gnss_rejected_offset_m = math.hypot(float(y[0]), float(y[1]))
             self._consecutive += 1
             if self._consecutive >= self.settings.max_consecutive_rejections:
                 self._reanchor(fix, y)

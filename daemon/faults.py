@@ -91,6 +91,9 @@ class SafetySettings:
     can_error_window_s: float = 0.1
     gnss_timeout_s: float = 0.3
     gnss_jump_rejections: int = 3
+    gnss_jump_min_m: float = 0.25  # a rejected fix this far off counts towards a jump:
+    # the RTK gate (σ 2 cm) also rejects fixes 5-10 cm off while the estimator recovers from
+    # a stall or a fault, and a run of those stopped the 30-minute soak for good
     imu_timeout_s: float = 0.025
     imu_frozen_samples: int = 10
     mavlink_timeout_s: float = 2.5
@@ -126,6 +129,7 @@ class Observation:
     imu: ImuSample | None  # arrived this cycle
     gnss_accepted: int  # fixes the estimator fused so far
     gnss_rejected: int  # fixes its gate rejected so far
+    gnss_rejected_offset_m: float  # the last rejected fix's distance from the estimate
     mavlink_heartbeat_s: float | None
     position_sigma_m: float | None  # √(σx² + σy²) of the estimate; nan if not finite
     tracking_error_m: float | None
@@ -255,11 +259,13 @@ class FaultDetectors:
                                    f"{self._age(t, obs.last_fix_s):.2f} s"))
         if obs.gnss_accepted > self._accepted_seen or t < self._settle_until:
             self._rejection_run = 0  # a fix fused again, or the odometry settling: no run
-        self._rejection_run += obs.gnss_rejected - self._rejected_seen
+        if obs.gnss_rejected_offset_m >= s.gnss_jump_min_m:  # nan: not a jump either
+            self._rejection_run += obs.gnss_rejected - self._rejected_seen
         self._accepted_seen, self._rejected_seen = obs.gnss_accepted, obs.gnss_rejected
         if self._rejection_run >= s.gnss_jump_rejections:
             found.append(Detection(Fault.GNSS_JUMP, f"{self._rejection_run} GNSS fixes in a "
-                                   "row rejected by the estimator's gate"))
+                                   "row rejected by the estimator's gate, the last "
+                                   f"{obs.gnss_rejected_offset_m:.2f} m off"))
         if self._age(t, obs.last_imu_s) > s.imu_timeout_s:
             found.append(Detection(Fault.IMU_LOST, f"no IMU sample for "
                                    f"{self._age(t, obs.last_imu_s) * 1e3:.0f} ms"))

@@ -125,9 +125,7 @@ class ControlLoop:
             if self.stopping:
                 safety.supervisor.request_stop(now, self.stop_cause)
             before = state
-            est = self.estimator
-            state = safety.step(now, imu, fix_arrived, est.gnss_accepted, est.gnss_rejected,
-                                estimate, desired,
+            state = safety.step(now, imu, fix_arrived, self.estimator, estimate, desired,
                                 self.limiter.last, self.stats.deadline_misses, enabled)
             self._on_transition(before, state)
         setpoint = self.limiter.apply(self._command(state, desired, estimate))

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from daemon.estimate import Estimate
+from daemon.estimate import Estimate, StateEstimator
 from daemon.faults import Detection, FaultDetectors, Observation, SafetySettings, position_sigma
 from daemon.samples import CrawlerSetpoint, ImuSample
 from daemon.supervisor import ENGAGED, State, Supervisor
@@ -56,7 +56,7 @@ class SafetyMonitor:
         return self.supervisor.state
 
     def step(self, now: float, imu: ImuSample | None, fix_arrived: bool,
-             gnss_accepted: int, gnss_rejected: int, estimate: Estimate | None,
+             estimator: StateEstimator, estimate: Estimate | None,
              desired: DesiredState | None, setpoint: CrawlerSetpoint, deadline_misses: int,
              drives_enabled: bool) -> State:
         """Judge this cycle; returns the supervisor's state for it."""
@@ -71,7 +71,8 @@ class SafetyMonitor:
             finite = math.isfinite(pose.x_m + pose.y_m + pose.theta_rad)
             sigma = position_sigma(estimate.pose_covariance) if finite else math.nan
         obs = Observation(now, left, right, bus, setpoint, self.last_fix_s, self.last_imu_s,
-                          imu, gnss_accepted, gnss_rejected, self.mavlink_heartbeat_s(),
+                          imu, estimator.gnss_accepted, estimator.gnss_rejected,
+                          estimator.gnss_rejected_offset_m, self.mavlink_heartbeat_s(),
                           sigma, tracking_error_m(desired, estimate), deadline_misses)
         sup = self.supervisor
         before = sup.state

@@ -40,7 +40,8 @@ def obs(t: float, **changes) -> Observation:
     base = Observation(
         t_s=t, left=healthy(t, round(t * 1e5)), right=healthy(t, round(t * 1e5)),
         bus=BusHealth(0, 0, None, t), setpoint=CrawlerSetpoint(0.4, 0.4), last_fix_s=t,
-        last_imu_s=t, imu=None, gnss_accepted=0, gnss_rejected=0, mavlink_heartbeat_s=t,
+        last_imu_s=t, imu=None, gnss_accepted=0, gnss_rejected=0, gnss_rejected_offset_m=3.0,
+        mavlink_heartbeat_s=t,
         position_sigma_m=0.02, tracking_error_m=0.01, deadline_misses=0)
     return replace(base, **changes)
 
@@ -317,6 +318,23 @@ def test_estimate_fields_used_by_the_monitor_exist():
     e = Estimate(0.0, Pose(0, 0, 0), BodyVelocity(0, 0, 0), VirtualModel(0, 0, 0.3),
                  np.eye(3) * 1e-4)
     assert position_sigma(e.pose_covariance) == pytest.approx(math.sqrt(2e-4))
+
+
+def test_rejections_of_fixes_close_to_the_estimate_are_no_gnss_jump():
+    """A run of fixes a few cm off (the RTK gate is tight: the estimator's own transient
+    after a stall or a fault) is not the receiver jumping; it must be gnss_jump_min_m off."""
+    d = FaultDetectors(S, 1.0)
+    seen = []
+    for k in range(1, 1000):  # a fix every 200 cycles, each rejected
+        t = 1.0 + k * PERIOD
+        rejected = k // 200
+        seen.append(Fault.GNSS_JUMP in faults(d.check(obs(
+            t, gnss_rejected=rejected, gnss_rejected_offset_m=0.5 * S.gnss_jump_min_m), True)))
+    assert not any(seen)
+    hits = [Fault.GNSS_JUMP in faults(d.check(obs(
+        2.0 + k * PERIOD, gnss_rejected=4 + k, gnss_rejected_offset_m=S.gnss_jump_min_m), True))
+        for k in range(1, 4)]
+    assert hits == [False, False, True]
 
 
 def test_gate_rejections_right_after_a_loop_stall_are_not_a_gnss_jump():
