@@ -271,12 +271,13 @@ def test_over_a_thousand_reloads_in_a_real_time_run_miss_no_deadline_of_their_ow
     assert figures["failure"] is None
     assert figures["reloads_applied"] >= 1000 and figures["reloads_refused"] == 0
     assert figures["reload_log_lines"] == 3 * figures["reloads_applied"]
-    # Per cycle that follows missed deadlines (a stall of the machine counts once). The
-    # issue asks for no miss attributable to a reload; on this shared host the reloading
-    # blocks stall 1.5-7 times as often as the quiet ones (0.05-0.25 % of cycles against
-    # 0.01-0.04 %): this bound keeps that from growing, it does not meet the target.
+    # Per cycle that follows missed deadlines (a stall of the machine counts once). With
+    # the reload's in-process work at ~0.15 ms, started at a cycle boundary, the reloading
+    # blocks stall at the machine's background rate: 0.004 and 0.015 % of cycles, and
+    # 0.011 % in the same run without reloads (`python -m tests.reload_load [--without]`).
+    # Before (scipy's χ² in the retune: ~0.3 ms) they stalled 0.05-0.25 %.
     assert figures["stall_rate_reloading_blocks"] <= \
-        5.0 * figures["stall_rate_quiet_blocks"] + 0.003
+        2.0 * figures["stall_rate_quiet_blocks"] + 0.001
 
 
 def test_crawlerd_run_reloads_on_sighup_and_restores_the_handler_after(tmp_path):
