@@ -9,6 +9,7 @@ scoring never takes a lock on the daemon's loop. SIGHUP re-reads the config file
 
 from __future__ import annotations
 
+import bisect
 import json
 import logging
 import math
@@ -57,15 +58,25 @@ class TruthRecorder:
             self.samples.append(self.vehicle.truth())
 
 
-def score(daemon: Daemon, truth: list[VehicleTruth], until_s: float) -> dict[str, float]:
-    """Position error |p_o − p_od| of the true vehicle over the tracking window."""
-    traj, start = daemon.trajectory, daemon.start_s
+def score(records: list[CycleRecord], truth: list[VehicleTruth], until_s: float
+          ) -> dict[str, float]:
+    """Position error |p_o − p_od| of the true vehicle over the tracking window: against the
+    desired pose the loop commanded at each recorded cycle, since the trajectory's clock
+    pauses while the vehicle is stopped and runs slower while degraded (a 2 % GNSS dropout
+    degrades it for a period now and then), so the wall clock's desired pose is not the
+    one the vehicle was told to be at. The truth is interpolated to the cycle's time."""
+    times = [s.t_s for s in truth]
     errors = []
-    for s in truth:
-        t = traj.start_s + s.t_s - start
-        if start <= s.t_s <= until_s and t <= traj.end_s:
-            d = traj.at(t)
-            errors.append(math.hypot(d.x_m - s.pose.x_m, d.y_m - s.pose.y_m))
+    for r in records:
+        d = r.desired
+        i = bisect.bisect_left(times, r.t_s)
+        if d is None or r.t_s > until_s or not 0 < i < len(truth):
+            continue
+        a, b = truth[i - 1], truth[i]
+        w = (r.t_s - a.t_s) / (b.t_s - a.t_s) if b.t_s > a.t_s else 1.0
+        x = a.pose.x_m + w * (b.pose.x_m - a.pose.x_m)
+        y = a.pose.y_m + w * (b.pose.y_m - a.pose.y_m)
+        errors.append(math.hypot(d.x_m - x, d.y_m - y))
     if not errors:
         return {"rms_position_error_m": math.nan, "max_position_error_m": math.nan}
     return {"rms_position_error_m": math.sqrt(sum(e * e for e in errors) / len(errors)),
@@ -182,7 +193,7 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
             notifier.stop()
             monitor_handle.shutdown()
     summary = {"scenario": scenario.name, "duration_s": round(duration, 3),
-               **score(daemon, vehicle.recorder.samples, until), **daemon.summary(),
+               **score(estimates, vehicle.recorder.samples, until), **daemon.summary(),
                "reloads_applied": reloader.accepted, "reloads_refused": reloader.refused,
                "failure": daemon.failure, "telemetry": str(telemetry_path)}
     if monitor is not None:
