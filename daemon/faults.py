@@ -60,8 +60,12 @@ DRIVE_STATE = frozenset({Fault.DRIVE_FAULT, Fault.DRIVE_DISABLED})
 
 
 LOOP_STALL_S = 0.1
-"""A gap this long between two cycles is a stall of the loop: at 0.4 m/s the pose moves 4 cm,
-twice an RTK fix's σ, without a history row in between ..."""
+"""A gap this long between two cycles is a stall of the loop. The inputs' deadlines are not
+judged across it (their ages count from the first cycle after it, as from the start): what
+the loop did not read while it stood still, in a process or a machine that was not scheduled,
+is no drive or sensor gone quiet, and stopping on it stopped the systemd test's vehicle on a
+loaded host. Any fault still there is detected its deadline after the stall ends. And at
+0.4 m/s the pose moves 4 cm in a stall, twice an RTK fix's σ, without a history row ..."""
 STALL_SETTLE_S = 0.6
 """... after which the estimator's gate rejections do not count as a GNSS jump for this long
 (the estimator's GNSS history, history_s):
@@ -175,6 +179,7 @@ class FaultDetectors:
         self._accepted_seen = self._rejected_seen = 0
         self._rejection_run = 0
         self._last_t = start_s
+        self._judged_from_s = start_s  # the start, or the first cycle after a loop stall
         self._settle_until = -math.inf
         self._imu_last: tuple[float, float, float] | None = None
         self._imu_repeats = 0
@@ -185,13 +190,15 @@ class FaultDetectors:
         self._rejection_run = 0
 
     def _age(self, t: float, last: float | None) -> float:
-        """Time since `last`, counted from the start at the earliest (what came before it,
-        during bring-up, was polled at another rate)."""
-        return t - (self.start_s if last is None else max(last, self.start_s))
+        """Time since `last`, counted at the earliest from the start (what came before it,
+        during bring-up, was polled at another rate) or from the end of a loop stall."""
+        since = self._judged_from_s
+        return t - (since if last is None else max(last, since))
 
     def check(self, obs: Observation, engaged: bool) -> list[Detection]:
         found: list[Detection] = []
         if obs.t_s - self._last_t > LOOP_STALL_S:
+            self._judged_from_s = obs.t_s
             self._settle_until = obs.t_s + STALL_SETTLE_S
         self._last_t = obs.t_s
         self._drives(obs, engaged, found)
@@ -211,8 +218,9 @@ class FaultDetectors:
                 found.append(Detection(Fault.DRIVE_FEEDBACK_LOST,
                                        f"{side} drive: no TPDO1 for "
                                        f"{self._age(t, d.last_feedback_s) * 1e3:.0f} ms"))
-            stuck = self._frozen[side].stuck_for(
-                t, d.position, engaged and abs(speed) >= s.frozen_min_speed_mps)
+            stuck = min(self._frozen[side].stuck_for(
+                t, d.position, engaged and abs(speed) >= s.frozen_min_speed_mps),
+                t - self._judged_from_s)
             if stuck > s.feedback_frozen_s:
                 found.append(Detection(Fault.DRIVE_FEEDBACK_FROZEN,
                                        f"{side} drive: position frozen {stuck * 1e3:.0f} ms "

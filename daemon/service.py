@@ -213,8 +213,10 @@ class Daemon:
         return self.stats
 
     def unrecovered_fault(self) -> str | None:
-        """The cause of the last fault stop if tracking never resumed after it."""
-        if self.safety is None:
+        """The cause of the last fault stop if tracking never resumed after it and it could
+        not have: a stop request that came while a recoverable fault was being waited out is
+        a clean stop (exit 0, not a failed unit)."""
+        if self.safety is None or self.safety.supervisor.could_recover:
             return None
         for event in reversed(self.safety.supervisor.events):
             if event.target is State.TRACKING:

@@ -79,7 +79,12 @@ class Supervisor:
 
     @property
     def recoverable(self) -> bool:
-        return (not self.stop_requested and self.recoveries < self.s.max_recoveries
+        return not self.stop_requested and self.could_recover
+
+    @property
+    def could_recover(self) -> bool:
+        """The faults since the last recovery allow another, a stop request aside."""
+        return (self.recoveries < self.s.max_recoveries
                 and all(self.s.recoverable(f) for f in self.latched))
 
     # ---- once per cycle ------------------------------------------------------------------

@@ -106,6 +106,8 @@ def test_a_drive_that_left_operation_enabled_is_a_fault_only_while_engaged():
 def test_heartbeat_gnss_imu_and_mavlink_timeouts():
     d = FaultDetectors(S, 0.0)
     t = 10.0
+    for k in range(200):  # cycles up to t, none a loop stall
+        d.check(obs(k * t / 200), True)
     late = {
         Fault.DRIVE_HEARTBEAT_LOST: dict(left=replace(
             healthy(t, 7), last_heartbeat_s=t - S.drive_heartbeat_timeout_s - PERIOD)),
@@ -375,3 +377,49 @@ def test_gate_rejections_while_a_drive_s_feedback_is_lost_are_not_a_gnss_jump():
         hit = Fault.GNSS_JUMP in faults(d.check(
             obs(t + k * PERIOD, gnss_rejected=rejected + max(0, k - n)), True))
         assert hit == (k - n >= S.gnss_jump_rejections)
+
+
+def test_inputs_the_loop_did_not_read_while_it_stalled_are_judged_from_its_end():
+    """A host that did not schedule the loop for 150 ms: the first cycle after it sees every
+    input 150 ms old. No fault for that; a drive still silent is caught its deadline later."""
+    d = FaultDetectors(S, 0.0)
+    for k in range(1, 100):
+        assert d.check(obs(k * PERIOD), True) == []
+    before = 99 * PERIOD
+    stale = {"left": replace(healthy(before, 99), last_heartbeat_s=before),
+             "right": replace(healthy(before, 99), last_heartbeat_s=before),
+             "last_fix_s": before, "last_imu_s": before, "mavlink_heartbeat_s": before}
+    resumed = before + 0.15
+    assert d.check(obs(resumed, **stale), True) == []
+    silent = []
+    for k in range(1, 60):
+        t = resumed + k * PERIOD
+        left = replace(healthy(t, 99), last_feedback_s=before)  # position frozen, too
+        silent.append((t - resumed, faults(d.check(obs(t, left=left), True))))
+    lost = next(age for age, found in silent if Fault.DRIVE_FEEDBACK_LOST in found)
+    frozen = next(age for age, found in silent if Fault.DRIVE_FEEDBACK_FROZEN in found)
+    assert S.feedback_timeout_s < lost <= S.feedback_timeout_s + PERIOD + 1e-9
+    assert S.feedback_frozen_s < frozen <= S.feedback_frozen_s + PERIOD + 1e-9
+
+
+@pytest.mark.parametrize("fault, failed", [(Fault.DRIVE_FEEDBACK_LOST, False),
+                                           (Fault.GNSS_JUMP, True)])
+def test_a_stop_request_while_a_fault_is_waited_out_is_a_failure_only_if_it_was_final(
+        fault, failed):
+    """`crawlerd run`'s exit code (README "Safety supervisor"): SIGTERM while a recoverable
+    fault is waited out is a clean stop (exit 0); after a fault that allows no recovery the
+    run failed (exit 1, the unit shows failed)."""
+    from types import SimpleNamespace
+
+    from daemon.service import Daemon
+
+    sup = tracking()
+    sup.update(1.0, [D(fault)], False, True)
+    sup.update(1.1, [], True, False)
+    assert sup.state is State.FAULT
+    sup.request_stop(1.2, "SIGTERM")
+    assert not sup.recoverable
+    cause = Daemon.unrecovered_fault(SimpleNamespace(safety=SimpleNamespace(supervisor=sup)))
+    assert (cause is not None) is failed
+    if failed:
+        assert fault.value in cause

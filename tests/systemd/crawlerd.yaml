@@ -7,6 +7,7 @@ vehicle:
   track_width_m: 0.08     # b
 loop:
   rate_hz: 1000           # the paper's 1 ms control period
+  realtime_priority: 50   # SCHED_FIFO for the loop thread, as the shipped default.yaml
 controller:
   kind: proposed          # proposed | conventional | fixed-icr | pure-pursuit
   gains:                  # eq. 15; or {time_constant_s, damping, natural_frequency_radps,

@@ -28,6 +28,7 @@ REPO = Path(__file__).resolve().parents[2]
 HERE = REPO / "tests" / "systemd"
 UNITS = "/etc/systemd/system"
 EXIT_FAILED, EXIT_UNRUNNABLE = 1, 2
+CAP_SYS_RESOURCE = 24  # linux/capability.h
 
 
 class ContainerUnavailable(RuntimeError):
@@ -101,9 +102,12 @@ def nspawn_command(nspawn: str, out: Path, units: Path) -> list[str]:
     dropin = units / "test-paths.conf"
     dropin.write_text(dropin_text)
     binds.append(f"--bind-ro={dropin}:{UNITS}/crawlerd.service.d/test-paths.conf")
+    # nspawn drops CAP_SYS_RESOURCE, without which the container's systemd cannot raise the
+    # unit's LimitRTPRIO/LimitMEMLOCK above its own (0 and 8 MB): the loop would be refused
+    # SCHED_FIFO. A real PID 1 has it.
     return [nspawn, "--quiet", "--register=no", "--keep-unit", "-D", "/", "--volatile=yes",
-            "--private-network", *binds, "--boot", "systemd.unit=runner.service",
-            "systemd.firstboot=off"]
+            "--private-network", "--capability=CAP_SYS_RESOURCE", *binds, "--boot",
+            "systemd.unit=runner.service", "systemd.firstboot=off"]
 
 
 def read_marks(out: Path) -> dict[str, float]:
@@ -132,6 +136,21 @@ def first_activation(out: Path) -> tuple[list[dict[str, str]], dict[str, str] | 
     return before, None
 
 
+def host_can_raise_rlimits() -> bool:
+    """Whether this host has CAP_SYS_RESOURCE to give the container's systemd, which needs
+    it to apply the unit's LimitRTPRIO= (some sandboxes drop it: then the loop runs at
+    normal priority in the container, and the test says so instead of failing)."""
+    status = Path("/proc/self/status").read_text()
+    bounding = next(int(line.split()[1], 16) for line in status.splitlines()
+                    if line.startswith("CapBnd:"))
+    return bool(bounding >> CAP_SYS_RESOURCE & 1)
+
+
+def supervisor_lines(journal: str, needle: str) -> str:
+    """The journal's lines holding `needle`, the last 12, to say why a check failed."""
+    return "\n".join([line for line in journal.splitlines() if needle in line][-12:])
+
+
 def check(out: Path, launched_s: float) -> tuple[list[str], dict[str, float]]:
     failures: list[str] = []
     marks = read_marks(out)
@@ -151,13 +170,18 @@ def check(out: Path, launched_s: float) -> tuple[list[str], dict[str, float]]:
                  "test hook (SIGUSR1)", "sensors live"):
         if line not in journal:
             failures.append(f"journal -u crawlerd lacks {line!r}")
+    if host_can_raise_rlimits() and ("at SCHED_FIFO" not in journal
+                                     or "SCHED_FIFO 50 refused" in journal):
+        failures.append("the unit did not let the loop thread take SCHED_FIFO 50: "
+                        + (supervisor_lines(journal, "SCHED_FIFO") or "no line about it"))
     if journal.count("stopped: ") < 1 or "SIGTERM received" not in journal:
         failures.append("no controlled stop (SIGTERM received ... stopped:) in the journal")
     after = read_props(out / "after_stop")
     want = {"Result": "success", "ExecMainStatus": "0", "ActiveState": "inactive"}
     got = {k: after.get(k) for k in want}
     if got != want:
-        failures.append(f"after systemctl stop: {got}, expected {want}")
+        failures.append(f"after systemctl stop: {got}, expected {want}; the supervisor's "
+                        f"transitions:\n{supervisor_lines(journal, 'crawlerd.supervisor')}")
     if int(after.get("NRestarts", "0")) < 1:
         failures.append("the watchdog did not restart the service (NRestarts 0)")
     telemetry = (out / "telemetry_files").read_text() if (out / "telemetry_files").exists() \
@@ -214,6 +238,9 @@ def run(out: Path, timeout_s: float = 120.0) -> Outcome:
 def report(outcome: Outcome, out: Path) -> str:
     lines = [f"systemd-test: {'PASS' if not outcome.failures else 'FAIL'} (results in {out})"]
     lines += [f"  {k}: {v}" for k, v in outcome.figures.items()]
+    if not host_can_raise_rlimits():
+        lines.append("  note: this host has no CAP_SYS_RESOURCE, so the container's systemd "
+                     "cannot apply LimitRTPRIO=: the loop ran at normal priority")
     lines += [f"  FAILED: {f}" for f in outcome.failures]
     return "\n".join(lines)
 

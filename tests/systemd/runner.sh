@@ -34,6 +34,7 @@ mark crawlerd_start
 if wait_for '[ "$(systemctl is-active crawlerd)" = active ]' 30; then mark crawlerd_active; fi
 systemctl show crawlerd -p ExecMainStartTimestampMonotonic -p ActiveEnterTimestampMonotonic \
     -p NRestarts > "$OUT/first_start"
+cat "/proc/$(systemctl show crawlerd -p MainPID --value)/limits" > "$OUT/limits" 2>&1  # LimitRTPRIO applied?
 sleep 2                                 # tracking; WATCHDOG=1 every second
 
 restarts=$(systemctl show crawlerd -p NRestarts --value)

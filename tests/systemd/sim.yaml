@@ -18,4 +18,5 @@ sim:
   origin_alt_m: 0.0
   seed: 7                            # sensor noise; omit for the scenario's own seed
   rate_hz: 1000                      # real-time step rate
+  realtime_priority: 49              # the stand-in for hardware keeps its pace under host load
   status_period_s: 5
