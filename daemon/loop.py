@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from daemon.estimate import Estimate, StateEstimator
+from daemon.gc_slack import SlackCollector
 from daemon.kinematics import VirtualModel
 from daemon.limits import SetpointLimiter
 from daemon.safety import SafetyMonitor, ramp_down
@@ -166,11 +167,14 @@ class ControlLoop:
 
 def run_fixed_rate(loop: ControlLoop, ticker: Ticker, should_stop: Callable[[], bool],
                    on_cycle: Callable[[CycleRecord], None] | None = None,
-                   clock: Callable[[], float] = time.monotonic) -> None:
+                   clock: Callable[[], float] = time.monotonic,
+                   gc_slack: SlackCollector | None = None) -> None:
     """Run cycles on the ticker's deadlines until `should_stop()`; statistics into loop.stats.
 
     After `should_stop()` turns true the loop keeps cycling, commanding zero through the
-    limiter's deceleration, until both tracks' setpoints are zero.
+    limiter's deceleration, until both tracks' setpoints are zero. With `gc_slack` (its
+    block entered before the ticker was made), Python's garbage collector runs between
+    cycles only.
     """
     stats = loop.stats
     while True:
@@ -184,3 +188,5 @@ def run_fixed_rate(loop: ControlLoop, ticker: Ticker, should_stop: Callable[[], 
         sp = record.setpoint
         if loop.stopping and sp.right_mps == 0.0 and sp.left_mps == 0.0:
             return
+        if gc_slack is not None:
+            gc_slack.after_cycle(now)

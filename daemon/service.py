@@ -22,6 +22,7 @@ from daemon.config import CrawlerdConfig
 from daemon.controllers import build_controller
 from daemon.estimate import StateEstimator
 from daemon.estimator import VirtualModelFilter
+from daemon.gc_slack import SlackCollector
 from daemon.kinematics import ModelLimits
 from daemon.limits import SetpointLimiter
 from daemon.loop import ZERO, ControlLoop, CycleRecord, run_fixed_rate
@@ -203,9 +204,10 @@ class Daemon:
 
         safety.supervisor.start(self.clock())
         try:
-            with realtime(c.loop.realtime_priority, c.loop.lock_memory):
+            with realtime(c.loop.realtime_priority, c.loop.lock_memory), \
+                    SlackCollector(self.clock()) as gc_slack:
                 run_fixed_rate(loop, Ticker(self.config.loop.period_s, self.clock),
-                               self.stop_requested.is_set, each_cycle, self.clock)
+                               self.stop_requested.is_set, each_cycle, self.clock, gc_slack)
         finally:
             self.drives.disable()
             self.failure = self.unrecovered_fault()
