@@ -89,6 +89,7 @@ class Daemon:
         self.failure: str | None = None
         self.safety: SafetyMonitor | None = None
         self.loop: ControlLoop | None = None
+        self.gc_slack: SlackCollector | None = None
         self.resume: tuple[float, Pose] | None = None  # start_point(): trajectory time, pose
 
     def mavlink_heartbeat_s(self) -> float | None:
@@ -205,9 +206,10 @@ class Daemon:
         safety.supervisor.start(self.clock())
         try:
             with realtime(c.loop.realtime_priority, c.loop.lock_memory), \
-                    SlackCollector(self.clock()) as gc_slack:
+                    SlackCollector(self.clock()) as self.gc_slack:
                 run_fixed_rate(loop, Ticker(self.config.loop.period_s, self.clock),
-                               self.stop_requested.is_set, each_cycle, self.clock, gc_slack)
+                               self.stop_requested.is_set, each_cycle, self.clock,
+                               self.gc_slack)
         finally:
             self.drives.disable()
             self.failure = self.unrecovered_fault()
@@ -242,8 +244,14 @@ class Daemon:
                 "can_frames_tx": sum(d.frames_tx for d in drives),
                 "rejected_frames": sum(d.rejected for d in drives),
                 **self.rejections(),
+                **self.gc_counts(),
                 **(self.telemetry.counters() if self.telemetry is not None else {}),
                 "start_s": self.start_s}
+
+    def gc_counts(self) -> dict[str, int]:
+        """Garbage collections the loop ran between its cycles, by generation."""
+        counts = self.gc_slack.collections if self.gc_slack is not None else [0, 0, 0]
+        return dict(zip(("gc_young", "gc_middle", "gc_full"), counts, strict=True))
 
     def rejections(self) -> dict[str, int]:
         """What the daemon refused from outside, by where, besides the drives' frames: MAVLink
@@ -256,6 +264,7 @@ class Daemon:
             estimator = self.loop.estimator
             out["estimator_inputs_rejected"] = getattr(estimator, "inputs_rejected", 0)
             out["gnss_rejected"] = estimator.gnss_rejected
+            out["imu_repeats"] = getattr(estimator, "gyro_repeats", 0)  # not fused: frozen IMU?
             out["setpoints_rejected"] = self.loop.limiter.rejected
         return out
 
