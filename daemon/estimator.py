@@ -195,6 +195,7 @@ class VirtualModelFilter:
         self._track: tuple[float, float] | None = None
         self._imu_ref: tuple[float, float, int] | None = None  # (t_s, Σ Δ, count) at the last
         self._imu_last: tuple[float, float, float] | None = None  # ... and its values
+        self._imu_next: ImuSample | None = None  # came this cycle, fused in the next
         self._corr = [0.0, 0.0, 0.0]
         rows = max(2, round(s.history_s / period_s))
         self._rows: deque[tuple[float, ...]] = deque(maxlen=rows)
@@ -243,6 +244,11 @@ class VirtualModelFilter:
              fix: GnssFix | None) -> Estimate:
         """Predict from this cycle's belt travel; correct with what came; return the estimate.
 
+        An IMU sample is fused in the cycle after the one it came in: that cycle decoded it
+        (HIGHRES_IMU, ~45 µs in the demo), and with the flush and the gyro update (~70 µs)
+        on top it was the loop's longest. Its Δ̄ is taken by its time of validity, so the
+        cycle's wait changes nothing but when the correction lands (1 ms later).
+
         A sample that fails `_usable_*` is dropped and counted: a track sample as if none
         came (no travel, the last speeds)."""
         if _usable_track(track):
@@ -263,12 +269,13 @@ class VirtualModelFilter:
         self._steps += 1
         if fix is not None:
             self._fixes.append(fix)
-        if imu is not None:
+        held, self._imu_next = self._imu_next, imu
+        if held is not None:
             self._flush(t)
-            self._gyro(imu)
+            self._gyro(held)
         if self._fixes:
-            self._fuse_or_wait(t, gyro_done=imu is not None)
-        elif imu is None:
+            self._fuse_or_wait(t, gyro_done=held is not None)
+        elif held is None and imu is None:
             self._housekeep(t)
         mean, diff = 0.5 * (vr + vl), vr - vl
         body = BodyVelocity(x[K] * mean + x[B] * diff, x[C] * diff, x[A] * diff)
