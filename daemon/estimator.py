@@ -195,7 +195,8 @@ class VirtualModelFilter:
         self._track: tuple[float, float] | None = None
         self._imu_ref: tuple[float, float, int] | None = None  # (t_s, Σ Δ, count) at the last
         self._imu_last: tuple[float, float, float] | None = None  # ... and its values
-        self._imu_next: ImuSample | None = None  # came this cycle, fused in the next
+        self._imu_next: ImuSample | None = None  # came this cycle: P flushed in the next,
+        self._imu_fuse: ImuSample | None = None  # ... and the gyro update in the one after
         self._corr = [0.0, 0.0, 0.0]
         rows = max(2, round(s.history_s / period_s))
         self._rows: deque[tuple[float, ...]] = deque(maxlen=rows)
@@ -244,10 +245,13 @@ class VirtualModelFilter:
              fix: GnssFix | None) -> Estimate:
         """Predict from this cycle's belt travel; correct with what came; return the estimate.
 
-        An IMU sample is fused in the cycle after the one it came in: that cycle decoded it
-        (HIGHRES_IMU, ~45 µs in the demo), and with the flush and the gyro update (~70 µs)
-        on top it was the loop's longest. Its Δ̄ is taken by its time of validity, so the
-        cycle's wait changes nothing but when the correction lands (1 ms later).
+        An IMU sample's work is spread over three cycles: the one it came in decoded it
+        (HIGHRES_IMU, ~45 µs in the demo), the next flushes the covariance (~45 µs), the one
+        after makes the gyro update (~40 µs); all three in one cycle made it the loop's
+        longest. Its Δ̄ is taken by its time of validity. The update applies to P as of the
+        flush, one cycle's prediction still pending: that cycle's process noise is left out
+        of S, and the pose rows of the gain miss one cycle's transition. Over a 30 s turning
+        replay the pose differs from fusing flush and update together by ≤ 0.15 mm.
 
         A sample that fails `_usable_*` is dropped and counted: a track sample as if none
         came (no travel, the last speeds)."""
@@ -269,13 +273,16 @@ class VirtualModelFilter:
         self._steps += 1
         if fix is not None:
             self._fixes.append(fix)
-        held, self._imu_next = self._imu_next, imu
-        if held is not None:
+        fuse, self._imu_fuse = self._imu_fuse, None
+        if fuse is not None:
+            self._gyro(fuse)
+        flush, self._imu_next = self._imu_next, imu
+        if flush is not None:
             self._flush(t)
-            self._gyro(held)
+            self._imu_fuse = flush
         if self._fixes:
-            self._fuse_or_wait(t, gyro_done=held is not None)
-        elif held is None and imu is None:
+            self._fuse_or_wait(t, gyro_done=fuse is not None)
+        elif fuse is None and flush is None and imu is None:
             self._housekeep(t)
         mean, diff = 0.5 * (vr + vl), vr - vl
         body = BodyVelocity(x[K] * mean + x[B] * diff, x[C] * diff, x[A] * diff)
@@ -289,8 +296,7 @@ class VirtualModelFilter:
         if gyro_done and not self._fix_waited:
             self._fix_waited = True
             return
-        if not gyro_done:
-            self._flush(t)
+        self._flush(t)
         if self._gnss(self._fixes.popleft()):
             self._t_gnss = t
         self._slot(t)
