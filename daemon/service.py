@@ -47,6 +47,7 @@ MAVLINK_REJECTIONS = ("bad_data", "unknown_msg", "truncated", "oversize", "garba
                       "decode_error", "io_error", "nonfinite", "out_of_range", "absurd_velocity",
                       "time_missing", "time_backwards", "time_repeated", "time_jump", "stale")
 AT_START_M = 0.1  # a first fix this close to the trajectory's start (or 3 σ) starts there
+RELEASE_TIMEOUT_S = 1.0  # after the stop: how long the drives may take to report at rest
 EXIT_UNAVAILABLE = 69  # sysexits EX_UNAVAILABLE: drives would not enable, sensors silent
 
 
@@ -212,6 +213,8 @@ class Daemon:
                                self.gc_slack)
         finally:
             self.drives.disable()
+            for kept in self.drives.release(RELEASE_TIMEOUT_S):
+                log.warning("%s", kept)
             self.failure = self.unrecovered_fault()
             log.info("stopped: %s", self.stats.summary())
         return self.stats

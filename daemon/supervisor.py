@@ -167,8 +167,9 @@ class Supervisor:
             found: Sequence[Detection] = ()) -> None:
         event = Transition(t, self.state, target, cause, tuple(d.fault for d in found))
         self.events.append(event)
-        level = logging.WARNING if target in (State.STOPPING, State.FAULT,
-                                              State.DEGRADED) else logging.INFO
+        requested = target is State.STOPPING and self.stop_requested and not found
+        level = logging.WARNING if target in (State.STOPPING, State.FAULT, State.DEGRADED) \
+            and not requested else logging.INFO  # an asked-for stop is no warning
         log.log(level, "state %s -> %s at %.3f s: %s", self.state, target, t, cause)
         self.state = target
 

@@ -60,6 +60,9 @@ CIA402_PROFILE = 402  # low 16 bits of 0x1000 device type
 
 _WALK_RESEND_S = 0.01  # resend the walk's controlword if no state change came back
 log = logging.getLogger("crawlerd.drives")
+_NOT_AT_REST = frozenset({State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE,
+                          State.FAULT_REACTION_ACTIVE, State.UNKNOWN})
+"""A drive in these may still move (UNKNOWN: no statusword yet): release() keeps watching."""
 _NOTIFIER_TIMEOUT_S = 0.005  # how long stopping bring_up's notifier may take
 
 
@@ -542,6 +545,40 @@ class CanopenTrackDrives(TrackDrives):
             self._sdo_open = False
         for drive in self._drives:
             drive.controlword = cia402.CW_ENABLE_OPERATION
+
+    def release(self, timeout_s: float) -> list[str]:
+        """Disarm each drive's consumer heartbeat (0x1016:1 = 0) once its statusword shows it
+        out of operation enabled and quick stop: armed, every clean exit left both drives
+        with a heartbeat-lost EMCY (and a fault, where 0x6007 asks for one). The daemon's
+        heartbeat goes on while this blocks; a drive not at rest by `timeout_s`, or that
+        refuses the write, keeps its consumer and stops on its own."""
+        deadline = time.monotonic() + timeout_s
+        kept: list[str] = []
+        self._sdo_open = True
+        notifier = can.Notifier(self._bus, [self._on_message], timeout=_NOTIFIER_TIMEOUT_S)
+        beat = self._bus.send_periodic(self._heartbeat_msg, self._hb.producer_period_s)
+        try:
+            for drive in self._drives:
+                while drive.state in _NOT_AT_REST and time.monotonic() < deadline:
+                    self._state_changed.wait(0.002)
+                    self._state_changed.clear()
+                problem = self._disarm(drive)
+                if problem is not None:
+                    kept.append(f"drive node {drive.node_id} ({drive.state}): {problem}")
+        finally:
+            beat.stop()
+            notifier.stop(timeout=10 * _NOTIFIER_TIMEOUT_S)
+            self._sdo_open = False
+        return kept
+
+    def _disarm(self, drive: _Drive) -> str | None:
+        if drive.state in _NOT_AT_REST:
+            return "not at rest, consumer heartbeat left armed"
+        try:
+            drive.node.sdo.download(0x1016, 1, _u32(0))
+        except (SdoAbortedError, SdoCommunicationError) as exc:
+            return f"write 0x1016:1 refused ({exc}), consumer heartbeat left armed"
+        return None
 
     def _configure(self, drive: _Drive, deadline: float) -> None:
         """NMT pre-operational, check it is a 402 drive, then the SDO downloads."""

@@ -121,6 +121,14 @@ class TrackDrives(ABC):
         """Remove power from both motors; stays disabled until bring_up."""
 
     @abstractmethod
+    def release(self, timeout_s: float) -> list[str]:
+        """After disable(), before the daemon exits: stop each drive at rest from watching
+        the daemon's liveness signal, so that a clean exit is no fault on the drives
+        (bring_up arms it again). A drive that does not confirm it is at rest stays watched.
+        Blocks at most about `timeout_s`; returns what stayed watched and why (empty: all
+        released)."""
+
+    @abstractmethod
     def status(self) -> TrackDrivesStatus:
         """Per-drive state, fault, emergency and frame counters."""
 

@@ -58,6 +58,10 @@ class Rig:
                 EmulatorPump(self.emulators(), self.clock, period_s=pump_period_s):
             self.drives.bring_up(timeout_s)
 
+    def release(self) -> list[str]:
+        with self.clock.real_time(), EmulatorPump(self.emulators(), self.clock):
+            return self.drives.release(1.0)
+
     def step(self, setpoint: CrawlerSetpoint = STOP, *,
              heartbeat: bool = True) -> TrackSample | None:
         """One loop cycle: poll → send → sync (→ heartbeat), then the drives run."""
@@ -353,6 +357,41 @@ def test_quick_stop_and_disable_commands(running):
     assert rig.left.state is rig.right.state is State.SWITCH_ON_DISABLED
     rig.step()  # the daemon reads the new statusword (TPDO2) at the next poll
     assert rig.drives.status().left.state == "switch on disabled"
+
+
+def silence(rig: Rig) -> None:
+    """The daemon gone: well past the consumer time without a heartbeat."""
+    for _ in range(round(2 * HEARTBEAT.consumer_timeout_s / CYCLE_S)):
+        rig.step(heartbeat=False)
+
+
+def test_a_clean_stop_leaves_the_drives_at_rest_without_a_heartbeat_fault(running):
+    rig = running
+    for _ in range(50):
+        rig.step(CrawlerSetpoint(0.5, 0.5))
+    for _ in range(100):
+        rig.step()
+    rig.drives.disable()
+    rig.step()
+    assert rig.release() == []
+    silence(rig)
+    for emulator in rig.emulators():
+        assert emulator.state is State.SWITCH_ON_DISABLED
+        assert emulator.heartbeat_timeouts == 0
+    rig.bring_up()  # armed again
+    for _ in range(10):
+        rig.step()
+    silence(rig)
+    assert [e.heartbeat_timeouts for e in rig.emulators()] == [1, 1]
+
+
+def test_a_drive_still_enabled_at_the_end_keeps_its_consumer_heartbeat(running):
+    rig = running
+    kept = rig.release()  # not disabled first: both still in operation enabled
+    assert len(kept) == 2 and all("left armed" in k for k in kept)
+    assert "node 1" in kept[0] and "operation enabled" in kept[0]
+    silence(rig)
+    assert [e.heartbeat_timeouts for e in rig.emulators()] == [1, 1]
 
 
 OUR_FRAMES = {  # base COB-ID: the DLC a well-formed frame has (None: check separately)

@@ -423,3 +423,17 @@ def test_a_stop_request_while_a_fault_is_waited_out_is_a_failure_only_if_it_was_
     assert (cause is not None) is failed
     if failed:
         assert fault.value in cause
+
+
+def test_a_requested_stop_is_info_and_a_fault_stop_a_warning_in_the_journal(caplog):
+    """`journalctl -p warning` shows the faults, not every systemctl stop."""
+    import logging
+
+    caplog.set_level(logging.INFO, logger="crawlerd.supervisor")
+    sup = tracking()
+    sup.request_stop(1.0, "SIGTERM")
+    faulted = tracking()
+    faulted.update(1.0, [D(Fault.DRIVE_FEEDBACK_LOST)], False, True)
+    levels = {r.getMessage().split(": ", 1)[1]: r.levelname for r in caplog.records
+              if "-> stopping" in r.getMessage()}
+    assert levels == {"SIGTERM": "INFO", "drive_feedback_lost (test)": "WARNING"}
