@@ -14,12 +14,13 @@ itself, and every callback runs inside poll().
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import struct
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import can
@@ -524,40 +525,43 @@ class CanopenTrackDrives(TrackDrives):
         deadline = time.monotonic() + timeout_s
         for drive in self._drives:
             drive.controlword = cia402.CW_DISABLE_VOLTAGE
+        with self._blocking():
+            try:
+                for drive in self._drives:
+                    self._configure(drive, deadline)
+                for drive in self._drives:
+                    drive.node.nmt.send_command(NMT_START)
+                self._walk(deadline)
+            except BaseException:
+                self.disable()
+                raise
+        for drive in self._drives:
+            drive.controlword = cia402.CW_ENABLE_OPERATION
+
+    @contextlib.contextmanager
+    def _blocking(self) -> Iterator[None]:
+        """While this thread blocks on SDO (bring-up, release): frames received by a
+        Notifier, and the daemon's heartbeat produced by python-can's cyclic sender (a drive
+        whose consumer is armed would stop on its own); heartbeat(now) takes over after."""
         self._sdo_open = True
         notifier = can.Notifier(self._bus, [self._on_message], timeout=_NOTIFIER_TIMEOUT_S)
-        # The daemon's heartbeat must go on while SDO blocks this thread (a drive whose
-        # consumer is armed from an earlier run would stop on its own): python-can's cyclic
-        # sender produces it until bring-up ends, then heartbeat(now) takes over.
         beat = self._bus.send_periodic(self._heartbeat_msg, self._hb.producer_period_s)
         try:
-            for drive in self._drives:
-                self._configure(drive, deadline)
-            for drive in self._drives:
-                drive.node.nmt.send_command(NMT_START)
-            self._walk(deadline)
-        except BaseException:
-            self.disable()
-            raise
+            yield
         finally:
             beat.stop()
             notifier.stop(timeout=10 * _NOTIFIER_TIMEOUT_S)
             self._sdo_open = False
-        for drive in self._drives:
-            drive.controlword = cia402.CW_ENABLE_OPERATION
 
     def release(self, timeout_s: float) -> list[str]:
         """Disarm each drive's consumer heartbeat (0x1016:1 = 0) once its statusword shows it
-        out of operation enabled and quick stop: armed, every clean exit left both drives
-        with a heartbeat-lost EMCY (and a fault, where 0x6007 asks for one). The daemon's
-        heartbeat goes on while this blocks; a drive not at rest by `timeout_s`, or that
-        refuses the write, keeps its consumer and stops on its own."""
+        at rest (not in operation enabled, quick stop or fault reaction): armed, every clean
+        exit left both drives with a heartbeat-lost EMCY (and a fault, where 0x6007 asks for
+        one). A drive not at rest by `timeout_s`, or that refuses the write, keeps its
+        consumer and stops on its own."""
         deadline = time.monotonic() + timeout_s
         kept: list[str] = []
-        self._sdo_open = True
-        notifier = can.Notifier(self._bus, [self._on_message], timeout=_NOTIFIER_TIMEOUT_S)
-        beat = self._bus.send_periodic(self._heartbeat_msg, self._hb.producer_period_s)
-        try:
+        with self._blocking():
             for drive in self._drives:
                 while drive.state in _NOT_AT_REST and time.monotonic() < deadline:
                     self._state_changed.wait(0.002)
@@ -565,10 +569,6 @@ class CanopenTrackDrives(TrackDrives):
                 problem = self._disarm(drive)
                 if problem is not None:
                     kept.append(f"drive node {drive.node_id} ({drive.state}): {problem}")
-        finally:
-            beat.stop()
-            notifier.stop(timeout=10 * _NOTIFIER_TIMEOUT_S)
-            self._sdo_open = False
         return kept
 
     def _disarm(self, drive: _Drive) -> str | None:
