@@ -146,7 +146,7 @@ def host_can_raise_rlimits() -> bool:
     return bool(bounding >> CAP_SYS_RESOURCE & 1)
 
 
-def supervisor_lines(journal: str, needle: str) -> str:
+def journal_lines(journal: str, needle: str) -> str:
     """The journal's lines holding `needle`, the last 12, to say why a check failed."""
     return "\n".join([line for line in journal.splitlines() if needle in line][-12:])
 
@@ -173,7 +173,7 @@ def check(out: Path, launched_s: float) -> tuple[list[str], dict[str, float]]:
     if host_can_raise_rlimits() and ("at SCHED_FIFO" not in journal
                                      or "SCHED_FIFO 50 refused" in journal):
         failures.append("the unit did not let the loop thread take SCHED_FIFO 50: "
-                        + (supervisor_lines(journal, "SCHED_FIFO") or "no line about it"))
+                        + (journal_lines(journal, "SCHED_FIFO") or "no line about it"))
     if journal.count("stopped: ") < 1 or "SIGTERM received" not in journal:
         failures.append("no controlled stop (SIGTERM received ... stopped:) in the journal")
     after = read_props(out / "after_stop")
@@ -181,7 +181,7 @@ def check(out: Path, launched_s: float) -> tuple[list[str], dict[str, float]]:
     got = {k: after.get(k) for k in want}
     if got != want:
         failures.append(f"after systemctl stop: {got}, expected {want}; the supervisor's "
-                        f"transitions:\n{supervisor_lines(journal, 'crawlerd.supervisor')}")
+                        f"transitions:\n{journal_lines(journal, 'crawlerd.supervisor')}")
     if int(after.get("NRestarts", "0")) < 1:
         failures.append("the watchdog did not restart the service (NRestarts 0)")
     telemetry = (out / "telemetry_files").read_text() if (out / "telemetry_files").exists() \
