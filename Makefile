@@ -19,10 +19,12 @@ demo: venv
 
 test: venv hil-setup systemd-setup
 	$(BIN)/ruff check .
+	$(BIN)/lint-imports
 	$(BIN)/pytest -q
 
 lint: venv
 	$(BIN)/ruff check .
+	$(BIN)/lint-imports
 
 bench: venv
 	$(BIN)/python -m tests.bench

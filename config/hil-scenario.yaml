@@ -1,6 +1,6 @@
 # The HIL run's scenario: the shipped s_curve's first 16 s (config/scenarios/s_curve.yaml,
 # same waypoints), with the IMU at 25 Hz, below the HIL loop's 50 Hz (config/hil.yaml).
-# Why: the daemon's EKF (daemon/estimator.py, VirtualModelFilter.step) fuses a GNSS fix only
+# Why: the daemon's EKF (daemon/estimation/ekf.py, VirtualModelFilter.step) fuses a GNSS fix only
 # in a cycle that brought no IMU sample; with the 200 Hz consumer_mems IMU every 50 Hz cycle
 # brings one, so no fix is ever fused and the heading drifts (the filter puts the yaw rate
 # into gyro bias). Kept out of config/scenarios/, so `crawlerd evaluate` does not run it.

@@ -1,6 +1,6 @@
 # crawlerd sim for the HIL run on vcan0 (config/hil.yaml is the daemon's side). As
 # config/sim.yaml, but stepped at a rate the emulated HIL guest sustains: the plant still
-# integrates in 1 ms substeps (sim/hardware.py); the drives answer SYNC once per step.
+# integrates in 1 ms substeps (sim/hardware/simulated.py); the drives answer SYNC once per step.
 sim:
   scenario: hil-scenario.yaml
   can:

@@ -1,6 +1,6 @@
 # crawlerd run on SocketCAN vcan0 against `crawlerd sim --config config/hil-sim.yaml`: the
 # HIL run (make hil, tests/hil/hil_scenario.py). Units are in the key names; what is not
-# given is config/default.yaml's value (daemon/config.py). The HIL guest runs under software
+# given is config/default.yaml's value (daemon/config/schema.py). The HIL guest runs under software
 # emulation (~12x slower than the host), so the loop runs at a modest rate and the
 # heartbeats allow for the guest's scheduling jitter; loop timing is measured on the host.
 loop:

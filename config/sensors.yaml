@@ -1,4 +1,4 @@
-# Sensor presets for the simulated vehicle (sim/sensors.py). A scenario picks them by name in
+# Sensor presets for the simulated vehicle (sim/scenario/sensors.py). A scenario picks them by name in
 # its `sensors:` block, or gives inline values with the same keys. Units are in the key names;
 # noise densities are per √Hz (σ per sample = density × √rate), bias walks per √s.
 encoders:

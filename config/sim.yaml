@@ -1,4 +1,4 @@
-# crawlerd sim: the simulated vehicle as its own process (sim/sim_config.py). Units in key names.
+# crawlerd sim: the simulated vehicle as its own process (sim/commands/sim_config.py). Units in key names.
 # On a host with SocketCAN: `ip link add dev vcan0 type vcan && ip link set vcan0 up` first.
 # interface: udp_multicast (channel 239.74.163.2) only inside a private network namespace
 # holding just loopback (tests/netns.py); crawlerd refuses it anywhere else.

@@ -57,7 +57,7 @@ mavlink:
 trajectory:
   scenario: scenarios/s_curve.yaml    # relative to this file
 estimator:                # when the state is estimated, not given (crawlerd evaluate --state estimated)
-  kind: filter            # filter (EKF, daemon/estimator.py) | direct (the paper's eq. 6 on sensors)
+  kind: filter            # filter (EKF, daemon/estimation/ekf.py) | direct (the paper's eq. 6 on sensors)
   filter:
     initial_position_sigma_m: 0.02          # 1σ of the start pose the vehicle is given
     initial_heading_sigma_rad: 0.005

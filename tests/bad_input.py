@@ -18,22 +18,22 @@ from typing import Any
 import can
 from canopen.nmt import NMT_STATES
 
-from daemon.config import CrawlerdConfig, load_config
-from daemon.controllers import build_controller
-from daemon.estimator import VirtualModelFilter
-from daemon.kinematics import ModelLimits
-from daemon.limits import SetpointLimiter
-from daemon.loop import ControlLoop
-from daemon.paths import config_dir
-from daemon.samples import CrawlerSetpoint, GnssFix, ImuSample, Pose, TrackSample
-from daemon.stats import LoopStats
-from drivers import cia402
-from drivers.canopen_drive import CanopenTrackDrives, HeartbeatSettings
-from drivers.cia402 import DriveUnits
-from drivers.mavlink_decode import AttitudeSample, DecoderConfig, MavlinkDecoder
-from drivers.mavlink_wire import mavlink
-from sim.drive_emulator import DriveEmulator, EmulatorPump
-from sim.scenario import load_scenario
+from daemon.config.paths import config_dir
+from daemon.config.schema import CrawlerdConfig, load_config
+from daemon.core.controllers import build_controller
+from daemon.core.kinematics import ModelLimits
+from daemon.core.limiter import SetpointLimiter
+from daemon.estimation.ekf import VirtualModelFilter
+from daemon.runtime.loop import ControlLoop
+from daemon.runtime.stats import LoopStats
+from drivers.canopen import cia402
+from drivers.canopen.cia402 import DriveUnits
+from drivers.canopen.drives import CanopenTrackDrives, HeartbeatSettings
+from drivers.mavlink.decode import AttitudeSample, DecoderConfig, MavlinkDecoder
+from drivers.mavlink.wire import mavlink
+from drivers.ports.samples import CrawlerSetpoint, GnssFix, ImuSample, Pose, TrackSample
+from sim.hardware.drive_emulator import DriveEmulator, EmulatorPump
+from sim.scenario.files import load_scenario
 from tests.manual_clock import ManualClock
 
 LEFT, RIGHT, DAEMON = 1, 2, 0x7F

@@ -14,12 +14,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from daemon.config import load_config
-from daemon.demo import run_demo
-from daemon.trajectory import SplineTrajectory
-from sim.lockstep import run
-from sim.scenario import Scenario, load_soils
-from sim.vehicle_params import VehicleParams
+from daemon.config.schema import load_config
+from daemon.core.trajectory import SplineTrajectory
+from sim.commands.demo import run_demo
+from sim.lockstep.run import run
+from sim.plant.params import VehicleParams
+from sim.scenario.files import Scenario, load_soils
 from tests.bench_estimator import estimator_step_cost
 from tests.bench_telemetry import telemetry_cost
 from tests.netns import NetnsUnavailable, in_netns, private_netns

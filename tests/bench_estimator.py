@@ -22,10 +22,10 @@ import time
 
 import numpy as np
 
-from daemon.config import CrawlerdConfig, load_config
-from daemon.samples import CrawlerSetpoint, Pose
-from sim.estimated import make_estimator, record_truth, sense
-from sim.scenario import load_scenario, shipped_scenarios
+from daemon.config.schema import CrawlerdConfig, load_config
+from drivers.ports.samples import CrawlerSetpoint, Pose
+from sim.lockstep.estimated import make_estimator, record_truth, sense
+from sim.scenario.files import load_scenario, shipped_scenarios
 
 
 def turning_setpoints(t: float) -> CrawlerSetpoint:

@@ -24,18 +24,18 @@ import uuid
 
 import can
 
-from daemon.paths import config_dir
-from daemon.samples import CrawlerSetpoint
-from daemon.stats import LoopStats
-from drivers.can_bus import open_can_bus
-from drivers.canopen_drive import CanopenTrackDrives, HeartbeatSettings
-from drivers.mavlink_source import MavlinkSensors
-from sim.drive_emulator import DriveEmulator
-from sim.hardware import SimulatedVehicle, drive_units
-from sim.mavlink_emitter import MavlinkEmitter
-from sim.realtime import run_realtime
-from sim.scenario import load_scenario
-from sim.vehicle import TrackedVehicle
+from daemon.config.paths import config_dir
+from daemon.runtime.stats import LoopStats
+from drivers.can.bus import open_can_bus
+from drivers.canopen.drives import CanopenTrackDrives, HeartbeatSettings
+from drivers.mavlink.source import MavlinkSensors
+from drivers.ports.samples import CrawlerSetpoint
+from sim.hardware.autopilot import MavlinkEmitter
+from sim.hardware.drive_emulator import DriveEmulator
+from sim.hardware.realtime import run_realtime
+from sim.hardware.simulated import SimulatedVehicle, drive_units
+from sim.plant.vehicle import TrackedVehicle
+from sim.scenario.files import load_scenario
 from tests.netns import MULTICAST_GROUP
 
 ENCODER = type("Encoder", (), {"counts_per_rev": 4096, "gear_ratio": 20.0,
@@ -55,12 +55,12 @@ class Setup:
         scenario = load_scenario(config_dir() / "scenarios" / "s_curve.yaml")
         imu = gnss = None
         try:
-            from sim.sensors import SensorSuite
+            from sim.scenario.sensors import SensorSuite
 
             suite = SensorSuite(scenario.sensors, 0.001, self.now)
             imu, gnss = suite.imu, suite.gnss
         except ImportError:
-            print("(sim.sensors not on this branch: no IMU/GNSS traffic)")
+            print("(sim.scenario.sensors not on this branch: no IMU/GNSS traffic)")
         self.sensors = MavlinkSensors("udpin:127.0.0.1:0", time.monotonic)
         self.emitter = MavlinkEmitter(f"udpout:127.0.0.1:{self.sensors.local_address[1]}",
                                       boot_time_s=self.now)

@@ -9,12 +9,12 @@ import select
 import time
 from collections.abc import Callable
 
-from drivers.geodesy import LocalTangentPlane
-from drivers.mavlink_decode import STANDARD_GRAVITY_MPS2 as G
-from drivers.mavlink_decode import DecoderConfig, MavlinkDecoder
-from drivers.mavlink_source import MavlinkSensors
-from drivers.mavlink_wire import mavlink
-from sim.mavlink_emitter import MavlinkEmitter
+from drivers.mavlink.decode import STANDARD_GRAVITY_MPS2 as G
+from drivers.mavlink.decode import DecoderConfig, MavlinkDecoder
+from drivers.mavlink.geodesy import LocalTangentPlane
+from drivers.mavlink.source import MavlinkSensors
+from drivers.mavlink.wire import mavlink
+from sim.hardware.autopilot import MavlinkEmitter
 
 N = 3000
 LAT, LON = 481370000, 115750000

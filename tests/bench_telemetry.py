@@ -18,15 +18,15 @@ from pathlib import Path
 
 import can
 
-from daemon.can_log import CanLog
-from daemon.estimate import Estimate
-from daemon.kinematics import VirtualModel
-from daemon.loop import CycleRecord
-from daemon.samples import BodyVelocity, CrawlerSetpoint, Pose, TrackSample
-from daemon.stats import Histogram, LoopStats
-from daemon.telemetry import RotatingCsv, TelemetryLog
-from daemon.ticker import Ticker
-from daemon.trajectory import DesiredState
+from daemon.core.kinematics import VirtualModel
+from daemon.core.trajectory import DesiredState
+from daemon.estimation.interface import Estimate
+from daemon.runtime.loop import CycleRecord
+from daemon.runtime.stats import Histogram, LoopStats
+from daemon.runtime.ticker import Ticker
+from daemon.telemetry.can_log import CanLog
+from daemon.telemetry.writer import RotatingCsv, TelemetryLog
+from drivers.ports.samples import BodyVelocity, CrawlerSetpoint, Pose, TrackSample
 
 PERIOD_S = 1e-3
 

@@ -17,9 +17,9 @@ import uuid
 
 import can
 
-from daemon.samples import CrawlerSetpoint
-from drivers import cia402
-from drivers.canopen_drive import CanopenTrackDrives, HeartbeatSettings
+from drivers.canopen import cia402
+from drivers.canopen.drives import CanopenTrackDrives, HeartbeatSettings
+from drivers.ports.samples import CrawlerSetpoint
 
 UNITS = cia402.DriveUnits(4096, 20, 0.1)
 MIRRORED = cia402.DriveUnits(4096, 20, 0.1, invert=True)

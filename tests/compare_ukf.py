@@ -1,4 +1,4 @@
-"""EKF (daemon/estimator.py) against filterpy's UKF on the same model: cost and accuracy.
+"""EKF (daemon/estimation/ekf.py) against filterpy's UKF on the same model: cost and accuracy.
 
 The UKF has the EKF's state, process model (belt-travel odometry with the slip parameters),
 process noise, gyro model and GNSS model; filterpy's UnscentedKalmanFilter with Van der
@@ -20,11 +20,11 @@ import time
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from daemon.config import load_config
-from daemon.estimator import BG, TH, A, B, C, K, X, Y
-from daemon.samples import Pose
-from sim.estimated import SensorFrame, make_estimator, record_truth, sense
-from sim.scenario import load_scenario, shipped_scenarios
+from daemon.config.schema import load_config
+from daemon.estimation.ekf import BG, TH, A, B, C, K, X, Y
+from drivers.ports.samples import Pose
+from sim.lockstep.estimated import SensorFrame, make_estimator, record_truth, sense
+from sim.scenario.files import load_scenario, shipped_scenarios
 from tests.bench_estimator import turning_setpoints
 
 

@@ -8,9 +8,9 @@ so a row differs from its neighbour in one thing.
 
 from __future__ import annotations
 
-from daemon.config import load_config
-from sim.lockstep import run
-from sim.scenario import load_scenario, shipped_scenarios
+from daemon.config.schema import load_config
+from sim.lockstep.run import run
+from sim.scenario.files import load_scenario, shipped_scenarios
 
 RATES_HZ = (1.0, 5.0, 10.0)
 ESTIMATORS = ("direct", "filter")
@@ -54,7 +54,7 @@ def print_targets(names: list[str] | None = None,
                   soils: tuple[str, ...] = TARGET_SOILS) -> None:
     """The issue's targets per scenario and soil: proposed on estimated state (EKF, RTK)
     against proposed on truth (≤ 2×) and conventional on the same estimator (≤ 1/3)."""
-    from sim.scenario import load_soils
+    from sim.scenario.files import load_soils
 
     config = load_config()
     catalogue = load_soils()

@@ -1,9 +1,10 @@
 """The fault suite (make faults): each fault injected into a running demo, the reaction measured.
 
 The daemon and the simulated vehicle run in one process as in `crawlerd demo` (virtual CAN
-bus, MAVLink over UDP on 127.0.0.1), with fault levers on both sides: sim/fault_bus.py on
+bus, MAVLink over UDP on 127.0.0.1), with fault levers on both sides: sim/hardware/fault_bus.py on
 every bus handle (failing sends, dropped identifiers, error frames), the SimulatedVehicle's
-hooks (sim/hardware.py), and the daemon's per-cycle hook (a loop that overruns or freezes).
+hooks (sim/hardware/simulated.py), and the daemon's per-cycle hook (a loop that overruns or
+freezes).
 Cases that recover run one after another in one demo; a case after which recovery is not
 allowed gets a demo of its own.
 
@@ -32,18 +33,18 @@ from pathlib import Path
 import can
 import numpy as np
 
-from daemon.config import CrawlerdConfig, load_config
-from daemon.demo import demo_config, start_vehicle
-from daemon.faults import Fault
-from daemon.loop import CycleRecord
-from daemon.paths import config_dir
-from daemon.service import Daemon
-from daemon.supervisor import State
-from daemon.trajectory import SplineTrajectory
-from sim.drive_emulator import EMCY_OVERCURRENT
-from sim.fault_bus import FaultBus
-from sim.hardware import VehicleTruth
-from sim.scenario import load_scenario
+from daemon.config.paths import config_dir
+from daemon.config.schema import CrawlerdConfig, load_config
+from daemon.core.trajectory import SplineTrajectory
+from daemon.runtime.loop import CycleRecord
+from daemon.safety.detectors import Fault
+from daemon.safety.states import State
+from daemon.service.daemon import Daemon
+from sim.commands.demo import demo_config, start_vehicle
+from sim.hardware.drive_emulator import EMCY_OVERCURRENT
+from sim.hardware.fault_bus import FaultBus
+from sim.hardware.simulated import VehicleTruth
+from sim.scenario.files import load_scenario
 
 log = logging.getLogger("crawlerd.faults")
 REPO = Path(__file__).resolve().parents[1]
@@ -404,7 +405,7 @@ def kill_record(out: Path) -> dict:
     on their own heartbeat consumer timeout. Needs root and iproute2."""
     import subprocess
 
-    from sim.truth_trace import read_truth
+    from sim.hardware.truth_trace import read_truth
     from tests.netns import NetnsUnavailable, in_netns, private_netns
     from tests.test_hil_run import multicast_configs
 

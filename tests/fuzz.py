@@ -39,9 +39,9 @@ from dataclasses import asdict, dataclass, field
 
 import can
 
-from daemon.samples import CrawlerSetpoint, GnssFix, ImuSample, TrackSample
-from drivers.canopen_drive import CanopenTrackDrives
-from drivers.mavlink_decode import MavlinkDecoder
+from drivers.canopen.drives import CanopenTrackDrives
+from drivers.mavlink.decode import MavlinkDecoder
+from drivers.ports.samples import CrawlerSetpoint, GnssFix, ImuSample, TrackSample
 from tests import bad_input as bi
 from tests.manual_clock import ManualClock
 

@@ -19,11 +19,11 @@ import time
 
 import can
 
-from daemon.samples import CrawlerSetpoint, GnssFix, ImuSample
-from drivers.can_bus import open_can_bus
-from drivers.canopen_drive import CanopenTrackDrives, HeartbeatSettings, ProfileRamps
-from drivers.cia402 import DriveUnits
-from drivers.mavlink_source import MavlinkSensors
+from drivers.can.bus import open_can_bus
+from drivers.canopen.cia402 import DriveUnits
+from drivers.canopen.drives import CanopenTrackDrives, HeartbeatSettings, ProfileRamps
+from drivers.mavlink.source import MavlinkSensors
+from drivers.ports.samples import CrawlerSetpoint, GnssFix, ImuSample
 from tests.netns import MULTICAST_GROUP
 
 ENCODER = (4096, 20.0, 0.06)  # config/sensors.yaml's encoders, as the simulator uses them

@@ -34,12 +34,12 @@ from pathlib import Path
 
 import yaml
 
-from daemon.config import load_config
-from daemon.demo import demo_config, start_vehicle
-from daemon.paths import config_dir
-from daemon.reloader import Reloader
-from daemon.service import Daemon
-from sim.scenario import load_scenario
+from daemon.config.paths import config_dir
+from daemon.config.schema import load_config
+from daemon.reload.sighup import Reloader
+from daemon.service.daemon import Daemon
+from sim.commands.demo import demo_config, start_vehicle
+from sim.scenario.files import load_scenario
 
 SCENARIO = config_dir() / "scenarios" / "s_curve.yaml"
 AFTER_S = 0.002  # cycles starting this soon after a reload's last line count as near it

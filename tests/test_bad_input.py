@@ -26,15 +26,15 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from daemon.config import load_config
-from daemon.estimator import VirtualModelFilter
-from daemon.kinematics import ModelLimits
-from daemon.paths import config_dir
-from daemon.samples import CrawlerSetpoint, GnssFix, ImuSample, Pose, TrackSample
-from daemon.yamlconf import ConfigError
-from drivers.canopen_drive import CanopenTrackDrives
-from drivers.drive_interface import DriveError
-from drivers.mavlink_decode import DecoderConfig, MavlinkDecoder
+from daemon.config.paths import config_dir
+from daemon.config.schema import load_config
+from daemon.config.yamlconf import ConfigError
+from daemon.core.kinematics import ModelLimits
+from daemon.estimation.ekf import VirtualModelFilter
+from drivers.canopen.drives import CanopenTrackDrives
+from drivers.mavlink.decode import DecoderConfig, MavlinkDecoder
+from drivers.ports.drives import DriveError
+from drivers.ports.samples import CrawlerSetpoint, GnssFix, ImuSample, Pose, TrackSample
 from tests import bad_input as bi
 from tests import fuzz
 from tests.manual_clock import ManualClock

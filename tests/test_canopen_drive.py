@@ -20,11 +20,16 @@ from canopen.nmt import NMT_STATES
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from daemon.samples import CrawlerSetpoint, TrackSample
-from drivers.canopen_drive import CanopenTrackDrives, HeartbeatSettings, ProfileRamps
-from drivers.cia402 import DriveUnits, State
-from drivers.drive_interface import DriveConfigError, DriveEnableError
-from sim.drive_emulator import EMCY_HEARTBEAT_LOST, EMCY_OVERCURRENT, DriveEmulator, EmulatorPump
+from drivers.canopen.cia402 import DriveUnits, State
+from drivers.canopen.drives import CanopenTrackDrives, HeartbeatSettings, ProfileRamps
+from drivers.ports.drives import DriveConfigError, DriveEnableError
+from drivers.ports.samples import CrawlerSetpoint, TrackSample
+from sim.hardware.drive_emulator import (
+    EMCY_HEARTBEAT_LOST,
+    EMCY_OVERCURRENT,
+    DriveEmulator,
+    EmulatorPump,
+)
 from tests.manual_clock import ManualClock
 
 LEFT, RIGHT, DAEMON = 1, 2, 0x7F

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from drivers import cia402
-from drivers.cia402 import DriveUnits, State, Verdict
+from drivers.canopen import cia402
+from drivers.canopen.cia402 import DriveUnits, State, Verdict
 
 # The state table of reference/protocols.md, written out independently of the module.
 PROTOCOL_STATES = [

@@ -7,10 +7,10 @@ from pathlib import Path
 import pytest
 
 from daemon.cli import main
-from daemon.config import load_config
-from daemon.paths import config_dir
-from sim.lockstep import run
-from sim.scenario import load_scenario
+from daemon.config.paths import config_dir
+from daemon.config.schema import load_config
+from sim.lockstep.run import run
+from sim.scenario.files import load_scenario
 
 CONFIG = load_config()
 TIGHT = load_scenario(config_dir() / "scenarios" / "tight_turn.yaml")

@@ -4,12 +4,12 @@ import math
 
 import pytest
 
-from daemon.control import Gains, VirtualRobotLaw, posture_alteration, virtual_desired
-from daemon.controllers import VirtualRobotController
-from daemon.kinematics import VirtualModel, virtual_centre
-from daemon.limits import SetpointLimiter, SetpointLimits
-from daemon.samples import CrawlerSetpoint, Pose
-from daemon.trajectory import DesiredState, SplineTrajectory
+from daemon.core.controllers import VirtualRobotController
+from daemon.core.kinematics import VirtualModel, virtual_centre
+from daemon.core.law import Gains, VirtualRobotLaw, posture_alteration, virtual_desired
+from daemon.core.limiter import SetpointLimiter, SetpointLimits
+from daemon.core.trajectory import DesiredState, SplineTrajectory
+from drivers.ports.samples import CrawlerSetpoint, Pose
 
 T = 0.34
 PAPER = Gains(1.0, 1.0, 0.81)

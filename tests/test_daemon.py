@@ -6,13 +6,14 @@ import math
 
 import pytest
 
-from daemon.cli import EXIT_UNAVAILABLE, main
-from daemon.config import load_config
-from daemon.demo import demo_config, start_vehicle
-from daemon.paths import config_dir
-from daemon.samples import GnssFix
-from daemon.service import Daemon, StartError
-from sim.scenario import load_scenario
+from daemon import exit_codes
+from daemon.cli import main
+from daemon.config.paths import config_dir
+from daemon.config.schema import load_config
+from daemon.service.daemon import Daemon, StartError
+from drivers.ports.samples import GnssFix
+from sim.commands.demo import demo_config, start_vehicle
+from sim.scenario.files import load_scenario
 
 CONFIG_PATH = config_dir() / "default.yaml"
 SCENARIO = load_scenario(config_dir() / "scenarios" / "s_curve.yaml")
@@ -77,7 +78,7 @@ def test_run_exits_69_when_no_drive_answers(tmp_path, capsys):
         "bring_up_timeout_s: 5.0", "bring_up_timeout_s: 0.3").replace(
         "scenario: scenarios/s_curve.yaml", f"scenario: {config_dir()}/scenarios/s_curve.yaml"))
     # nobody on the bus: the drives do not answer
-    assert main(["run", "--config", str(config)]) == EXIT_UNAVAILABLE
+    assert main(["run", "--config", str(config)]) == exit_codes.UNAVAILABLE
     assert "drives did not enable" in capsys.readouterr().err
 
 

@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 
 from daemon.cli import main
-from daemon.config import load_config
-from sim.lockstep import run
-from sim.scenario import load_scenario, shipped_scenarios
+from daemon.config.schema import load_config
+from sim.lockstep.run import run
+from sim.scenario.files import load_scenario, shipped_scenarios
 
 TIGHT_TURN = next(p for p in shipped_scenarios() if p.stem == "tight_turn")
 TRUTH_KEYS = {"scenario", "controller", "rms_position_error_m", "max_position_error_m",

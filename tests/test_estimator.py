@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from daemon.config import load_config
-from daemon.samples import CrawlerSetpoint, GnssFix, ImuSample, Pose
-from sim.estimated import SensorFrame, initial_guess, make_estimator, record_truth, sense
-from sim.scenario import load_scenario, shipped_scenarios
+from daemon.config.schema import load_config
+from drivers.ports.samples import CrawlerSetpoint, GnssFix, ImuSample, Pose
+from sim.lockstep.estimated import SensorFrame, initial_guess, make_estimator, record_truth, sense
+from sim.scenario.files import load_scenario, shipped_scenarios
 from tests.bench_estimator import turning_setpoints
 
 CONFIG = load_config()
@@ -220,7 +220,7 @@ def test_the_estimator_starts_where_it_is_told() -> None:
 
 
 def _real_time(frames: list[SensorFrame], seed: int = 0) -> list[SensorFrame]:
-    """The stream as the daemon's loop hands it over (daemon/loop.py on the virtual bus and
+    """The stream as the daemon's loop hands it over (daemon/runtime/loop.py on the virtual bus and
     UDP, measured in `crawlerd demo`): the drive sample of cycle k answers the SYNC of cycle
     k − 1 and carries that time, but the drive emulator latched it up to a period later;
     3 % of cycles have none and get the previous sample again; each IMU sample arrives
@@ -273,7 +273,7 @@ def test_fixes_are_fused_when_every_cycle_has_a_gyro_sample(turning_truth) -> No
 
 def _imu_fault(frames: list[SensorFrame], t0: float, duration: float, kind: str
                ) -> list[SensorFrame]:
-    """The IMU frozen (its first output held, with fresh times, as sim/hardware.py freezes
+    """The IMU frozen (its first output held, with fresh times, as sim/hardware/simulated.py freezes
     it) or silent from t0 for `duration`."""
     held = None
     out = []

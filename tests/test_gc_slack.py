@@ -1,12 +1,12 @@
 """Python's garbage collector runs between the loop's cycles, never inside one
-(daemon/gc_slack.py), and still frees cyclic garbage."""
+(daemon/runtime/gc_slack.py), and still frees cyclic garbage."""
 
 from __future__ import annotations
 
 import gc
 import weakref
 
-from daemon.gc_slack import FULL_EVERY_S, SlackCollector
+from daemon.runtime.gc_slack import FULL_EVERY_S, SlackCollector
 
 
 class Node:

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from drivers.geodesy import (
+from drivers.mavlink.geodesy import (
     WGS84_A_M,
     WGS84_B_M,
     WGS84_E2,

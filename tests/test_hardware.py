@@ -19,20 +19,20 @@ from pathlib import Path
 import can
 import pytest
 
-from daemon.paths import config_dir
-from daemon.samples import CrawlerSetpoint, GnssFix, ImuSample, TrackSample
-from daemon.stats import LoopStats
-from drivers.canopen_drive import CanopenTrackDrives, HeartbeatSettings, ProfileRamps
-from drivers.cia402 import State
-from drivers.drive_interface import DriveEnableError
-from drivers.mavlink_decode import DecoderConfig
-from drivers.mavlink_source import MavlinkSensors
-from sim.drive_emulator import DriveEmulator
-from sim.hardware import MAX_CATCH_UP_S, EncoderGeometry, SimulatedVehicle, drive_units
-from sim.mavlink_emitter import MavlinkEmitter
-from sim.realtime import run_realtime
-from sim.scenario import load_scenario
-from sim.vehicle import TrackedVehicle
+from daemon.config.paths import config_dir
+from daemon.runtime.stats import LoopStats
+from drivers.canopen.cia402 import State
+from drivers.canopen.drives import CanopenTrackDrives, HeartbeatSettings, ProfileRamps
+from drivers.mavlink.decode import DecoderConfig
+from drivers.mavlink.source import MavlinkSensors
+from drivers.ports.drives import DriveEnableError
+from drivers.ports.samples import CrawlerSetpoint, GnssFix, ImuSample, TrackSample
+from sim.hardware.autopilot import MavlinkEmitter
+from sim.hardware.drive_emulator import DriveEmulator
+from sim.hardware.realtime import run_realtime
+from sim.hardware.simulated import MAX_CATCH_UP_S, EncoderGeometry, SimulatedVehicle, drive_units
+from sim.plant.vehicle import TrackedVehicle
+from sim.scenario.files import load_scenario
 from tests.manual_clock import ManualClock
 
 LEFT, RIGHT, DAEMON = 1, 2, 0x7F
@@ -47,7 +47,7 @@ RAMPS = ProfileRamps(accel_mps2=4.0, decel_mps2=4.0, quick_stop_decel_mps2=5.0)
 
 @dataclass(frozen=True)
 class Encoder:
-    """The encoder geometry of config/sensors.yaml (sim.sensors.EncoderSpec's fields)."""
+    """The encoder geometry of config/sensors.yaml (sim.scenario.sensors.EncoderSpec's fields)."""
 
     counts_per_rev: int = 4096
     gear_ratio: float = 20.0
@@ -231,7 +231,7 @@ def test_frozen_feedback_and_injected_fault(running):
 
 
 def test_imu_and_gnss_from_the_sensor_models_arrive_through_mavlink():
-    sensors = pytest.importorskip("sim.sensors")
+    sensors = pytest.importorskip("sim.scenario.sensors")
     setup = sensors.load_sensor_presets().default_setup()
     suite = sensors.SensorSuite(setup, CYCLE_S, T0)
     rig = make_rig(imu=suite.imu, gnss=suite.gnss)
@@ -314,7 +314,7 @@ def test_realtime_runner_measures_lateness_and_skips_overrun_deadlines():
 
 
 def test_shipped_sim_config_loads():
-    from sim.sim_config import load_sim_config
+    from sim.commands.sim_config import load_sim_config
 
     section = load_sim_config(config_dir() / "sim.yaml")
     assert section.scenario == config_dir() / "scenarios" / "s_curve.yaml"

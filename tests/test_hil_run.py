@@ -24,7 +24,7 @@ import can
 import pytest
 import yaml
 
-from daemon.config import load_config
+from daemon.config.schema import load_config
 from tests.hil import run_in_vm
 from tests.netns import MULTICAST_GROUP, NetnsUnavailable, in_netns, private_netns
 

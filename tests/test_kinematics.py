@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from daemon.kinematics import (
+from daemon.core.kinematics import (
     ModelLimits,
     VirtualModel,
     VirtualModelObserver,
@@ -14,7 +14,7 @@ from daemon.kinematics import (
     ideal_body_velocity,
     virtual_model_from_motion,
 )
-from daemon.samples import BodyVelocity
+from drivers.ports.samples import BodyVelocity
 
 T, L = 0.34, 0.55
 

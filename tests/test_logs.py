@@ -1,4 +1,4 @@
-"""Log lines go to stderr as it is at each record (daemon/logs.py)."""
+"""Log lines go to stderr as it is at each record (daemon/service/logs.py)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import io
 import logging
 import sys
 
-from daemon.logs import setup_logging
+from daemon.service.logs import setup_logging
 
 
 def test_a_record_after_stderr_was_swapped_and_closed_goes_to_the_new_one(monkeypatch):

@@ -2,8 +2,8 @@
 
 import pytest
 
-from daemon.stats import Histogram, LoopStats
-from daemon.ticker import Ticker
+from daemon.runtime.stats import Histogram, LoopStats
+from daemon.runtime.ticker import Ticker
 
 
 class FakeClock:
@@ -85,7 +85,7 @@ def test_daemon_and_vehicle_deadlines_are_half_a_period_apart():
     """The daemon's ticker runs on the k·period grid of the clock and the simulated
     vehicle's pacer half a period after it, whenever each starts: in one interpreter the
     vehicle steps while the daemon's loop sleeps."""
-    from sim.realtime import run_realtime
+    from sim.hardware.realtime import run_realtime
 
     for start in (100.0000004, 100.0003, 100.00095):
         clock = FakeClock()

@@ -18,12 +18,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from daemon.samples import GnssFix, ImuSample
-from drivers.mavlink_decode import STANDARD_GRAVITY_MPS2 as G
-from drivers.mavlink_decode import DecoderConfig, MavlinkDecoder
-from drivers.mavlink_source import AttitudeSample, MavlinkSensors
-from drivers.mavlink_wire import mavlink
-from sim.mavlink_emitter import MavlinkEmitter
+from drivers.mavlink.decode import STANDARD_GRAVITY_MPS2 as G
+from drivers.mavlink.decode import DecoderConfig, MavlinkDecoder
+from drivers.mavlink.source import AttitudeSample, MavlinkSensors
+from drivers.mavlink.wire import mavlink
+from drivers.ports.samples import GnssFix, ImuSample
+from sim.hardware.autopilot import MavlinkEmitter
 
 ORIGIN = (48.137, 11.575, 520.0)
 BOOT_S = -1000.0  # the flight controller booted 1000 s before our clock's zero

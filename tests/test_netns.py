@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from drivers.can_bus import UnconfinedTransportError, ensure_loopback_only, network_interfaces
+from drivers.can.bus import UnconfinedTransportError, ensure_loopback_only, network_interfaces
 from tests.netns import NetnsUnavailable, in_netns, interfaces, private_netns, routes
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -81,7 +81,7 @@ def test_namespace_holds_only_loopback_and_nothing_can_leave(netns):
                              capture_output=True, text=True)
     assert outside.returncode != 0 and "unreachable" in outside.stderr.lower()
     inside = subprocess.run(in_netns(netns, [PYTHON, "-c", (
-        "from drivers.can_bus import ensure_loopback_only; "
+        "from drivers.can.bus import ensure_loopback_only; "
         "ensure_loopback_only('udp_multicast')")]), capture_output=True, text=True)
     assert inside.returncode == 0, inside.stderr
 
@@ -108,7 +108,7 @@ def test_two_processes_exchange_can_frames_over_udp_multicast(netns):
 
 
 def test_crawlerd_sim_process_answers_the_drives_and_stops_cleanly(netns, tmp_path):
-    pytest.importorskip("sim.sensors")
+    pytest.importorskip("sim.scenario.sensors")
     config = tmp_path / "sim.yaml"
     config.write_text(
         "sim:\n"
@@ -139,7 +139,7 @@ def test_crawlerd_sim_process_answers_the_drives_and_stops_cleanly(netns, tmp_pa
 
 
 def test_crawlerd_sim_refuses_udp_multicast_outside_a_namespace(tmp_path):
-    pytest.importorskip("sim.sensors")
+    pytest.importorskip("sim.scenario.sensors")
     if set(network_interfaces()) <= {"lo"}:
         pytest.skip(reason="this process already runs in a loopback-only namespace")
     config = tmp_path / "sim.yaml"

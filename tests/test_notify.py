@@ -17,14 +17,14 @@ from pathlib import Path
 
 import pytest
 
-from daemon.config import load_config
-from daemon.demo import demo_config, start_vehicle
-from daemon.notify import SdNotify, watchdog_interval_s
-from daemon.paths import config_dir
-from daemon.service import Daemon
-from daemon.supervise import serve
-from sim.drive_emulator import State
-from sim.scenario import load_scenario
+from daemon.config.paths import config_dir
+from daemon.config.schema import load_config
+from daemon.service.daemon import Daemon
+from daemon.service.notify import SdNotify, watchdog_interval_s
+from daemon.service.systemd import serve
+from sim.commands.demo import demo_config, start_vehicle
+from sim.hardware.drive_emulator import State
+from sim.scenario.files import load_scenario
 
 SCENARIO = load_scenario(config_dir() / "scenarios" / "s_curve.yaml")
 WATCHDOG_S = 0.2  # → a ping every 0.1 s

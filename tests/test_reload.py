@@ -11,15 +11,13 @@ from pathlib import Path
 
 import pytest
 
-from daemon.config import load_config
-from daemon.control import Gains, VirtualRobotLaw
-from daemon.demo import demo_config, start_vehicle
-from daemon.estimator import FilterTuning, VirtualModelFilter
-from daemon.kinematics import ModelLimits
-from daemon.limits import SetpointLimiter
-from daemon.loop import CycleRecord
-from daemon.paths import config_dir
-from daemon.reload import (
+from daemon.config.paths import config_dir
+from daemon.config.schema import load_config
+from daemon.core.kinematics import ModelLimits
+from daemon.core.law import Gains, VirtualRobotLaw
+from daemon.core.limiter import SetpointLimiter
+from daemon.estimation.ekf import FilterTuning, VirtualModelFilter
+from daemon.reload.rules import (
     RULES,
     UNDECLARED,
     Plan,
@@ -29,10 +27,12 @@ from daemon.reload import (
     plan_reload,
     rule_for,
 )
-from daemon.reloader import Reloader
-from daemon.samples import Pose
-from daemon.service import Daemon
-from sim.scenario import load_scenario
+from daemon.reload.sighup import Reloader
+from daemon.runtime.loop import CycleRecord
+from daemon.service.daemon import Daemon
+from drivers.ports.samples import Pose
+from sim.commands.demo import demo_config, start_vehicle
+from sim.scenario.files import load_scenario
 
 DEFAULT = config_dir() / "default.yaml"
 SCENARIO = config_dir() / "scenarios" / "s_curve.yaml"
@@ -88,11 +88,11 @@ def test_a_locked_key_refuses_the_whole_file_naming_key_values_and_reason(tmp_pa
 
 
 def test_every_key_of_the_schema_is_decided_and_undeclared_keys_are_locked():
-    from daemon.config import CrawlerdConfig
+    from daemon.config.schema import CrawlerdConfig
 
     for key, _ in flatten(CrawlerdConfig().model_dump()):
         assert rule_for(key).reason != UNDECLARED, (
-            f"{key}: add a Rule to daemon/reload.py RULES, live or locked, with its reason")
+            f"{key}: add a Rule to daemon/reload/rules.py RULES, live or locked, with its reason")
     assert not rule_for("newsection.key").live
     assert rule_for("newsection.key").reason == UNDECLARED
     assert rule_for("estimator.filter.gate_probability").live
@@ -283,8 +283,8 @@ def test_over_a_thousand_reloads_in_a_real_time_run_miss_no_deadline_of_their_ow
 def test_crawlerd_run_reloads_on_sighup_and_restores_the_handler_after(tmp_path):
     """serve(), as `crawlerd run` calls it: SIGHUP while tracking applies the new file; the
     checker process ends with the run and SIGHUP's old handler is back."""
-    from daemon.notify import SdNotify
-    from daemon.supervise import serve
+    from daemon.service.notify import SdNotify
+    from daemon.service.systemd import serve
 
     path = write_config(tmp_path / "crawlerd.yaml")
     started = load_config(path)

@@ -6,10 +6,11 @@ from pathlib import Path
 
 import pytest
 
-from daemon.cli import EXIT_CONFIG, main
-from daemon.config import load_config
-from daemon.yamlconf import ConfigError
-from sim.scenario import load_scenario, shipped_scenarios
+from daemon import exit_codes
+from daemon.cli import main
+from daemon.config.schema import load_config
+from daemon.config.yamlconf import ConfigError
+from sim.scenario.files import load_scenario, shipped_scenarios
 
 GOOD = """\
 name: test
@@ -117,6 +118,6 @@ def test_bad_config_is_explained(tmp_path, text, expected):
 def test_cli_refuses_bad_scenario_with_exit_78(tmp_path, capsys):
     bad = write(tmp_path, GOOD + "speed: 3\n")
     code = main(["evaluate", "--scenario", str(bad), "--out", str(tmp_path / "o"), "--quiet"])
-    assert code == EXIT_CONFIG
+    assert code == exit_codes.CONFIG
     assert "unknown key 'speed'" in capsys.readouterr().err
     assert not (tmp_path / "o" / "metrics.json").exists()

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from daemon.yamlconf import ConfigError
-from sim.scenario import load_scenario, shipped_scenarios
+from daemon.config.yamlconf import ConfigError
+from sim.scenario.files import load_scenario, shipped_scenarios
 
 BASE = """name: probe
 soil: dry_clay

@@ -7,7 +7,7 @@ import threading
 
 import pytest
 
-from daemon.scheduling import realtime
+from daemon.runtime.scheduling import realtime
 
 
 def fifo_allowed() -> bool:

@@ -6,7 +6,7 @@ import random
 
 import pytest
 
-from drivers.sender_clock import Rejected, SenderClock
+from drivers.mavlink.sender_clock import Rejected, SenderClock
 
 BOOT = 1234.5  # our clock read 1234.5 s when the sender booted: true offset
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from sim.sensors import (
+from sim.scenario.sensors import (
     EncoderSpec,
     Gnss,
     GnssSpec,

@@ -1,4 +1,5 @@
-"""Views of one bus handle (sim/shared_bus.py): served in order, all see a frame in one step."""
+"""Views of one bus handle (sim/hardware/shared_bus.py): served in order, all see a frame in one
+step."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import uuid
 import can
 import pytest
 
-from sim.shared_bus import split_bus
+from sim.hardware.shared_bus import split_bus
 
 
 @pytest.fixture

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from daemon.yamlconf import ConfigError
-from sim.sim_config import load_sim_config
+from daemon.config.yamlconf import ConfigError
+from sim.commands.sim_config import load_sim_config
 
 
 def write(tmp_path, text: str):

@@ -6,11 +6,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from daemon.samples import CrawlerSetpoint
-from sim import terramechanics as tm
-from sim.scenario import load_soils
-from sim.vehicle import TrackedVehicle
-from sim.vehicle_params import VehicleParams
+from drivers.ports.samples import CrawlerSetpoint
+from sim.plant import terramechanics as tm
+from sim.plant.params import VehicleParams
+from sim.plant.vehicle import TrackedVehicle
+from sim.scenario.files import load_soils
 
 SOILS = load_soils()
 PAPER = VehicleParams()

@@ -13,8 +13,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from daemon.estimate import Estimate
-from daemon.faults import (
+from daemon.core.kinematics import VirtualModel
+from daemon.estimation.interface import Estimate
+from daemon.safety.detectors import (
     Detection,
     Fault,
     FaultDetectors,
@@ -22,11 +23,10 @@ from daemon.faults import (
     SafetySettings,
     position_sigma,
 )
-from daemon.kinematics import VirtualModel
-from daemon.safety import ramp_down
-from daemon.samples import BodyVelocity, CrawlerSetpoint, ImuSample, Pose
-from daemon.supervisor import State, Supervisor
-from drivers.drive_interface import BusHealth, DriveHealth
+from daemon.safety.monitor import ramp_down
+from daemon.safety.states import State, Supervisor
+from drivers.ports.drives import BusHealth, DriveHealth
+from drivers.ports.samples import BodyVelocity, CrawlerSetpoint, ImuSample, Pose
 
 S = SafetySettings()
 PERIOD = 0.001
@@ -340,7 +340,7 @@ def test_rejections_of_fixes_close_to_the_estimate_are_no_gnss_jump():
 
 
 def test_gate_rejections_right_after_a_loop_stall_are_not_a_gnss_jump():
-    from daemon.faults import STALL_SETTLE_S
+    from daemon.safety.detectors import STALL_SETTLE_S
 
     d = FaultDetectors(S, 0.0)
     assert d.check(obs(1.0), True) == []
@@ -362,7 +362,7 @@ def test_gate_rejections_right_after_a_loop_stall_are_not_a_gnss_jump():
 def test_gate_rejections_while_a_drive_s_feedback_is_lost_are_not_a_gnss_jump():
     """The odometry missed motion, not the receiver: the fixes disagree with the pose until
     the EKF re-anchors. A GNSS jump (not recoverable) would stop the vehicle for good."""
-    from daemon.faults import STALL_SETTLE_S
+    from daemon.safety.detectors import STALL_SETTLE_S
 
     d = FaultDetectors(S, 0.0)
     rejected, lost_from, seen = 0, 1.0, set()
@@ -411,7 +411,7 @@ def test_a_stop_request_while_a_fault_is_waited_out_is_a_failure_only_if_it_was_
     run failed (exit 1, the unit shows failed)."""
     from types import SimpleNamespace
 
-    from daemon.service import Daemon
+    from daemon.service.daemon import Daemon
 
     sup = tracking()
     sup.update(1.0, [D(fault)], False, True)

@@ -49,7 +49,8 @@ def test_the_unit_is_a_watched_notify_service():
     assert fields["Type"] == "notify" and fields["NotifyAccess"] == "main"
     assert fields["WatchdogSec"] and fields["Restart"] == "on-failure"
     assert fields["ProtectSystem"] == "strict" and fields["NoNewPrivileges"] == "yes"
-    assert fields["ExecReload"] == "/bin/kill -HUP $MAINPID"  # live tuning (daemon/reloader.py)
+    # live tuning (daemon/reload/sighup.py)
+    assert fields["ExecReload"] == "/bin/kill -HUP $MAINPID"
 
 
 @pytest.mark.systemd

@@ -11,14 +11,18 @@ import threading
 import can
 import pytest
 
-from daemon.cli import EXIT_CONFIG, main
-from daemon.config import load_config
-from daemon.estimate import Estimate
-from daemon.kinematics import VirtualModel
-from daemon.loop import CycleRecord
-from daemon.paths import config_dir
-from daemon.samples import BodyVelocity, CrawlerSetpoint, Pose, TrackSample
-from daemon.telemetry import (
+from daemon import exit_codes
+from daemon.cli import main
+from daemon.config.paths import config_dir
+from daemon.config.schema import load_config
+from daemon.config.yamlconf import ConfigError
+from daemon.core.kinematics import VirtualModel
+from daemon.core.trajectory import DesiredState
+from daemon.estimation.interface import Estimate
+from daemon.runtime.loop import CycleRecord
+from daemon.telemetry.plot import draw_telemetry
+from daemon.telemetry.reader import read_log
+from daemon.telemetry.writer import (
     BLOCK_ROWS,
     COLUMNS,
     HEADER,
@@ -28,10 +32,7 @@ from daemon.telemetry import (
     format_row,
     open_telemetry,
 )
-from daemon.telemetry_read import EXIT_DATAERR, EXIT_NOINPUT, read_log
-from daemon.trajectory import DesiredState
-from daemon.yamlconf import ConfigError
-from sim.plots import draw_telemetry
+from drivers.ports.samples import BodyVelocity, CrawlerSetpoint, Pose, TrackSample
 
 
 def record(i: int) -> CycleRecord:
@@ -201,19 +202,19 @@ def test_a_telemetry_path_that_cannot_be_written_refuses_the_start(tmp_path, cap
     path = config_with(tmp_path, f"telemetry:\n  path: {tmp_path / 'file' / 't.csv'}\n")
     with pytest.raises(ConfigError, match=r"telemetry.path .*cannot write"):
         open_telemetry(load_config(path).telemetry, tmp_path / "file" / "t.csv")
-    assert main(["run", "--config", str(path), "--duration", "1"]) == EXIT_CONFIG
+    assert main(["run", "--config", str(path), "--duration", "1"]) == exit_codes.CONFIG
     assert "telemetry.path" in capsys.readouterr().err
 
 
 def test_plot_refuses_a_missing_or_garbled_log(tmp_path, capsys):
-    assert main(["plot", str(tmp_path / "none.csv"), "--quiet"]) == EXIT_NOINPUT
+    assert main(["plot", str(tmp_path / "none.csv"), "--quiet"]) == exit_codes.NOINPUT
     bad = tmp_path / "bad.csv"
     bad.write_text(HEADER + format_row(record(1), 1, 0, 0, 0, 0) + "1,2,3\n"
                    + format_row(record(2), 2, 0, 0, 0, 0))
-    assert main(["plot", str(bad), "--quiet"]) == EXIT_DATAERR
+    assert main(["plot", str(bad), "--quiet"]) == exit_codes.DATAERR
     assert "bad.csv:3: 3 fields, expected 30" in capsys.readouterr().err
     (tmp_path / "other.csv").write_text("a,b\n1,2\n")
-    assert main(["plot", str(tmp_path / "other.csv"), "--quiet"]) == EXIT_DATAERR
+    assert main(["plot", str(tmp_path / "other.csv"), "--quiet"]) == exit_codes.DATAERR
     assert "not a crawlerd telemetry log" in capsys.readouterr().err
 
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from daemon.trajectory import SplineTrajectory, TrajectoryError
+from daemon.core.trajectory import SplineTrajectory, TrajectoryError
 
 WAYPOINTS = [[0, 0, 0], [4, 2, 0], [8, 4, 1], [12, 5, 3]]
 

@@ -8,11 +8,11 @@ import uuid
 import can
 import pytest
 
-from daemon.paths import config_dir
-from sim.hardware import MAX_CATCH_UP_S
-from sim.scenario import load_scenario
-from sim.service import make_vehicle
-from sim.truth_trace import COLUMNS, TruthTrace, read_truth
+from daemon.config.paths import config_dir
+from sim.commands.sim_process import make_vehicle
+from sim.hardware.simulated import MAX_CATCH_UP_S
+from sim.hardware.truth_trace import COLUMNS, TruthTrace, read_truth
+from sim.scenario.files import load_scenario
 
 T0 = 100.0
 

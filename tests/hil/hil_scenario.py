@@ -65,9 +65,9 @@ if not __package__:  # run as a script: make the `tests.hil` package importable
 from tests.hil import numba_cache
 
 if TYPE_CHECKING:
-    from daemon.config import CrawlerdConfig
-    from daemon.trajectory import SplineTrajectory
-    from sim.truth_trace import TruthRow
+    from daemon.config.schema import CrawlerdConfig
+    from daemon.core.trajectory import SplineTrajectory
+    from sim.hardware.truth_trace import TruthRow
 
 REPO = Path(__file__).resolve().parents[2]
 CRAWLERD = str(Path(sys.executable).parent / "crawlerd")
@@ -144,8 +144,9 @@ def spawn(name: str, argv: list[str], out: Path, env: dict[str, str], stdin: int
 
 def preloaded_daemon(argv: list[str]) -> int:
     """`crawlerd ARGV`, with the modules `crawlerd run` imports loaded before the go line."""
-    from daemon import cli, service  # noqa: F401
-    from sim import scenario  # noqa: F401
+    from daemon import cli
+    from daemon.service import daemon  # noqa: F401
+    from sim.scenario import files  # noqa: F401
 
     print(PRELOADED, flush=True)
     if sys.stdin.readline().strip() != "go":
@@ -228,7 +229,7 @@ def tracking_errors(trajectory: SplineTrajectory, window: list[TruthRow], start_
 
 def run_track(setup: Setup, sim: Child, daemon: Child, trajectory: SplineTrajectory,
               max_path_error_m: float, max_rms_m: float | None) -> tuple[dict, list[str]]:
-    from sim.truth_trace import read_truth
+    from sim.hardware.truth_trace import read_truth
 
     go_when_ready(sim, daemon)
     status = daemon.proc.wait(timeout=setup.duration_s + 2 * START_TIMEOUT_S)
@@ -294,7 +295,7 @@ def kill_bound_s(config: CrawlerdConfig, speed_mps: float, margin_s: float) -> f
 
 def run_kill(setup: Setup, config: CrawlerdConfig, sim: Child, daemon: Child,
              kill_after_s: float, margin_s: float) -> tuple[dict, list[str]]:
-    from sim.truth_trace import read_truth
+    from sim.hardware.truth_trace import read_truth
 
     go_when_ready(sim, daemon)
     daemon.wait_for(DAEMON_TRACKING)
@@ -396,9 +397,9 @@ def run(args: argparse.Namespace) -> dict:
     summary: dict = {"phases": list(phases)}
     failures: list[str] = []
     try:
-        from daemon.config import load_config
-        from daemon.service import resolve_scenario_path
-        from sim.scenario import load_scenario
+        from daemon.config.schema import load_config
+        from daemon.service.daemon import resolve_scenario_path
+        from sim.scenario.files import load_scenario
 
         config = load_config(setup.config_path)
         logger = setup.logger(config)

@@ -1,6 +1,6 @@
 """numba's cache for the HIL guest: built on the host for a generic CPU, loaded in the guest.
 
-The plant's kernels (sim/terramechanics.py, ``@njit(cache=True)``) compile in 100-170 s
+The plant's kernels (sim/plant/terramechanics.py, ``@njit(cache=True)``) compile in 100-170 s
 under TCG emulation. numba keys its cache on the CPU it compiles for, and the guest's
 emulated CPU is not the host's, but with ``NUMBA_CPU_NAME=generic`` on both sides the key is
 the same: ``tests/hil/setup_vm.sh`` compiles the plant on the host in ~10 s into
@@ -47,8 +47,8 @@ def build(cache_dir: Path) -> float:
     if os.environ.get("NUMBA_CPU_NAME") != CPU["NUMBA_CPU_NAME"]:
         raise SystemExit(f"set NUMBA_CPU_NAME={CPU['NUMBA_CPU_NAME']} for the build")
     start = time.monotonic()
-    from sim.hardware import compile_plant
-    from sim.scenario import load_scenario
+    from sim.hardware.simulated import compile_plant
+    from sim.scenario.files import load_scenario
 
     scenario = load_scenario(REPO / "config" / "hil-scenario.yaml")
     compile_plant(scenario.vehicle, scenario.soil)

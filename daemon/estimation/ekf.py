@@ -1,0 +1,617 @@
+"""Multi-rate EKF for the pose and the virtual model (issue 3, DESIGN.md §3).
+
+State (8): pose p = (x, y, θ) in Σ_U, and the slip parameters of the kinematic track model
+
+    ω = a Δ,    v_ox = k V̄ + b Δ,    v_oy = c Δ,        V̄ = (v_r + v_l)/2,  Δ = v_r − v_l,
+
+plus the gyro bias b_g. (a, b, c) are the virtual model divided through by its tread,
+a = 1/T̄, b = y_ō/T̄, c = −x_ō/T̄ (eq. 6 with ω = Δ/T̄), i.e. the track ICRs of Pentzer et al.
+in a form where the body velocity is linear in the parameters: no division by ω, nothing
+singular in straight driving (there the parameters are unobservable and are simply held
+while their variance grows towards its prior); k carries straight-line longitudinal slip.
+
+Rates:
+- every loop cycle the mean is integrated from the encoders' belt travel increments (so
+  quantisation does not accumulate), and the pose rows of the Jacobian are accumulated in
+  closed form (the transition has the block form [[A, B], [0, I]], closed under products);
+- the covariance is propagated with that accumulated transition when a measurement comes or
+  every `flush_every_steps` cycles: P ← Φ P Φᵀ + Q;
+- each gyro sample corrects with z = a Δ̄ + b_g, Δ̄ the mean track speed difference over the
+  IMU's own output interval (the IMU averages over that interval too): the mean of the drives'
+  samples whose time of validity lies in it, so a late IMU sample or a late, missing or
+  repeated drive sample does not change which motion it is compared with;
+- each GNSS fix corrects the state of its time of validity (Larsen et al. 1998): the
+  innovation is formed against the estimate stored for that time, and the gain uses the
+  cross-covariance M P_s of now and then, M the product of the stored transitions, measurement
+  updates included, since. A late fix costs one small product chain, not a re-run.
+
+Fixes are χ²-gated (position and velocity separately); each rejection is counted, and after
+`max_consecutive_rejections` position rejections in a row the filter re-anchors on the fix
+(a real jump of the GNSS solution, not an outlier). The gyro is not gated: an innovation
+beyond `gyro_inflation_probability` means the slip changed (a turn began), so the variance of
+a (or of the bias, when not turning) grows until it fits; a hard gate there locked the gyro
+out after one confident wrong tread. Without fixes the filter dead-reckons with the learned
+parameters.
+
+Outputs: the body velocity follows from the state and this cycle's track speeds; the model
+is (x_ō, y_ō, T̄) = (−c, b, 1)/a within the §4.3 limits, with its first-order covariance.
+y_ō leaves out eq. 6's straight-slip term (k − 1) V̄/ω, which divides the small, poorly known
+k − 1 by ω and made the closed loop worse; the accelerometer is not fused (its centripetal
+term ω v_x carries less about v_x than the fixes do, against a 0.05 m/s² bias).
+
+Why an EKF, and a hand-written one: on the same model and data filterpy's UKF gives the same
+accuracy (the model is close to linear over a cycle) at 30 times the cost per cycle, and
+filterpy's generic predict would spend more on the 1 kHz step than the whole budget; see
+tests/compare_ukf.py. filterpy serves as that reference.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from statistics import NormalDist
+
+import numpy as np
+
+from daemon.core.kinematics import ModelLimits, VirtualModel
+from daemon.estimation.interface import Estimate
+from drivers.ports.samples import BodyVelocity, GnssFix, ImuSample, Pose, TrackSample
+
+X, Y, TH, K, A, B, C, BG = range(8)
+N = 8
+# Flat indices into Φ of the accumulated Jacobian terms, in the order of `_acc[:11]`.
+_PHI_IDX = np.array([X * N + TH, Y * N + TH, X * N + K, Y * N + K, X * N + A, Y * N + A,
+                     TH * N + A, X * N + B, Y * N + B, X * N + C, Y * N + C])
+# Covariance snapshots for late fixes are kept this often; a fix uses the last one before its
+# time of validity (its position prediction comes from the per-cycle history, exactly).
+SLOT_EVERY_S = 0.02
+# Below this track speed difference a surprising gyro reading is blamed on the bias, not a.
+INFLATE_MIN_DELTA_MPS = 0.05
+# Samples beyond these bounds are no measurement (the drivers' own limits are far inside):
+# refused and counted in `inputs_rejected`. One NaN would poison the state for good, a NaN
+# time of validity broke the history lookup, and an infinite heading makes math.cos raise.
+MAX_INPUT_SPEED_MPS = 100.0
+MAX_INPUT_RATE_RADPS = 100.0
+MAX_INPUT_ACCEL_MPS2 = 1000.0
+MAX_INPUT_DISTANCE_M = 1e9
+# A gyro sample further than this many output intervals after the last one fused starts a
+# new interval instead of closing one: its Δ̄ would average the whole gap (an outage or a
+# freeze), several turns' worth of motion compared with one rate, which put the bias 0.1 rad/s
+# off and had the fixes rejected for seconds after the IMU came back.
+MAX_IMU_GAP_INTERVALS = 4
+
+
+@dataclass(frozen=True, slots=True)
+class ImuNoise:
+    """The fitted gyro's datasheet figures (what the filter assumes, not what the sim draws)."""
+
+    rate_hz: float
+    gyro_noise_density_radps_per_rthz: float
+    gyro_bias_sigma_radps: float
+    gyro_bias_walk_radps_per_rts: float
+
+    @property
+    def gyro_sigma_radps(self) -> float:
+        """σ of one averaged sample: N √f_s."""
+        return self.gyro_noise_density_radps_per_rthz * math.sqrt(self.rate_hz)
+
+
+@dataclass(frozen=True, slots=True)
+class FilterSettings:
+    """Priors (1σ), random-walk densities and gating; config's `estimator.filter` section."""
+
+    initial_position_sigma_m: float = 0.02
+    initial_heading_sigma_rad: float = 0.005
+    initial_speed_ratio_sigma: float = 0.01
+    initial_inverse_tread_sigma_per_m: float = 1.0
+    initial_icr_ratio_sigma: float = 0.1
+    speed_ratio_walk_per_rts: float = 1e-4
+    inverse_tread_walk_per_m_rts: float = 0.05
+    icr_ratio_walk_per_rts: float = 0.005
+    odometry_sigma_m_per_rtm: float = 1e-3
+    heading_sigma_rad_per_rtm: float = 1e-3
+    gate_probability: float = 0.999
+    gyro_inflation_probability: float = 1e-6
+    yaw_model_sigma_ratio: float = 0.01
+    max_consecutive_rejections: int = 5
+    history_s: float = 0.6
+    flush_every_steps: int = 10
+
+
+@dataclass(frozen=True, slots=True)
+class FilterTuning:
+    """What the filter derives from its settings and the gyro's figures. Built apart from
+    the filter (on the reload thread) so that a live retune, on the loop thread, is
+    a few assignments: `VirtualModelFilter.retune`.
+
+    `cap`: the slip parameters' and the bias's prior variances, which their variance never
+    grows beyond; `qrate`: random-walk variance per second; `q_odo`, `q_head`: per metre of
+    travel and of track speed difference travelled; `r_gyro`: one gyro sample's variance;
+    `gate_gyro`, `gate2`: the χ² thresholds of gyro inflation and of the GNSS gates.
+    """
+
+    settings: FilterSettings
+    cap: np.ndarray
+    qrate: np.ndarray
+    q_odo: float
+    q_head: float
+    r_gyro: float
+    gate_gyro: float
+    gate2: float
+    imu_gap_s: float
+
+    @staticmethod
+    def of(settings: FilterSettings, imu: ImuNoise) -> FilterTuning:
+        s = settings
+        prior = np.array([0.0, 0.0, 0.0, s.initial_speed_ratio_sigma,
+                          s.initial_inverse_tread_sigma_per_m, s.initial_icr_ratio_sigma,
+                          s.initial_icr_ratio_sigma, imu.gyro_bias_sigma_radps]) ** 2
+        return FilterTuning(
+            s, np.where(np.arange(N) >= K, prior, np.inf),
+            np.array([0.0, 0.0, 0.0, s.speed_ratio_walk_per_rts, s.inverse_tread_walk_per_m_rts,
+                      s.icr_ratio_walk_per_rts, s.icr_ratio_walk_per_rts,
+                      imu.gyro_bias_walk_radps_per_rts]) ** 2,
+            s.odometry_sigma_m_per_rtm ** 2, s.heading_sigma_rad_per_rtm ** 2,
+            imu.gyro_sigma_radps ** 2, chi2_1_isf(s.gyro_inflation_probability),
+            chi2_2_ppf(s.gate_probability), MAX_IMU_GAP_INTERVALS / imu.rate_hz)
+
+
+def chi2_1_isf(p: float) -> float:
+    """χ²(1) quantile exceeded with probability p: the square of the normal's two-sided
+    one. In closed form, as scipy's chi2 took 140 µs of the reload thread's GIL per retune."""
+    return NormalDist().inv_cdf(0.5 * p) ** 2
+
+
+def chi2_2_ppf(p: float) -> float:
+    """χ²(2) quantile below which probability p lies: −2 ln(1 − p) (an exponential)."""
+    return -2.0 * math.log1p(-p)
+
+
+class VirtualModelFilter:
+    """The EKF above; `step` once per loop cycle."""
+
+    def __init__(self, settings: FilterSettings, limits: ModelLimits, imu: ImuNoise,
+                 period_s: float, t0: float, pose: Pose,
+                 initial_model: VirtualModel | None = None) -> None:
+        s = settings
+        m = initial_model or VirtualModel.ideal(limits.tread_m)
+        self.period_s = period_s
+        self.limits = limits
+        self.a_bounds = (1.0 / (limits.max_tread_ratio * limits.tread_m),
+                         1.0 / (limits.min_tread_ratio * limits.tread_m))
+        self.x = [pose.x_m, pose.y_m, pose.theta_rad, 1.0, 1.0 / m.tread_m,
+                  m.y_m / m.tread_m, -m.x_m / m.tread_m, 0.0]
+        tuning = FilterTuning.of(settings, imu)
+        self.retune(tuning)
+        pose_prior = np.array([s.initial_position_sigma_m, s.initial_position_sigma_m,
+                               s.initial_heading_sigma_rad]) ** 2
+        self.P = np.diag(np.concatenate([pose_prior, tuning.cap[K:]]))
+        self._eye = np.eye(N)
+        self._T = self._eye
+        self._acc = [0.0] * 13
+        self._steps = 0
+        self._t_flush = t0
+        self._track: tuple[float, float] | None = None
+        self._imu_ref: tuple[float, float, int] | None = None  # (t_s, Σ Δ, count) at the last
+        self._imu_last: tuple[float, float, float] | None = None  # ... and its values
+        self._imu_next: ImuSample | None = None  # came this cycle: P flushed in the next,
+        self._imu_fuse: ImuSample | None = None  # ... and the gyro update in the one after
+        self._corr = [0.0, 0.0, 0.0]
+        rows = max(2, round(s.history_s / period_s))
+        self._rows: deque[tuple[float, ...]] = deque(maxlen=rows)
+        # (t_s, Σ (v_r − v_l), count) over the drives' samples by their time of validity, one
+        # row per new sample: the gyro's Δ̄ is the mean over the samples inside the IMU's
+        # interval, not the belt travel of whatever samples the cycle that processes the IMU
+        # sample holds (it arrives ms late; a drive sample can be stale or sampled up to a
+        # period off its SYNC, which on a 5 ms interval was a 20-100 % error in Δ̄).
+        self._speeds: deque[tuple[float, float, int]] = deque(maxlen=rows)
+        self._slots: deque[tuple[float, np.ndarray, np.ndarray]] = deque(
+            maxlen=max(2, round(s.history_s / SLOT_EVERY_S)))
+        self._slots.append((t0, self.P, self._eye))
+        self._consecutive = 0
+        self._fixes: deque[GnssFix] = deque()
+        self._fix_waited = False
+        self._t_gnss = -math.inf
+        self._covariances()
+        self.model = self._model()
+        self.gnss_accepted = 0
+        self.gnss_rejected = 0
+        self.gnss_rejected_offset_m = math.nan
+        self.gnss_velocity_rejected = 0
+        self.gnss_stale = 0
+        self.gnss_resets = 0
+        self.gyro_rejected = 0
+        self.gyro_inflations = 0
+        self.gyro_repeats = 0
+        self.inputs_rejected = 0
+        self._speeds_now = (0.0, 0.0)
+
+    def retune(self, tuning: FilterTuning) -> None:
+        """New noise, gates and variance caps from the next cycle on, state and covariance
+        kept (a live reload). The history buffers keep the length they were built with."""
+        self.settings = tuning.settings
+        self._cap = tuning.cap
+        self._qrate = tuning.qrate
+        self._q_odo = tuning.q_odo
+        self._q_head = tuning.q_head
+        self._r_gyro = tuning.r_gyro
+        self._gate_gyro = tuning.gate_gyro
+        self._gate2 = tuning.gate2
+        self._imu_gap_s = tuning.imu_gap_s
+
+    # -- per cycle ------------------------------------------------------------------------
+    def step(self, t: float, track: TrackSample, imu: ImuSample | None,
+             fix: GnssFix | None) -> Estimate:
+        """Predict from this cycle's belt travel; correct with what came; return the estimate.
+
+        An IMU sample's work is spread over three cycles: the one it came in decoded it
+        (HIGHRES_IMU, ~45 µs in the demo), the next flushes the covariance (~45 µs), the one
+        after makes the gyro update (~40 µs); all three in one cycle made it the loop's
+        longest. Its Δ̄ is taken by its time of validity. The update applies to P as of the
+        flush, one cycle's prediction still pending: that cycle's process noise is left out
+        of S, and the pose rows of the gain miss one cycle's transition. Over a 30 s turning
+        replay the pose differs from fusing flush and update together by ≤ 0.15 mm.
+
+        A sample that fails `_usable_*` is dropped and counted: a track sample as if none
+        came (no travel, the last speeds)."""
+        if _usable_track(track):
+            self._predict(track)
+            self._speeds_now = (track.right_speed_mps, track.left_speed_mps)
+        else:
+            self.inputs_rejected += 1
+        if imu is not None and not _usable_imu(imu):
+            self.inputs_rejected += 1
+            imu = None
+        if fix is not None and not _usable_fix(fix):
+            self.inputs_rejected += 1
+            fix = None
+        x = self.x
+        vr, vl = self._speeds_now
+        cr = self._corr
+        self._rows.append((t, x[X], x[Y], x[TH], 0.5 * (vr + vl), vr - vl, cr[0], cr[1], cr[2]))
+        self._steps += 1
+        if fix is not None:
+            self._fixes.append(fix)
+        fuse, self._imu_fuse = self._imu_fuse, None
+        if fuse is not None:
+            self._gyro(fuse)
+        flush, self._imu_next = self._imu_next, imu
+        if flush is not None:
+            self._flush(t)
+            self._imu_fuse = flush
+        if self._fixes:
+            self._fuse_or_wait(t, gyro_done=fuse is not None)
+        elif fuse is None and flush is None and imu is None:
+            self._housekeep(t)
+        mean, diff = 0.5 * (vr + vl), vr - vl
+        body = BodyVelocity(x[K] * mean + x[B] * diff, x[C] * diff, x[A] * diff)
+        return Estimate(t, Pose(x[X], x[Y], x[TH]), body, self.model, self.P[:3, :3],
+                        self._model_cov)
+
+    def _fuse_or_wait(self, t: float, gyro_done: bool) -> None:
+        """A fix waits for a cycle without a gyro update (the two corrections' costs do not
+        add up in one cycle), but one cycle at most: at a loop rate at or below the IMU's
+        every cycle has a gyro sample, and its fixes must still be fused."""
+        if gyro_done and not self._fix_waited:
+            self._fix_waited = True
+            return
+        self._flush(t)
+        if self._gnss(self._fixes.popleft()):
+            self._t_gnss = t
+        self._slot(t)
+        self._fix_waited = False
+
+    def _housekeep(self, t: float) -> None:
+        """In a cycle without corrections: a covariance slot every SLOT_EVERY_S, otherwise
+        the accumulated prediction into P every flush_every_steps."""
+        if t - self._slots[-1][0] >= SLOT_EVERY_S - 1e-9:
+            self._flush(t)
+            self._slot(t)
+        elif self._steps >= self.settings.flush_every_steps:
+            self._flush(t)
+
+    def _predict(self, track: TrackSample) -> None:
+        sr, sl = track.right_position_m, track.left_position_m
+        last = self._track
+        self._track = (sr, sl)
+        speeds = self._speeds
+        if not speeds:
+            speeds.append((track.t_s, 0.0, 0))
+        elif track.t_s > speeds[-1][0]:  # a repeated (stale) sample adds no row
+            _, total, count = speeds[-1]
+            speeds.append((track.t_s, total + track.right_speed_mps - track.left_speed_mps,
+                           count + 1))
+        if last is None:
+            return
+        dr, dl = sr - last[0], sl - last[1]
+        dv = 0.5 * (dr + dl)
+        dd = dr - dl
+        x = self.x
+        k, a, b, c = x[K], x[A], x[B], x[C]
+        dth = a * dd
+        thm = x[TH] + 0.5 * dth
+        cs, sn = math.cos(thm), math.sin(thm)
+        bx = k * dv + b * dd
+        by = c * dd
+        wx = cs * bx - sn * by
+        wy = sn * bx + cs * by
+        x[X] += wx
+        x[Y] += wy
+        x[TH] += dth
+        acc = self._acc
+        b2a = acc[6]
+        half = 0.5 * dd
+        acc[4] -= wy * (b2a + half)
+        acc[5] += wx * (b2a + half)
+        acc[6] = b2a + dd
+        acc[0] -= wy
+        acc[1] += wx
+        acc[2] += cs * dv
+        acc[3] += sn * dv
+        acc[7] += cs * dd
+        acc[8] += sn * dd
+        acc[9] -= sn * dd
+        acc[10] += cs * dd
+        acc[11] += abs(dv)
+        acc[12] += abs(dd)
+
+    # -- covariance -----------------------------------------------------------------------
+    def _flush(self, t: float) -> None:
+        """P ← Φ P Φᵀ + Q over the cycles since the last flush."""
+        dt = t - self._t_flush
+        if self._steps == 0 and dt <= 0.0:
+            return
+        acc = self._acc
+        phi = self._eye.copy()
+        phi.flat[_PHI_IDX] = acc[:11]
+        P = phi @ self.P @ phi.T
+        q = self._qrate * dt
+        q[X] = q[Y] = self._q_odo * acc[11]
+        q[TH] = self._q_head * acc[12]
+        diag = P.reshape(-1)[::N + 1]
+        np.minimum(diag + q, np.maximum(diag, self._cap), out=diag)
+        self.P = P
+        self._T = phi @ self._T
+        self._acc = [0.0] * 13
+        self._steps = 0
+        self._t_flush = t
+
+    def _slot(self, t: float) -> None:
+        """Remember (t, P, transition since the previous slot) for late fixes; refresh outputs."""
+        self._slots.append((t, self.P, self._T))
+        self._T = self._eye
+        self._covariances()
+
+    def _covariances(self) -> None:
+        """The model's covariance, by first order through (x_ō, y_ō, T̄) = (−c, b, 1)/a."""
+        P = self.P
+        x = self.x
+        a, b, c = x[A], x[B], x[C]
+        jac = np.array([[c / (a * a), 0.0, -1.0 / a], [-b / (a * a), 1.0 / a, 0.0],
+                        [-1.0 / (a * a), 0.0, 0.0]])
+        self._model_cov = jac @ P[A:C + 1, A:C + 1] @ jac.T
+
+    # -- measurements ---------------------------------------------------------------------
+    def _gyro(self, imu: ImuSample) -> None:
+        """z = a Δ̄ + b_g with Δ̄ the mean of the drives' speed differences sampled in the
+        IMU's output interval, by their time of validity.
+
+        A sample equal to the last in all three axes is not fused but counted in
+        `gyro_repeats`: a frozen IMU repeats its last output (with fresh times), while a live
+        one's noise all but never does; fused, a frozen turn rate steers the heading off and
+        the fixes are then rejected as a jump. After a gap (MAX_IMU_GAP_INTERVALS) the sample
+        only opens the next interval."""
+        values = (imu.gyro_z_radps, imu.accel_x_mps2, imu.accel_y_mps2)
+        if values == self._imu_last:
+            self.gyro_repeats += 1
+            return
+        self._imu_last = values
+        ref = self._imu_ref
+        total, count = self._speed_sum_at(imu.t_s)
+        self._imu_ref = (imu.t_s, total, count)
+        if ref is None or count <= ref[2] or imu.t_s - ref[0] > self._imu_gap_s:
+            return
+        delta = (total - ref[1]) / (count - ref[2])
+        x = self.x
+        P = self.P
+        ph = delta * P[:, A] + P[:, BG]
+        w = x[A] * delta
+        r = self._r_gyro + (self.settings.yaw_model_sigma_ratio * w) ** 2
+        s = float(delta * ph[A] + ph[BG]) + r
+        y = imu.gyro_z_radps - (w + x[BG])
+        if not math.isfinite(y):
+            self.gyro_rejected += 1
+            return
+        if y * y > self._gate_gyro * s:
+            ph, s = self._inflate(delta, y * y / self._gate_gyro - s, r)
+        gain = ph / s
+        for i, g in enumerate((gain * y).tolist()):
+            x[i] += g
+        self.P = self.P - np.outer(gain, ph)
+        T = self._T
+        self._T = T - np.outer(gain, delta * T[A] + T[BG])
+        self._bound()
+
+    def _speed_sum_at(self, t: float) -> tuple[float, int]:
+        """Running sum of v_r − v_l, and the count of samples, up to time t."""
+        speeds = self._speeds
+        if not speeds:  # no usable track sample yet
+            return 0.0, 0
+        i = len(speeds) - 1
+        while i > 0 and speeds[i][0] > t:
+            i -= 1
+        return speeds[i][1], speeds[i][2]
+
+    def _inflate(self, delta: float, extra: float, r: float) -> tuple[np.ndarray, float]:
+        """A gyro innovation beyond the gate: the slip changed (a turn began, the soil
+        changed), not the gyro. Grow the variance of what explains it, a while turning and
+        the bias when not, until the innovation is at the gate; never lock the gyro out."""
+        P = self.P.copy()
+        if abs(delta) >= INFLATE_MIN_DELTA_MPS:
+            P[A, A] += extra / (delta * delta)
+        else:
+            P[BG, BG] += extra
+        self.P = P
+        self.gyro_inflations += 1
+        ph = delta * P[:, A] + P[:, BG]
+        return ph, float(delta * ph[A] + ph[BG]) + r
+
+    def _gnss(self, fix: GnssFix) -> bool:
+        """Larsen's delayed update: innovation at the fix's time, gain through M P_s.
+        True when the state was corrected."""
+        t_v = fix.t_s
+        slots = self._slots
+        # The covariance of the fix's time, but never from before the last GNSS update: M
+        # holds the gyro updates since, not a GNSS one (fixes overlap when the latency is
+        # not below the period); the prediction still comes from the row at t_v itself.
+        t_s = max(t_v, self._t_gnss)
+        j = len(slots) - 1
+        while j >= 0 and slots[j][0] > t_s + 1e-9:
+            j -= 1
+        row = self._row_at(t_v)
+        if j < 0 or row is None:
+            self.gnss_stale += 1
+            return False
+        M = self._T
+        for i in range(len(slots) - 1, j, -1):
+            M = M @ slots[i][2]
+        P_s = slots[j][1]
+        H, y = self._gnss_model(fix, row)
+        resets = self.gnss_resets
+        HP = H @ P_s
+        S = HP @ H.T
+        sp, sv = fix.sigma_m ** 2, fix.sigma_vel_mps ** 2
+        S.reshape(-1)[::5] += (sp, sp, sv, sv)
+        keep = self._gate(S, y, fix)
+        if keep is None:
+            return self.gnss_resets > resets
+        y, S = y[keep], S[keep, keep]
+        cross = M @ HP[keep].T
+        gain = cross @ np.linalg.inv(S)
+        dx = (gain @ y).tolist()
+        x = self.x
+        for i, d in enumerate(dx):
+            x[i] += d
+        cr = self._corr
+        cr[0] += dx[X]
+        cr[1] += dx[Y]
+        cr[2] += dx[TH]
+        P = self.P - gain @ cross.T
+        self.P = 0.5 * (P + P.T)
+        self._bound()
+        return True
+
+    def _row_at(self, t_v: float) -> tuple[float, ...] | None:
+        """The last history row at or before t_v (rows are one loop period apart)."""
+        rows = self._rows
+        if not rows or rows[0][0] > t_v + 1e-9 or t_v > rows[-1][0] + self.period_s:
+            return None  # before the history, or after now (int() below overflowed on it)
+        i = len(rows) - 1 - int((rows[-1][0] - t_v) / self.period_s)
+        i = min(max(i, 0), len(rows) - 1)
+        while i > 0 and rows[i][0] > t_v + 1e-9:
+            i -= 1
+        while i + 1 < len(rows) and rows[i + 1][0] <= t_v + 1e-9:
+            i += 1
+        return rows[i]
+
+    def _gnss_model(self, fix: GnssFix, row: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """Position and ground velocity predicted for the fix's time, and their Jacobian."""
+        _, px, py, th, mean, diff, c0, c1, c2 = row
+        cr, x = self._corr, self.x
+        px += cr[0] - c0
+        py += cr[1] - c1
+        th += cr[2] - c2
+        cs, sn = math.cos(th), math.sin(th)
+        bx = x[K] * mean + x[B] * diff
+        by = x[C] * diff
+        vx, vy = cs * bx - sn * by, sn * bx + cs * by
+        H = np.zeros((4, N))
+        H[0, X] = H[1, Y] = 1.0
+        H[2, TH], H[3, TH] = -vy, vx
+        H[2, K], H[3, K] = cs * mean, sn * mean
+        H[2, B], H[3, B] = cs * diff, sn * diff
+        H[2, C], H[3, C] = -sn * diff, cs * diff
+        y = np.array([fix.east_m - px, fix.north_m - py, fix.vel_east_mps - vx,
+                      fix.vel_north_mps - vy])
+        return H, y
+
+    def _gate(self, S: np.ndarray, y: np.ndarray, fix: GnssFix) -> slice | None:
+        """χ² gates on the position and the velocity innovation; the rows kept, if any."""
+        position = _nis2(S[:2, :2], y[:2]) <= self._gate2
+        velocity = _nis2(S[2:, 2:], y[2:]) <= self._gate2
+        if position:
+            self._consecutive = 0
+            self.gnss_accepted += 1
+        else:
+            self.gnss_rejected += 1
+            self.gnss_rejected_offset_m = math.hypot(float(y[0]), float(y[1]))
+            self._consecutive += 1
+            if self._consecutive >= self.settings.max_consecutive_rejections:
+                self._reanchor(fix, y)
+                return None
+        if not velocity:
+            self.gnss_velocity_rejected += 1
+        if position:
+            return slice(0, 4) if velocity else slice(0, 2)
+        return slice(2, 4) if velocity else None
+
+    def _reanchor(self, fix: GnssFix, y: np.ndarray) -> None:
+        """The GNSS solution moved for good: take its position, forget the old one's certainty."""
+        x = self.x
+        x[X] += float(y[0])
+        x[Y] += float(y[1])
+        self._corr[0] += float(y[0])
+        self._corr[1] += float(y[1])
+        P = self.P.copy()
+        P[:2, :] = 0.0
+        P[:, :2] = 0.0
+        P[X, X] = P[Y, Y] = fix.sigma_m ** 2
+        self.P = P
+        self._consecutive = 0
+        self.gnss_resets += 1
+
+    def _bound(self) -> None:
+        """Keep the parameters physical (T/2 ≤ T̄ ≤ 4T, speed ratio positive); new model."""
+        x = self.x
+        lo, hi = self.a_bounds
+        x[A] = min(max(x[A], lo), hi)
+        x[K] = min(max(x[K], 0.5), 1.5)
+        self.model = self._model()
+
+    def _model(self) -> VirtualModel:
+        x = self.x
+        a = x[A]
+        return self.limits.apply(VirtualModel(-x[C] / a, x[B] / a, 1.0 / a))
+
+
+def _nis2(S: np.ndarray, y: np.ndarray) -> float:
+    """yᵀ S⁻¹ y for a 2-vector, closed form."""
+    a, b, c, d = S[0, 0], S[0, 1], S[1, 0], S[1, 1]
+    det = a * d - b * c
+    if not det > 0.0:
+        return math.inf
+    return float((d * y[0] * y[0] - (b + c) * y[0] * y[1] + a * y[1] * y[1]) / det)
+
+
+def _within(bound: float, *values: float) -> bool:
+    """All values in [−bound, bound]; False for NaN."""
+    return all(-bound <= v <= bound for v in values)
+
+
+def _usable_track(s: TrackSample) -> bool:
+    return math.isfinite(s.t_s) and _within(MAX_INPUT_SPEED_MPS, s.left_speed_mps,
+                                            s.right_speed_mps) \
+        and _within(MAX_INPUT_DISTANCE_M, s.left_position_m, s.right_position_m)
+
+
+def _usable_imu(s: ImuSample) -> bool:
+    return math.isfinite(s.t_s) and _within(MAX_INPUT_RATE_RADPS, s.gyro_z_radps) \
+        and _within(MAX_INPUT_ACCEL_MPS2, s.accel_x_mps2, s.accel_y_mps2)
+
+
+def _usable_fix(fix: GnssFix) -> bool:
+    return math.isfinite(fix.t_s) and _within(MAX_INPUT_DISTANCE_M, fix.east_m, fix.north_m) \
+        and _within(MAX_INPUT_SPEED_MPS, fix.vel_east_mps, fix.vel_north_mps) \
+        and 0.0 < fix.sigma_m <= MAX_INPUT_DISTANCE_M \
+        and 0.0 < fix.sigma_vel_mps <= MAX_INPUT_SPEED_MPS

@@ -1,0 +1,114 @@
+"""The child process that reads and validates config files for live reloads
+(daemon/reload/sighup.py), and the daemon's handle on it.
+
+It exists so that the YAML parse and pydantic never hold the daemon's GIL, which the loop
+needs every period. It goes to SCHED_IDLE before importing anything heavy, so neither its
+start (numpy, scipy, pydantic: about 1.5 s of CPU) nor a parse takes CPU the loop could
+use: with SCHED_BATCH at nice 10 instead, 60 reloads a second on a saturated two-core
+machine raised the loop's deadline misses by half; under SCHED_IDLE they did not change
+(tests/reload_load.py). A reload then waits for idle CPU: milliseconds, unless the
+machine has none. One request per line: a JSON path in; `C` + the config as JSON,
+or `E` + the refusal text as a JSON string, out. It ends when its stdin closes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from daemon.config.schema import CrawlerdConfig
+
+
+class ConfigChecker:
+    """The daemon's side: start the child, ask it for one file at a time."""
+
+    def __init__(self) -> None:
+        self.proc: subprocess.Popen[str] | None = None
+
+    def start(self) -> None:
+        env = {k: v for k, v in os.environ.items()
+               if k not in ("NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID")}
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "daemon.reload.checker"], stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE, text=True, bufsize=1, env=env)
+
+    def load(self, path: Path) -> CrawlerdConfig:
+        """The validated config in `path`; ConfigError with the file, line and key if not."""
+        return self.parse(self.ask(path))
+
+    def ask(self, path: Path) -> str:
+        """The child's answer line for `path` (this thread waits, without the GIL)."""
+        # imported here, not at the top: the child runs this module before it may import them
+        from daemon.config.yamlconf import ConfigError
+
+        if self.proc is None or self.proc.poll() is not None:
+            self.start()
+        assert self.proc is not None and self.proc.stdin and self.proc.stdout
+        try:
+            self.proc.stdin.write(json.dumps(str(path)) + "\n")
+            self.proc.stdin.flush()
+            answer = self.proc.stdout.readline()
+        except OSError:
+            answer = ""
+        if not answer:
+            self.close()
+            raise ConfigError(f"{path}: the config checker process ended; retried on the "
+                              "next reload")
+        return answer
+
+    def parse(self, answer: str) -> CrawlerdConfig:
+        """The config of an answer line (about 0.1 ms: pydantic's JSON validation)."""
+        from daemon.config.schema import CrawlerdConfig
+        from daemon.config.yamlconf import ConfigError
+
+        if answer[0] == "E":
+            raise ConfigError(json.loads(answer[1:]))
+        return CrawlerdConfig.model_validate_json(answer[1:])
+
+    def close(self) -> None:
+        proc, self.proc = self.proc, None
+        if proc is None:
+            return
+        if proc.stdin:
+            proc.stdin.close()
+        try:
+            proc.wait(timeout=2)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        if proc.stdout:
+            proc.stdout.close()
+
+
+def _lowest_priority() -> None:
+    """The checker must never take a core from the loop: SCHED_IDLE, it runs on what the
+    machine leaves idle (a parent under SCHED_FIFO would otherwise hand its policy down)."""
+    with contextlib.suppress(OSError, AttributeError):
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+
+
+def serve_checks() -> None:
+    """The child's side: answer each request line until stdin closes (the daemon ended)."""
+    _lowest_priority()
+    from daemon.config.schema import load_config
+    from daemon.config.yamlconf import ConfigError
+
+    for line in sys.stdin:
+        try:
+            answer = "C" + load_config(Path(json.loads(line))).model_dump_json()
+        except ConfigError as exc:
+            answer = "E" + json.dumps(str(exc))
+        except Exception as exc:  # a bug here must not end the daemon's reloads
+            answer = "E" + json.dumps(f"{line.strip()}: {type(exc).__name__}: {exc}")
+        sys.stdout.write(answer + "\n")
+        sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    serve_checks()

@@ -1,0 +1,190 @@
+"""SIGHUP → re-read the config file, validate and plan off the loop thread, hand the plan to
+the loop, which applies it at the next cycle boundary (daemon/reload/rules.py decides what may
+change).
+
+Three parties:
+- a child process (daemon/reload/checker.py) reads and validates the file on request: the
+  YAML parse and pydantic run there, never holding this process's GIL, which the loop
+  needs every period (in-process, a parse held it for milliseconds at a time). It runs
+  under SCHED_IDLE, so on a busy machine it does not take CPU from the loop either;
+- the reload thread of this process waits for SIGHUP, asks the child, plans the reload
+  (about 0.15 ms of Python: the child's JSON back into the config model, 30 µs; a diff of
+  the changed sections' dumps; the swaps' preparation, the filter's 15 µs) and offers the
+  plan in the single-slot TuningSlot. That work starts just after a cycle ended
+  (TuningSlot.wait_for_boundary), and so do the log lines (the loop applies the plan there),
+  so both run while the loop sleeps;
+- the loop thread calls `TuningSlot.apply` between cycles: a check of an empty deque, or the
+  plan's O(1) swaps. The log lines (one per changed key, old → new) come from the reload
+  thread, once the loop has taken the plan.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from daemon.config.schema import CrawlerdConfig
+from daemon.config.yamlconf import ConfigError
+from daemon.reload.checker import ConfigChecker
+from daemon.reload.rules import Plan, Refused, plan_reload
+
+if TYPE_CHECKING:
+    from daemon.runtime.loop import ControlLoop
+
+log = logging.getLogger("crawlerd")
+
+
+@dataclass(eq=False)
+class Pending:
+    """A plan offered to the loop; `done` is set, and `applied_s` given, when it applied."""
+
+    plan: Plan
+    done: threading.Event = field(default_factory=threading.Event)
+    applied_s: float | None = None
+
+
+class TuningSlot:
+    """The single-slot handoff from the reload thread to the loop; a newer offer replaces
+    one not yet taken. deque(maxlen=1): append and popleft are atomic in CPython, so the
+    loop takes no lock, and whoever pops a plan owns it (the loop, or a withdrawing thread).
+    """
+
+    def __init__(self) -> None:
+        self._slot: deque[Pending] = deque(maxlen=1)
+        self.applied = 0
+        self.boundary = threading.Event()
+        self.boundary_wanted = False
+
+    def wait_for_boundary(self, timeout_s: float) -> None:
+        """Return just after the loop ended a cycle (or after timeout_s, if it does not run):
+        work that needs the GIL, started then, runs while the loop sleeps to its next
+        deadline instead of taking the GIL from it mid-cycle."""
+        self.boundary.clear()
+        self.boundary_wanted = True
+        self.boundary.wait(timeout_s)
+        self.boundary_wanted = False
+
+    def offer(self, pending: Pending) -> None:
+        self._slot.append(pending)
+
+    def withdraw(self) -> Pending | None:
+        try:
+            return self._slot.popleft()
+        except IndexError:
+            return None
+
+    def apply(self, loop: ControlLoop, now_s: float) -> None:
+        """Loop thread, between two cycles: the offered plan's swaps, if one waits."""
+        if self.boundary_wanted:
+            self.boundary_wanted = False
+            self.boundary.set()
+        if not self._slot:
+            return
+        pending = self.withdraw()
+        if pending is None:
+            return
+        pending.plan.apply(loop)
+        pending.applied_s = now_s
+        self.applied += 1
+        pending.done.set()
+
+
+class Reloader:
+    """Re-reads `path` on `request()` (SIGHUP's handler: it only sets an event).
+
+    `started`: the config the daemon started from, as the file gave it (the demo changes
+    the bus and the UDP port of the one it runs, not of this one). The plan is applied
+    through `slot` by the loop (Daemon.run); until the loop runs, it waits there.
+    """
+
+    def __init__(self, path: Path, started: CrawlerdConfig, slot: TuningSlot) -> None:
+        self.path = path
+        self.started = self.running = started
+        self.slot = slot
+        self.checker = ConfigChecker()
+        self.accepted = self.refused = self.unchanged = 0
+        self.last_applied_s: float | None = None
+        # (answer from the checker, applied by the loop, logged) of the last accepted
+        # reload, on time.monotonic: when this process worked on it (tests/reload_load.py)
+        self.last_times: tuple[float, float, float] | None = None
+        self._wake = threading.Event()
+        self._done = threading.Condition()
+        self._closed = False
+        self._thread = threading.Thread(target=self._serve, name="crawlerd-reload",
+                                        daemon=True)
+
+    def start(self) -> None:
+        self.checker.start()
+        self._thread.start()
+
+    def request(self) -> None:
+        """Signal-handler safe: wakes the reload thread, nothing more. Requests that come
+        while a reload is under way make one more reload."""
+        self._wake.set()
+
+    @property
+    def completed(self) -> int:
+        return self.accepted + self.refused + self.unchanged
+
+    def wait_completed(self, count: int, timeout_s: float) -> bool:
+        """Until `completed` reaches `count` (tests, the demo's drivers)."""
+        with self._done:
+            return self._done.wait_for(lambda: self.completed >= count, timeout_s)
+
+    def reload(self) -> Plan | Refused:
+        """One reload: load, plan, offer, wait for the loop to apply, log."""
+        try:
+            answer = self.checker.ask(self.path)
+            self.slot.wait_for_boundary(0.05)
+            new = self.checker.parse(answer)
+        except ConfigError as exc:
+            outcome: Plan | Refused = Refused(tuple(str(exc).splitlines()))
+        else:
+            outcome = plan_reload(self.running, new, self.started)
+        answered = time.monotonic()
+        if isinstance(outcome, Refused):
+            for line in outcome.lines():
+                log.warning("%s", line)
+            self._count("refused")
+            return outcome
+        if not outcome.changes:
+            log.info("reload: %s unchanged", self.path)
+            self._count("unchanged")
+            return outcome
+        pending = Pending(outcome)
+        self.slot.offer(pending)
+        while not pending.done.wait(0.5):
+            if self._closed and self.slot.withdraw() is pending:
+                return Refused(("stopped before the loop took the new settings",))
+        self.running = new
+        self.last_applied_s = pending.applied_s
+        for change in outcome.changes:
+            log.info("%s", change.line())
+        self.last_times = (answered, pending.applied_s or answered, time.monotonic())
+        self._count("accepted")
+        return outcome
+
+    def _count(self, name: str) -> None:
+        with self._done:
+            setattr(self, name, getattr(self, name) + 1)
+            self._done.notify_all()
+
+    def _serve(self) -> None:
+        while True:
+            self._wake.wait()
+            self._wake.clear()
+            if self._closed:
+                return
+            self.reload()
+
+    def close(self) -> None:
+        self._closed = True
+        self._wake.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2)
+        self.checker.close()

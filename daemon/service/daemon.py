@@ -1,0 +1,287 @@
+"""`crawlerd run`: the daemon on the vehicle. The imperative shell around ControlLoop.
+
+Start: open the CAN bus, bring both drives to operation enabled, wait until the GPS/IMU link
+delivers, then track. Stop (SIGTERM/SIGINT, or the trajectory's end): ramp both tracks to
+zero within the configured deceleration, disable the drives, exit 0.
+"""
+
+from __future__ import annotations
+
+import gc
+import logging
+import math
+import signal
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import can
+
+from daemon.config.schema import CrawlerdConfig
+from daemon.core.controllers import build_controller
+from daemon.core.kinematics import ModelLimits
+from daemon.core.limiter import SetpointLimiter
+from daemon.core.trajectory import SplineTrajectory
+from daemon.estimation.ekf import VirtualModelFilter
+from daemon.estimation.interface import StateEstimator
+from daemon.reload.sighup import TuningSlot
+from daemon.runtime.gc_slack import SlackCollector
+from daemon.runtime.loop import ZERO, ControlLoop, CycleRecord, run_fixed_rate
+from daemon.runtime.scheduling import realtime
+from daemon.runtime.stats import LoopStats
+from daemon.runtime.ticker import Ticker
+from daemon.safety.monitor import SafetyMonitor
+from daemon.safety.states import State
+from daemon.telemetry.writer import TelemetryLog
+from drivers.can.bus import open_can_bus
+from drivers.canopen.drives import CanopenTrackDrives
+from drivers.mavlink.decode import DecoderConfig
+from drivers.mavlink.source import MavlinkSensors
+from drivers.ports.drives import DriveError
+from drivers.ports.samples import GnssFix, ImuSample, Pose
+
+log = logging.getLogger("crawlerd")
+
+MAVLINK_REJECTIONS = ("bad_data", "unknown_msg", "truncated", "oversize", "garbage_dropped",
+                      "decode_error", "io_error", "nonfinite", "out_of_range", "absurd_velocity",
+                      "time_missing", "time_backwards", "time_repeated", "time_jump", "stale")
+AT_START_M = 0.1  # a first fix this close to the trajectory's start (or 3 σ) starts there
+RELEASE_TIMEOUT_S = 1.0  # after the stop: how long the drives may take to report at rest
+
+
+class StartError(RuntimeError):
+    """The daemon could not start tracking; the vehicle has not moved."""
+
+
+def resolve_scenario_path(config: CrawlerdConfig, config_path: Path) -> Path:
+    """trajectory.scenario, relative to the config file's folder."""
+    path = Path(config.trajectory.scenario)
+    return path if path.is_absolute() else config_path.parent / path
+
+
+class Daemon:
+    """Owns the bus, the drives, the sensor link and the loop for one run."""
+
+    def __init__(self, config: CrawlerdConfig, trajectory: SplineTrajectory,
+                 clock: Callable[[], float] = time.monotonic,
+                 bus: can.BusABC | None = None, telemetry: TelemetryLog | None = None) -> None:
+        self.config = config
+        self.telemetry = telemetry
+        self.trajectory = trajectory
+        self.clock = clock
+        self.bus = bus or open_can_bus(**config.can.bus_kwargs())
+        self.stats = LoopStats(config.loop.period_s)
+        d = config.drives
+        vmax = config.limits.max_speed_mps
+        self.drives = CanopenTrackDrives(
+            self.bus, d.left_node_id, d.right_node_id, d.units("left", vmax),
+            d.units("right", vmax), clock, heartbeat=d.heartbeat.resolve(),
+            ramps=d.ramps.resolve(), sdo_timeout_s=d.sdo_timeout_s,
+            step_timeout_s=d.step_timeout_s)
+        m = config.mavlink
+        self.sensors = MavlinkSensors(
+            m.connection, clock, source=m.gnss_source,
+            config=DecoderConfig(imu_message=m.imu_message, origin=m.origin()))
+        self.stop_requested = threading.Event()
+        self.tuning = TuningSlot()  # live reloads (daemon/reload/sighup.py), applied between cycles
+        self.start_s: float | None = None
+        self.failure: str | None = None
+        self.safety: SafetyMonitor | None = None
+        self.loop: ControlLoop | None = None
+        self.gc_slack: SlackCollector | None = None
+        self.resume: tuple[float, Pose] | None = None  # start_point(): trajectory time, pose
+
+    def mavlink_heartbeat_s(self) -> float | None:
+        """Arrival of the latest MAVLink HEARTBEAT from any system (None before one)."""
+        return max((b.t_s for b in self.sensors.heartbeats.values()), default=None)
+
+    def bring_up(self) -> None:
+        # Everything allocated so far (libraries, config, buffers) lives for the run: out of the
+        # collector's sight, a full collection no longer walks it (gen-2 collections of up to
+        # 0.5 s were measured in the demo without). Done here because no drive watches the
+        # daemon's heartbeat yet: a collection later would starve it.
+        gc.collect()
+        gc.freeze()
+        log.info("bringing up drives %d (left) and %d (right)", self.config.drives.left_node_id,
+                 self.config.drives.right_node_id)
+        try:
+            self.drives.bring_up(self.config.drives.bring_up_timeout_s)
+        except DriveError as exc:
+            raise StartError(f"drives did not enable: {exc}") from exc
+        self.drives.heartbeat(self.clock())
+        log.info("drives enabled")
+
+    def wait_for_sensors(self) -> tuple[GnssFix, ImuSample]:
+        """Block (keeping the drives' heartbeat alive) until a GNSS fix and an IMU sample came."""
+        deadline = self.clock() + self.config.mavlink.sensor_timeout_s
+        fix = imu = None
+        while fix is None or imu is None:
+            now = self.clock()
+            if now > deadline:
+                raise StartError(
+                    f"no {'GNSS fix' if fix is None else 'IMU sample'} on "
+                    f"{self.config.mavlink.connection} within "
+                    f"{self.config.mavlink.sensor_timeout_s} s")
+            for sample in self.sensors.poll():
+                if isinstance(sample, GnssFix):
+                    fix = sample
+                elif isinstance(sample, ImuSample):
+                    imu = sample
+            self.drives.poll()
+            self.drives.send(ZERO)
+            self.drives.heartbeat(now)
+            time.sleep(0.005)
+        log.info("sensors live: GNSS fix at (%.2f, %.2f) m, σ %.2f m", fix.east_m, fix.north_m,
+                 fix.sigma_m)
+        self.resume = self.start_point(fix)
+        return fix, imu
+
+    def start_point(self, fix: GnssFix) -> tuple[float, Pose]:
+        """Where tracking starts: the trajectory's start if the first fix puts the vehicle
+        there; else (after a restart mid-run, say) the trajectory time nearest the vehicle,
+        with the estimator at the fix and the path's heading there. A vehicle off the path
+        by more than safety.max_tracking_error_m does not start (StartError)."""
+        traj = self.trajectory
+        d = traj.at(traj.start_s)
+        off = math.hypot(fix.east_m - d.x_m, fix.north_m - d.y_m)
+        if off <= max(AT_START_M, 3.0 * fix.sigma_m):
+            return traj.start_s, Pose(d.x_m, d.y_m, d.theta_rad)
+        t, dist = traj.nearest(fix.east_m, fix.north_m)
+        bound = self.config.safety.max_tracking_error_m
+        if dist > bound:
+            raise StartError(f"the vehicle is at ({fix.east_m:.2f}, {fix.north_m:.2f}) m, "
+                             f"{dist:.2f} m from the trajectory (safety.max_tracking_error_m "
+                             f"= {bound} m): place it on the path")
+        d = traj.at(t)
+        log.warning("the vehicle is %.2f m from the trajectory's start, %.2f m from its path at "
+                    "t = %.2f s: resuming there", off, dist, t)
+        return t, Pose(fix.east_m, fix.north_m, d.theta_rad)
+
+    def start_pose(self) -> Pose:
+        """The trajectory's start pose (a run that skipped wait_for_sensors: tests)."""
+        d = self.trajectory.at(self.trajectory.start_s)
+        return Pose(d.x_m, d.y_m, d.theta_rad)
+
+    def make_estimator(self, start_s: float, pose: Pose) -> StateEstimator:
+        """The EKF, started at `pose` (start_point's)."""
+        c = self.config
+        return VirtualModelFilter(c.estimator.filter.resolve(),
+                                  ModelLimits(c.vehicle.tread_m, c.vehicle.track_length_m),
+                                  c.estimator.imu.resolve(), c.loop.period_s, start_s, pose)
+
+    def run(self, on_cycle: Callable[[CycleRecord], None] | None = None) -> LoopStats:
+        """Track until stopped or the trajectory ends, then ramp to zero and disable.
+
+        Faults on the way are the supervisor's (daemon/safety/states.py): it stops the vehicle,
+        keeps the loop running and resumes where safe. `failure` is set when the run ends
+        with the vehicle stopped by a fault it did not recover from.
+        """
+        c = self.config
+        self.start_s = start_s = self.clock()
+        self.safety = safety = SafetyMonitor(c.safety.resolve(), self.drives,
+                                             self.mavlink_heartbeat_s, start_s)
+        safety.supervisor.ready(start_s)
+        controller = build_controller(
+            c.controller.kind, c.controller.gains.resolve(), c.vehicle.tread_m,
+            self.trajectory, c.controller.pure_pursuit.resolve(), c.controller.fixed_icr.resolve())
+        resume_t, pose = self.resume or (self.trajectory.start_s, self.start_pose())
+        loop = ControlLoop(
+            self.drives, self.sensors, self.make_estimator(start_s, pose), controller,
+            self.trajectory, SetpointLimiter(c.limits.resolve(), c.loop.period_s),
+            self.stats, start_s, safety)
+        loop.elapsed_s = resume_t - self.trajectory.start_s
+        self.loop = loop
+        log.info("tracking at %.0f Hz", self.config.loop.rate_hz)
+
+        def each_cycle(record: CycleRecord) -> None:
+            self.tuning.apply(loop, record.t_s)
+            if self.telemetry is not None:
+                s = self.stats
+                self.telemetry.append(record, s.cycles, s.last_lateness_s, s.last_compute_s,
+                                      s.last_missed)
+            if on_cycle is not None:
+                on_cycle(record)
+
+        safety.supervisor.start(self.clock())
+        try:
+            with realtime(c.loop.realtime_priority, c.loop.lock_memory), \
+                    SlackCollector(self.clock()) as self.gc_slack:
+                run_fixed_rate(loop, Ticker(self.config.loop.period_s, self.clock),
+                               self.stop_requested.is_set, each_cycle, self.clock,
+                               self.gc_slack)
+        finally:
+            self.drives.disable()
+            for kept in self.drives.release(RELEASE_TIMEOUT_S):
+                log.warning("%s", kept)
+            self.failure = self.unrecovered_fault()
+            log.info("stopped: %s", self.stats.summary())
+        return self.stats
+
+    def unrecovered_fault(self) -> str | None:
+        """The cause of the last fault stop if tracking never resumed after it and it could
+        not have: a stop request that came while a recoverable fault was being waited out is
+        a clean stop (exit 0, not a failed unit)."""
+        if self.safety is None or self.safety.supervisor.could_recover:
+            return None
+        for event in reversed(self.safety.supervisor.events):
+            if event.target is State.TRACKING:
+                return None
+            if event.target is State.STOPPING and event.faults:
+                return event.cause
+        return None
+
+    def summary(self) -> dict[str, float | int | None]:
+        """Loop statistics, the drives' frame counters, and `start_s`: when tracking began on
+        the daemon's clock (time.monotonic for `crawlerd run`, which the processes of one
+        machine share, so another process's record of the vehicle scores against it)."""
+        status = self.drives.status()
+        drives = (status.left, status.right)
+        sup = self.safety.supervisor if self.safety is not None else None
+        return {**self.stats.summary(),
+                "state": None if sup is None else str(sup.state),
+                "transitions": 0 if sup is None else len(sup.events),
+                "recoveries": 0 if sup is None else sup.recoveries,
+                "can_frames_rx": sum(d.frames_rx for d in drives),
+                "can_frames_tx": sum(d.frames_tx for d in drives),
+                "rejected_frames": sum(d.rejected for d in drives),
+                **self.rejections(),
+                **self.gc_counts(),
+                **(self.telemetry.counters() if self.telemetry is not None else {}),
+                "start_s": self.start_s}
+
+    def gc_counts(self) -> dict[str, int]:
+        """Garbage collections the loop ran between its cycles, by generation."""
+        counts = self.gc_slack.collections if self.gc_slack is not None else [0, 0, 0]
+        return dict(zip(("gc_young", "gc_middle", "gc_full"), counts, strict=True))
+
+    def rejections(self) -> dict[str, int]:
+        """What the daemon refused from outside, by where, besides the drives' frames: MAVLink
+        bytes and messages (by reason, drivers/mavlink/decode.py), samples the estimator
+        would not take, GNSS fixes its gate rejected, and controller outputs the limiter
+        replaced by a stop (non-finite)."""
+        mavlink = self.sensors.stats
+        out = {f"mavlink_{k}": mavlink.get(k, 0) for k in MAVLINK_REJECTIONS}
+        if self.loop is not None:
+            estimator = self.loop.estimator
+            out["estimator_inputs_rejected"] = getattr(estimator, "inputs_rejected", 0)
+            out["gnss_rejected"] = estimator.gnss_rejected
+            out["imu_repeats"] = getattr(estimator, "gyro_repeats", 0)  # not fused: frozen IMU?
+            out["setpoints_rejected"] = self.loop.limiter.rejected
+        return out
+
+    def close(self) -> None:
+        if self.telemetry is not None:
+            self.telemetry.close()
+        self.sensors.close()
+        self.bus.shutdown()
+
+
+def install_signal_handlers(daemon: Daemon) -> None:
+    """SIGTERM and SIGINT request the controlled stop; the loop finishes it."""
+    def request(signum: int, _frame: object) -> None:
+        log.info("%s received: stopping", signal.Signals(signum).name)
+        daemon.stop_requested.set()
+
+    signal.signal(signal.SIGTERM, request)
+    signal.signal(signal.SIGINT, request)

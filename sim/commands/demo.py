@@ -1,0 +1,210 @@
+"""`crawlerd demo`: the daemon and the simulated vehicle in one process, in real time.
+
+The daemon speaks CANopen to the vehicle's emulated drives over a python-can `virtual` bus
+(in-process) and hears its GPS/IMU as MAVLink over UDP on 127.0.0.1; the vehicle moves by
+the track–soil model in its own thread. The vehicle's truth is sampled in its own thread, so
+scoring never takes a lock on the daemon's loop. SIGHUP re-reads the config file, as under
+`crawlerd run` (live tuning: `kill -HUP <pid>` while the demo drives).
+"""
+
+from __future__ import annotations
+
+import bisect
+import json
+import logging
+import math
+import signal
+import sys
+import threading
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import can
+
+from daemon.config.schema import CrawlerdConfig
+from daemon.reload.sighup import Reloader
+from daemon.runtime.loop import CycleRecord
+from daemon.runtime.scheduling import GIL_SWITCH_S, realtime
+from daemon.service.daemon import Daemon, resolve_scenario_path
+from daemon.telemetry.writer import open_telemetry
+from sim.commands.sim_process import make_vehicle
+from sim.hardware.autopilot import MavlinkEmitter
+from sim.hardware.bus_monitor import BusMonitor
+from sim.hardware.realtime import run_realtime
+from sim.hardware.shared_bus import split_bus
+from sim.hardware.simulated import SimulatedVehicle, VehicleTruth, compile_plant
+from sim.scenario.files import Scenario, load_scenario
+
+log = logging.getLogger("crawlerd.demo")
+SAMPLE_EVERY = 10  # cycles between recorded samples (10 ms at 1 kHz)
+
+
+@dataclass
+class TruthRecorder:
+    """Steps the vehicle and keeps its truth every SAMPLE_EVERY steps (run in its thread)."""
+
+    vehicle: SimulatedVehicle
+    samples: list[VehicleTruth] = field(default_factory=list)
+    steps: int = 0
+
+    def step(self, now_s: float) -> None:
+        self.vehicle.step(now_s)
+        self.steps += 1
+        if self.steps % SAMPLE_EVERY == 0:
+            self.samples.append(self.vehicle.truth())
+
+
+def score(records: list[CycleRecord], truth: list[VehicleTruth], until_s: float
+          ) -> dict[str, float]:
+    """Position error |p_o − p_od| of the true vehicle over the tracking window: against the
+    desired pose the loop commanded at each recorded cycle, since the trajectory's clock
+    pauses while the vehicle is stopped and runs slower while degraded (a 2 % GNSS dropout
+    degrades it for a period now and then), so the wall clock's desired pose is not the
+    one the vehicle was told to be at. The truth is interpolated to the cycle's time."""
+    times = [s.t_s for s in truth]
+    errors = []
+    for r in records:
+        d = r.desired
+        i = bisect.bisect_left(times, r.t_s)
+        if d is None or r.t_s > until_s or not 0 < i < len(truth):
+            continue
+        a, b = truth[i - 1], truth[i]
+        w = (r.t_s - a.t_s) / (b.t_s - a.t_s) if b.t_s > a.t_s else 1.0
+        x = a.pose.x_m + w * (b.pose.x_m - a.pose.x_m)
+        y = a.pose.y_m + w * (b.pose.y_m - a.pose.y_m)
+        errors.append(math.hypot(d.x_m - x, d.y_m - y))
+    if not errors:
+        return {"rms_position_error_m": math.nan, "max_position_error_m": math.nan}
+    return {"rms_position_error_m": math.sqrt(sum(e * e for e in errors) / len(errors)),
+            "max_position_error_m": max(errors)}
+
+
+def demo_config(config: CrawlerdConfig) -> CrawlerdConfig:
+    """The config on a fresh in-process bus and a kernel-chosen UDP port."""
+    return config.model_copy(update={
+        "can": config.can.model_copy(update={"interface": "virtual",
+                                             "channel": f"crawlerd-demo-{uuid.uuid4()}"}),
+        "mavlink": config.mavlink.model_copy(update={"connection": "udpin:127.0.0.1:0"})})
+
+
+@dataclass
+class DemoVehicle:
+    """The simulated vehicle of an in-process run: its truth, its real-time thread, and the
+    bus handles and MAVLink socket it holds."""
+
+    recorder: TruthRecorder
+    thread: threading.Thread
+    stop: threading.Event
+    closers: list[Callable[[], None]]
+
+    def close_with(self, daemon: Daemon) -> None:
+        """The end of a run: the vehicle's thread stops, the daemon closes (its last frames
+        still have a bus to go to), then the vehicle's handles."""
+        self.stop.set()
+        self.thread.join()
+        daemon.close()
+        for close in self.closers:
+            close()
+
+
+def start_vehicle(config: CrawlerdConfig, scenario: Scenario, port: int,
+                  wrap_bus: Callable[[can.BusABC], Any] | None = None) -> DemoVehicle:
+    """The simulated vehicle in its real-time thread. `wrap_bus` wraps each drive's bus
+    handle (fault injection: sim/hardware/fault_bus.py)."""
+    bus = can.Bus(interface="virtual", channel=config.can.channel)
+    buses = [*split_bus(bus, 2), bus]  # one handle: both drives see a SYNC in one step
+    compile_plant(scenario.vehicle, scenario.soil)
+    t0 = time.monotonic()
+    origin = config.mavlink.origin() or (0.0, 0.0, 0.0)
+    emitter = MavlinkEmitter(f"udpout:127.0.0.1:{port}", origin=origin, boot_time_s=t0)
+    d = config.drives
+    wrap = wrap_bus or (lambda bus: bus)
+    vehicle = make_vehicle(scenario, scenario.sensors, wrap(buses[0]), wrap(buses[1]), t0,
+                           left_node_id=d.left_node_id, right_node_id=d.right_node_id,
+                           invert_left=d.invert_left, invert_right=d.invert_right,
+                           emitter=emitter)
+    recorder = TruthRecorder(vehicle)
+    priority = max(0, config.loop.realtime_priority - 1)  # the hardware, just below the loop
+    stop = threading.Event()
+
+    def pace() -> None:
+        with realtime(priority, lock_memory=False):
+            run_realtime(recorder, stop, 1000.0)
+
+    thread = threading.Thread(target=pace, name="simulated-vehicle", daemon=True)
+    thread.start()
+    return DemoVehicle(recorder, thread, stop, [emitter.close, *(b.shutdown for b in buses)])
+
+
+def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None,
+             json_path: Path | None, out_dir: Path, monitor_bus: bool = False,
+             quiet: bool = False) -> dict:
+    """Follow the config's scenario for `duration_s` (default: all of it); the summary.
+
+    Writes the per-cycle telemetry to out_dir/telemetry.csv (the config's telemetry settings
+    but for the paths), the CAN traffic to out_dir/can.log if the config logs it, and the
+    run's plot beside them.
+
+    `monitor_bus`: a listening node measures bus load and feedback-to-setpoint latency on
+    the wire (it costs the process a thread, so it is for benchmarks).
+    """
+    scenario = load_scenario(resolve_scenario_path(config, config_path))
+    started, config = config, demo_config(config)
+    monitor = notifier = None
+    if monitor_bus:
+        monitor_handle = can.Bus(interface="virtual", channel=config.can.channel)
+        monitor = BusMonitor((config.drives.left_node_id, config.drives.right_node_id))
+        notifier = can.Notifier(monitor_handle, [monitor], timeout=0.1)
+    # two busy threads from the bring-up on (the loop's own hand-over: daemon/runtime/scheduling.py)
+    sys.setswitchinterval(GIL_SWITCH_S)
+    telemetry_path = out_dir / "telemetry.csv"
+    can_log = out_dir / "can.log" if config.telemetry.can_log else None
+    daemon = Daemon(config, scenario.trajectory, telemetry=open_telemetry(
+        config.telemetry, telemetry_path, can_log, config.can.bus_kwargs()))
+    vehicle = start_vehicle(config, scenario, daemon.sensors.local_address[1])
+    estimates: list[CycleRecord] = []
+    reloader = Reloader(config_path, started, daemon.tuning)
+    reloader.start()
+    old_hup = signal.signal(signal.SIGHUP, lambda _n, _f: reloader.request())
+    try:
+        daemon.bring_up()
+        daemon.wait_for_sensors()
+        span = scenario.trajectory.end_s - scenario.trajectory.start_s
+        duration = min(duration_s or span, span)
+        timer = threading.Timer(duration, daemon.stop_requested.set)
+        timer.start()
+        until = time.monotonic() + duration  # scored up to the stop, not through the ramp
+
+        def on_cycle(record: CycleRecord) -> None:
+            if daemon.stats.cycles % SAMPLE_EVERY == 0:
+                estimates.append(record)
+
+        daemon.run(on_cycle)
+        timer.cancel()
+    finally:
+        signal.signal(signal.SIGHUP, old_hup)
+        reloader.close()
+        vehicle.close_with(daemon)
+        if notifier is not None:
+            notifier.stop()
+            monitor_handle.shutdown()
+    summary = {"scenario": scenario.name, "duration_s": round(duration, 3),
+               **score(estimates, vehicle.recorder.samples, until), **daemon.summary(),
+               "reloads_applied": reloader.accepted, "reloads_refused": reloader.refused,
+               "failure": daemon.failure, "telemetry": str(telemetry_path)}
+    if monitor is not None:
+        summary.update(monitor.summary(config.can.bitrate))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    from sim.plots import plot_demo
+
+    plot_demo(daemon, vehicle.recorder.samples, estimates, out_dir / f"demo-{scenario.name}.png")
+    text = json.dumps(summary, indent=2) + "\n"
+    if json_path is not None:
+        json_path.write_text(text)
+    if not quiet:
+        print(text, end="")
+    return summary

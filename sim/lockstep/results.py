@@ -1,0 +1,114 @@
+"""What a lockstep run produces, shared by the truth and the estimated runs: the recorded
+trace, the tracking score and the run's result; and the controllers they build."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from daemon.config.schema import CrawlerdConfig
+from daemon.core.controllers import build_controller
+from daemon.core.kinematics import VirtualModel
+from daemon.core.trajectory import DesiredState
+from drivers.ports.samples import CrawlerSetpoint, Pose
+from sim.plant.params import VehicleParams
+from sim.plant.soil import Soil
+from sim.plant.vehicle import TrackedVehicle
+from sim.scenario.files import Scenario, load_soils
+
+RECORD_EVERY = 10  # steps between recorded samples (10 ms at 1 kHz) for plots and logs
+
+
+@dataclass
+class Trace:
+    """Recorded run: one row every RECORD_EVERY steps."""
+
+    columns: tuple[str, ...] = (
+        "t_s", "x_d", "y_d", "x", "y", "theta", "error_m", "model_x", "model_y", "model_tread",
+        "true_x", "true_y", "true_tread", "v_right", "v_left")
+    rows: list[tuple[float, ...]] = field(default_factory=list)
+
+    def array(self) -> np.ndarray:
+        return np.asarray(self.rows, dtype=float).reshape(-1, len(self.columns))
+
+
+@dataclass
+class RunResult:
+    scenario: str
+    controller: str
+    rms_position_error_m: float
+    max_position_error_m: float
+    rms_heading_error_rad: float
+    final_position_error_m: float
+    realtime_factor: float
+    trace: Trace
+    estimation: dict[str, float | str] | None = None
+
+    def metrics(self) -> dict[str, float | str]:
+        record = {k: getattr(self, k) for k in (
+            "scenario", "controller", "rms_position_error_m", "max_position_error_m",
+            "rms_heading_error_rad", "final_position_error_m", "realtime_factor")}
+        return record | (self.estimation or {})
+
+
+class TrackingScore:
+    """Position error |p_o − p_od| and heading error θ_od − θ at each step of a run."""
+
+    def __init__(self) -> None:
+        self.sum_e2 = self.sum_h2 = self.max_e = self.last_e = 0.0
+        self.n = 0
+
+    def add(self, desired: DesiredState, pose: Pose) -> float:
+        e = math.hypot(desired.x_m - pose.x_m, desired.y_m - pose.y_m)
+        h = math.remainder(desired.theta_rad - pose.theta_rad, math.tau)
+        self.sum_e2 += e * e
+        self.sum_h2 += h * h
+        self.max_e = max(self.max_e, e)
+        self.last_e = e
+        self.n += 1
+        return e
+
+    def result(self, scenario: str, controller: str, realtime_factor: float, trace: Trace,
+               estimation: dict | None = None) -> RunResult:
+        return RunResult(scenario, controller, math.sqrt(self.sum_e2 / self.n), self.max_e,
+                         math.sqrt(self.sum_h2 / self.n), self.last_e, realtime_factor, trace,
+                         estimation)
+
+
+@lru_cache(maxsize=16)
+def identify_fixed_model(soil: Soil, vehicle: VehicleParams, speed_mps: float = 0.4,
+                         omega_radps: float = 0.4) -> VirtualModel:
+    """Offline identification of a constant model (Martinez 2005 style): a steady turn on
+    `soil`, eq. 6 averaged over its last 2 s."""
+    plant = TrackedVehicle(vehicle, soil)
+    half = vehicle.tread_m * omega_radps / 2
+    command = CrawlerSetpoint(speed_mps + half, speed_mps - half)
+    models = []
+    for k in range(6000):
+        plant.step(0.001, command)
+        if k >= 4000:
+            models.append(plant.true_virtual_model())
+    return VirtualModel(*(float(np.mean([getattr(m, a) for m in models]))
+                          for a in ("x_m", "y_m", "tread_m")))
+
+
+def make_controller(name: str, scenario: Scenario, config: CrawlerdConfig):
+    """The named controller on this scenario's trajectory, with the config's settings."""
+    c = config.controller
+    fixed = c.fixed_icr.resolve()
+    if name == "fixed-icr" and fixed is None:
+        soil = load_soils()[c.fixed_icr.identified_on]
+        fixed = identify_fixed_model(soil, scenario.vehicle)
+    return build_controller(name, c.gains.resolve(), scenario.vehicle.tread_m,
+                            scenario.trajectory, c.pure_pursuit.resolve(), fixed)
+
+
+def row(t, desired, pose, e, controller, model, plant, setpoint) -> tuple[float, ...]:
+    used = controller.fixed_model or model
+    true = plant.true_virtual_model()
+    tx, ty, tt = (true.x_m, true.y_m, true.tread_m) if true else (math.nan,) * 3
+    return (t, desired.x_m, desired.y_m, pose.x_m, pose.y_m, pose.theta_rad, e, used.x_m,
+            used.y_m, used.tread_m, tx, ty, tt, setpoint.right_mps, setpoint.left_mps)
