@@ -399,6 +399,16 @@ class CrawlerdConfig(Strict):
     safety: SafetySection = SafetySection()
 
     @model_validator(mode="after")
+    def _fixed_icr_has_its_model(self) -> CrawlerdConfig:
+        """On the vehicle nothing can identify the fixed-icr model: it must be given."""
+        c = self.controller
+        if c.kind == "fixed-icr" and c.fixed_icr.model is None:
+            raise ValueError("controller: kind fixed-icr needs controller.fixed_icr.model "
+                             "(x_m, y_m, tread_m identified offline; identified_on serves "
+                             "crawlerd evaluate --controller fixed-icr only)")
+        return self
+
+    @model_validator(mode="after")
     def _deadlines_fit_the_loop(self) -> CrawlerdConfig:
         """The detectors sample once per cycle and TPDO1 comes once per SYNC (per cycle): a
         timeout under two periods would fire on one late cycle."""

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 from daemon.core.kinematics import VirtualModel, crawler_speeds
 from daemon.core.law import Gains, TrackingErrors, VirtualRobotLaw
@@ -44,6 +45,15 @@ class PurePursuitSettings:
     min_lookahead_m: float = 0.3
     max_lookahead_m: float = 0.9
     along_track_gain_per_s: float = 1.0
+
+
+class Controller(Protocol):
+    """What the loop runs: a setpoint from the desired state, the pose and the model."""
+
+    fixed_model: VirtualModel | None
+
+    def command(self, t: float, desired: DesiredState, pose: Pose,
+                model: VirtualModel) -> CrawlerSetpoint: ...
 
 
 def build_controller(name: str, gains: Gains, tread_m: float, trajectory: SplineTrajectory,

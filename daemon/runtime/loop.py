@@ -12,9 +12,8 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
 
-from daemon.core.kinematics import VirtualModel
+from daemon.core.controllers import Controller
 from daemon.core.limiter import SetpointLimiter
 from daemon.core.trajectory import DesiredState, SplineTrajectory
 from daemon.estimation.interface import Estimate, StateEstimator
@@ -24,22 +23,10 @@ from daemon.runtime.ticker import Ticker
 from daemon.safety.monitor import SafetyMonitor, ramp_down
 from daemon.safety.states import MOVING, State
 from drivers.ports.drives import TrackDrives
-from drivers.ports.samples import CrawlerSetpoint, GnssFix, ImuSample, Pose, TrackSample
+from drivers.ports.samples import CrawlerSetpoint, GnssFix, ImuSample, TrackSample
+from drivers.ports.sensors import SensorSource
 
 ZERO = CrawlerSetpoint(0.0, 0.0)
-
-
-class SensorSource(Protocol):
-    def poll(self) -> list[object]:
-        """Everything that arrived since the last call, decoded; never raises."""
-        ...
-
-
-class Controller(Protocol):
-    fixed_model: VirtualModel | None
-
-    def command(self, t: float, desired: DesiredState, pose: Pose,
-                model: VirtualModel) -> CrawlerSetpoint: ...
 
 
 @dataclass(frozen=True, slots=True)

@@ -19,27 +19,20 @@ from pathlib import Path
 import can
 
 from daemon.config.schema import CrawlerdConfig
-from daemon.core.controllers import build_controller
-from daemon.core.kinematics import ModelLimits
-from daemon.core.limiter import SetpointLimiter
 from daemon.core.trajectory import SplineTrajectory
-from daemon.estimation.ekf import VirtualModelFilter
-from daemon.estimation.interface import StateEstimator
 from daemon.reload.sighup import TuningSlot
 from daemon.runtime.gc_slack import SlackCollector
 from daemon.runtime.loop import ZERO, ControlLoop, CycleRecord, run_fixed_rate
 from daemon.runtime.scheduling import realtime
 from daemon.runtime.stats import LoopStats
 from daemon.runtime.ticker import Ticker
-from daemon.safety.monitor import SafetyMonitor
+from daemon.safety.monitor import SafetyMonitor, ramp_down
 from daemon.safety.states import State
+from daemon.service import assembly
 from daemon.telemetry.writer import TelemetryLog
 from drivers.can.bus import open_can_bus
-from drivers.canopen.drives import CanopenTrackDrives
-from drivers.mavlink.decode import DecoderConfig
-from drivers.mavlink.source import MavlinkSensors
 from drivers.ports.drives import DriveError
-from drivers.ports.samples import GnssFix, ImuSample, Pose
+from drivers.ports.samples import CrawlerSetpoint, GnssFix, ImuSample, Pose
 
 log = logging.getLogger("crawlerd")
 
@@ -65,24 +58,19 @@ class Daemon:
 
     def __init__(self, config: CrawlerdConfig, trajectory: SplineTrajectory,
                  clock: Callable[[], float] = time.monotonic,
-                 bus: can.BusABC | None = None, telemetry: TelemetryLog | None = None) -> None:
+                 bus: can.BusABC | None = None, telemetry: TelemetryLog | None = None
+                 ) -> None:
+        """Every part is built here, before a drive is enabled (daemon/service/assembly.py):
+        what fails to build fails before the vehicle can move."""
         self.config = config
         self.telemetry = telemetry
         self.trajectory = trajectory
         self.clock = clock
+        self.controller = assembly.build_control(config, trajectory)
         self.bus = bus or open_can_bus(**config.can.bus_kwargs())
         self.stats = LoopStats(config.loop.period_s)
-        d = config.drives
-        vmax = config.limits.max_speed_mps
-        self.drives = CanopenTrackDrives(
-            self.bus, d.left_node_id, d.right_node_id, d.units("left", vmax),
-            d.units("right", vmax), clock, heartbeat=d.heartbeat.resolve(),
-            ramps=d.ramps.resolve(), sdo_timeout_s=d.sdo_timeout_s,
-            step_timeout_s=d.step_timeout_s)
-        m = config.mavlink
-        self.sensors = MavlinkSensors(
-            m.connection, clock, source=m.gnss_source,
-            config=DecoderConfig(imu_message=m.imu_message, origin=m.origin()))
+        self.drives = assembly.build_drives(config, self.bus, clock)
+        self.sensors = assembly.build_sensors(config, clock)
         self.stop_requested = threading.Event()
         self.tuning = TuningSlot()  # live reloads (daemon/reload/sighup.py), applied between cycles
         self.start_s: float | None = None
@@ -113,7 +101,16 @@ class Daemon:
         log.info("drives enabled")
 
     def wait_for_sensors(self) -> tuple[GnssFix, ImuSample]:
-        """Block (keeping the drives' heartbeat alive) until a GNSS fix and an IMU sample came."""
+        """Block (keeping the drives' heartbeat alive) until a GNSS fix and an IMU sample came.
+        The drives are enabled by now: if the sensors do not come, they are disabled again
+        before StartError leaves."""
+        try:
+            return self._wait_for_sensors()
+        except BaseException:
+            self.release_drives()
+            raise
+
+    def _wait_for_sensors(self) -> tuple[GnssFix, ImuSample]:
         deadline = self.clock() + self.config.mavlink.sensor_timeout_s
         fix = imu = None
         while fix is None or imu is None:
@@ -163,13 +160,6 @@ class Daemon:
         d = self.trajectory.at(self.trajectory.start_s)
         return Pose(d.x_m, d.y_m, d.theta_rad)
 
-    def make_estimator(self, start_s: float, pose: Pose) -> StateEstimator:
-        """The EKF, started at `pose` (start_point's)."""
-        c = self.config
-        return VirtualModelFilter(c.estimator.filter.resolve(),
-                                  ModelLimits(c.vehicle.tread_m, c.vehicle.track_length_m),
-                                  c.estimator.imu.resolve(), c.loop.period_s, start_s, pose)
-
     def run(self, on_cycle: Callable[[CycleRecord], None] | None = None) -> LoopStats:
         """Track until stopped or the trajectory ends, then ramp to zero and disable.
 
@@ -179,17 +169,14 @@ class Daemon:
         """
         c = self.config
         self.start_s = start_s = self.clock()
-        self.safety = safety = SafetyMonitor(c.safety.resolve(), self.drives,
-                                             self.mavlink_heartbeat_s, start_s)
+        self.safety = safety = assembly.build_safety(c, self.drives, self.mavlink_heartbeat_s,
+                                                     start_s)
         safety.supervisor.ready(start_s)
-        controller = build_controller(
-            c.controller.kind, c.controller.gains.resolve(), c.vehicle.tread_m,
-            self.trajectory, c.controller.pure_pursuit.resolve(), c.controller.fixed_icr.resolve())
         resume_t, pose = self.resume or (self.trajectory.start_s, self.start_pose())
         loop = ControlLoop(
-            self.drives, self.sensors, self.make_estimator(start_s, pose), controller,
-            self.trajectory, SetpointLimiter(c.limits.resolve(), c.loop.period_s),
-            self.stats, start_s, safety)
+            self.drives, self.sensors, assembly.build_estimator(c, start_s, pose),
+            self.controller, self.trajectory, assembly.build_limiter(c), self.stats, start_s,
+            safety)
         loop.elapsed_s = resume_t - self.trajectory.start_s
         self.loop = loop
         log.info("tracking at %.0f Hz", self.config.loop.rate_hz)
@@ -204,19 +191,49 @@ class Daemon:
                 on_cycle(record)
 
         safety.supervisor.start(self.clock())
+        error = None
         try:
             with realtime(c.loop.realtime_priority, c.loop.lock_memory), \
                     SlackCollector(self.clock()) as self.gc_slack:
                 run_fixed_rate(loop, Ticker(self.config.loop.period_s, self.clock),
                                self.stop_requested.is_set, each_cycle, self.clock,
                                self.gc_slack)
+        except Exception as exc:  # a bug must not leave the tracks driving: ramp, disable
+            log.critical("the loop raised %s: ramping the tracks to zero and disabling the "
+                         "drives", type(exc).__name__, exc_info=True)
+            error = f"internal error: {type(exc).__name__}: {exc}"
+            self.ramp_to_zero(loop.limiter.last)
         finally:
-            self.drives.disable()
-            for kept in self.drives.release(RELEASE_TIMEOUT_S):
-                log.warning("%s", kept)
-            self.failure = self.unrecovered_fault()
+            self.release_drives()
+            self.failure = error or self.unrecovered_fault()
             log.info("stopped: %s", self.stats.summary())
         return self.stats
+
+    def ramp_to_zero(self, last: CrawlerSetpoint) -> None:
+        """From `last` to rest at safety.stop_decel_mps2, one setpoint per loop period, on
+        the drives alone (the loop is what failed). A drive that raises ends the ramp: the
+        disable comes next, and the drives' consumer heartbeat backs it."""
+        c = self.config
+        period = c.loop.period_s
+        ticker = Ticker(period, self.clock)
+        setpoint = last
+        while setpoint.right_mps != 0.0 or setpoint.left_mps != 0.0:
+            now, _, _ = ticker.wait()
+            setpoint = ramp_down(setpoint, c.safety.stop_decel_mps2 * period)
+            try:
+                self.drives.poll()
+                self.drives.send(setpoint)
+                self.drives.sync()
+                self.drives.heartbeat(now)
+            except Exception:
+                log.critical("the stop ramp failed: disabling the drives", exc_info=True)
+                return
+
+    def release_drives(self) -> None:
+        """Disable both drives, then stop them watching the daemon's heartbeat once at rest."""
+        self.drives.disable()
+        for kept in self.drives.release(RELEASE_TIMEOUT_S):
+            log.warning("%s", kept)
 
     def unrecovered_fault(self) -> str | None:
         """The cause of the last fault stop if tracking never resumed after it and it could
@@ -240,6 +257,7 @@ class Daemon:
         sup = self.safety.supervisor if self.safety is not None else None
         return {**self.stats.summary(),
                 "state": None if sup is None else str(sup.state),
+                "estimator": None if self.loop is None else type(self.loop.estimator).__name__,
                 "transitions": 0 if sup is None else len(sup.events),
                 "recoveries": 0 if sup is None else sup.recoveries,
                 "can_frames_rx": sum(d.frames_rx for d in drives),

@@ -24,12 +24,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from daemon.config.schema import CrawlerdConfig
-from daemon.core.kinematics import ModelLimits, VirtualModel
-from daemon.core.limiter import SetpointLimiter
-from daemon.estimation.direct_model import DirectModelEstimator
-from daemon.estimation.direct_pose import DirectStateEstimator
-from daemon.estimation.ekf import ImuNoise, VirtualModelFilter
-from daemon.estimation.interface import ESTIMATORS, StateEstimator
+from daemon.core.kinematics import VirtualModel
+from daemon.estimation.ekf import ImuNoise
+from daemon.estimation.interface import StateEstimator
+from daemon.service import assembly
 from drivers.ports.samples import (
     BodyVelocity,
     CrawlerSetpoint,
@@ -58,20 +56,12 @@ NEES_EVERY_S = 1.0
 def make_estimator(name: str, scenario: Scenario, config: CrawlerdConfig, t0: float,
                    pose: Pose) -> StateEstimator:
     """The named estimator for this scenario's vehicle and fitted IMU, starting at `pose`."""
-    dt = config.loop.period_s
-    vehicle = scenario.vehicle
-    limits = ModelLimits(vehicle.tread_m, vehicle.track_length_m)
-    if name == "filter":
-        imu = scenario.sensors.imu
-        noise = ImuNoise(imu.rate_hz, imu.gyro_noise_density_radps_per_rthz,
-                         imu.gyro_bias_sigma_radps, imu.gyro_bias_walk_radps_per_rts)
-        return VirtualModelFilter(config.estimator.filter.resolve(), limits, noise, dt, t0, pose)
-    if name == "direct":
-        c = config.controller
-        model = DirectModelEstimator(limits, c.filter_cutoff_hz, dt, c.hold_min_omega_radps,
-                                     c.hold_min_curvature_per_m)
-        return DirectStateEstimator(model, config.estimator.direct.resolve(), dt, pose)
-    raise ValueError(f"unknown estimator {name!r}: one of {', '.join(ESTIMATORS)}")
+    vehicle, imu = scenario.vehicle, scenario.sensors.imu
+    noise = ImuNoise(imu.rate_hz, imu.gyro_noise_density_radps_per_rthz,
+                     imu.gyro_bias_sigma_radps, imu.gyro_bias_walk_radps_per_rts)
+    return assembly.build_estimator(
+        config, t0, pose, kind=name, imu=noise,
+        limits=assembly.model_limits(config, vehicle.tread_m, vehicle.track_length_m))
 
 
 def initial_guess(p: Pose, config: CrawlerdConfig, rng: np.random.Generator) -> Pose:
@@ -217,7 +207,7 @@ def run_estimated(scenario: Scenario, controller_name: str, config: CrawlerdConf
     dt = config.loop.period_s
     plant = TrackedVehicle(scenario.vehicle, scenario.soil)
     controller = make_controller(controller_name, scenario, config)
-    limiter = SetpointLimiter(config.limits.resolve(), dt)
+    limiter = assembly.build_limiter(config)
     traj = scenario.trajectory
     t0 = traj.start_s
     rng = np.random.default_rng(scenario.sensors.seed)

@@ -10,9 +10,9 @@ from functools import lru_cache
 import numpy as np
 
 from daemon.config.schema import CrawlerdConfig
-from daemon.core.controllers import build_controller
 from daemon.core.kinematics import VirtualModel
 from daemon.core.trajectory import DesiredState
+from daemon.service import assembly
 from drivers.ports.samples import CrawlerSetpoint, Pose
 from sim.plant.params import VehicleParams
 from sim.plant.soil import Soil
@@ -102,8 +102,8 @@ def make_controller(name: str, scenario: Scenario, config: CrawlerdConfig):
     if name == "fixed-icr" and fixed is None:
         soil = load_soils()[c.fixed_icr.identified_on]
         fixed = identify_fixed_model(soil, scenario.vehicle)
-    return build_controller(name, c.gains.resolve(), scenario.vehicle.tread_m,
-                            scenario.trajectory, c.pure_pursuit.resolve(), fixed)
+    return assembly.build_control(config, scenario.trajectory, kind=name,
+                                  tread_m=scenario.vehicle.tread_m, fixed_model=fixed)
 
 
 def row(t, desired, pose, e, controller, model, plant, setpoint) -> tuple[float, ...]:

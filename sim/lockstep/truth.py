@@ -10,9 +10,7 @@ import time
 from collections.abc import Callable
 
 from daemon.config.schema import CrawlerdConfig
-from daemon.core.kinematics import ModelLimits
-from daemon.core.limiter import SetpointLimiter
-from daemon.estimation.direct_model import DirectModelEstimator
+from daemon.service import assembly
 from sim.lockstep.results import (
     RECORD_EVERY,
     RunResult,
@@ -28,14 +26,12 @@ from sim.scenario.files import Scenario
 def run_truth(scenario: Scenario, controller_name: str, config: CrawlerdConfig,
               progress: Callable[[float], None] | None) -> RunResult:
     dt = config.loop.period_s
-    c = config.controller
     vehicle = scenario.vehicle
     plant = TrackedVehicle(vehicle, scenario.soil)
     controller = make_controller(controller_name, scenario, config)
-    limits = ModelLimits(vehicle.tread_m, vehicle.track_length_m)
-    estimator = DirectModelEstimator(limits, c.filter_cutoff_hz, dt, c.hold_min_omega_radps,
-                                     c.hold_min_curvature_per_m)
-    limiter = SetpointLimiter(config.limits.resolve(), dt)
+    limits = assembly.model_limits(config, vehicle.tread_m, vehicle.track_length_m)
+    estimator = assembly.build_direct_model(config, limits)
+    limiter = assembly.build_limiter(config)
     traj = scenario.trajectory
     steps = round(scenario.duration_s / dt)
     trace = Trace()
