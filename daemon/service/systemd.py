@@ -109,8 +109,9 @@ def serve(daemon: Daemon, notify: SdNotify, duration_s: float | None = None,
     """Bring up, wait for the sensors, READY=1, track until stopped; STOPPING=1 at the end.
     With a reloader, SIGHUP re-reads the config file (live tuning, daemon/reload/sighup.py).
 
-    Raises StartError (service.py) when the drives or sensors do not come; call from the
-    main thread (it installs the signal handlers, and restores the old ones on return).
+    Raises StartError (daemon/service/daemon.py) when the drives or sensors do not come;
+    call from the main thread (it installs the signal handlers, and restores the old ones on
+    return).
     """
     if stall_s is None:
         stall_s = float(os.environ.get(STALL_ENV, "5"))
