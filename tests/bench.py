@@ -14,8 +14,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from daemon.config.schema import load_config
+from daemon.config.schema import CrawlerdConfig, load_config
 from daemon.core.trajectory import SplineTrajectory
+from daemon.runtime.floor import measure_floor
 from sim.commands.demo import run_demo
 from sim.lockstep.run import run
 from sim.plant.params import VehicleParams
@@ -23,8 +24,10 @@ from sim.scenario.files import Scenario, load_soils
 from tests.bench_estimator import estimator_step_cost
 from tests.bench_telemetry import telemetry_cost
 from tests.netns import NetnsUnavailable, in_netns, private_netns
+from tests.reload_load import run as run_reloads
 
 ROOT = Path(__file__).resolve().parent.parent
+FLOOR_S = 10.0  # the Ticker alone, after each loop run
 
 
 def sixty_second_scenario() -> Scenario:
@@ -79,11 +82,23 @@ def loop_in_process(config_path: Path, folder: Path) -> dict[str, object]:
     return {
         "loop_period_jitter_p99_us": s["period_jitter_p99_us"],
         "loop_deadline_miss_ratio": round(s["deadline_misses"] / s["cycles"], 5),
+        "cycle_compute_p50_us": s["cycle_compute_p50_us"],
         "cycle_compute_p99_us": s["cycle_compute_p99_us"],
+        **beside_floor(config, s, "loop"),
+        "loop_floor_idle_jitter_p99_us": s["loop_floor_jitter_p99_us"],
         "demo_60s_rms_position_error_m": round(s["rms_position_error_m"], 5),
         "can_bus_load_pct": m["can_bus_load_pct"],
         "encoder_to_setpoint_p99_us": m["encoder_to_setpoint_p99_us"],
     }
+
+
+def beside_floor(config: CrawlerdConfig, summary: dict, key: str) -> dict[str, float]:
+    """The loop's figures against the Ticker alone in this process, at the loop's rate and
+    priority, each cycle busy for the loop's median compute (daemon/runtime/floor.py)."""
+    floor = measure_floor(config.loop.period_s, FLOOR_S, config.loop.realtime_priority,
+                          summary["cycle_compute_p50_us"])
+    return floor.beside(summary["period_jitter_p99_us"],
+                        summary["deadline_misses"] / summary["cycles"], key)
 
 
 MULTICAST_BUS = "{interface: udp_multicast, channel: 239.74.163.2, bitrate: 1000000}"
@@ -122,7 +137,22 @@ def loop_cross_process(config_path: Path, folder: Path) -> dict[str, object]:
     s = json.loads(stats.read_text())
     return {"cross_process_loop_period_jitter_p99_us": s["period_jitter_p99_us"],
             "cross_process_loop_deadline_miss_ratio": round(s["deadline_misses"] / s["cycles"], 5),
-            "cross_process_cycle_compute_p99_us": s["cycle_compute_p99_us"]}
+            "cross_process_cycle_compute_p50_us": s["cycle_compute_p50_us"],
+            "cross_process_cycle_compute_p99_us": s["cycle_compute_p99_us"],
+            **beside_floor(load_config(daemon_cfg), s, "cross_process")}
+
+
+def reload_under_load() -> dict[str, float]:
+    """Live reloads every 20 ms in 1.5 s blocks between 0.5 s quiet ones, 36 s of the demo
+    (tests/reload_load.py): how often the reloading blocks stall (miss one or more
+    deadlines) against the quiet blocks of the same run."""
+    figures = run_reloads(duration_s=36.0, every_s=0.020, block_s=1.5, quiet_s=0.5)
+    loud, quiet = figures["stall_rate_reloading_blocks"], figures["stall_rate_quiet_blocks"]
+    return {"reload_stall_rate_reloading": loud, "reload_stall_rate_quiet": quiet,
+            "reload_stall_ratio": round(loud / quiet, 3) if quiet else
+            (1.0 if loud == 0 else math.inf),
+            "reload_apply_cpu_max_us": figures["apply_cpu_max_us"],
+            "reloads_applied": figures["reloads_applied"]}
 
 
 def main() -> None:
@@ -137,6 +167,7 @@ def main() -> None:
         config_path = sixty_second_config(folder)
         results.update(loop_in_process(config_path, folder))
         results.update(loop_cross_process(config_path, folder))
+    results.update(reload_under_load())
     results["bench_wall_s"] = round(time.perf_counter() - started, 1)
     path = ROOT / "bench-results.json"
     path.write_text(json.dumps(results, indent=2) + "\n")

@@ -248,6 +248,7 @@ def _run(folder: Path, duration_s: float, every_s: float, block_s: float, quiet_
             "reloads_applied": reloader.accepted, "reloads_refused": reloader.refused,
             "reload_log_lines": sum(line.startswith("reload: controller.gains") for line in lines),
             **by_block(cycles, t0, block_s, quiet_s), **analyse(cycles, windows, latencies),
+            "apply_cpu_max_us": round(daemon.tuning.apply_cpu_max_us, 1),
             "failure": daemon.failure}
 
 

@@ -34,6 +34,10 @@ def test_demo_tracks_the_scenario_and_stops(tmp_path):
     assert not {k: v for k, v in s.items() if k.startswith("mavlink_") and v}
     assert s["can_frames_rx"] > 1.5 * s["cycles"]  # a TPDO1 per drive per cycle
     assert (tmp_path / "demo-s_curve.png").exists()
+    # the machine's floor, from the demo's own pre-run, beside the loop's figures
+    assert s["loop_floor_jitter_p99_us"] > 0
+    assert s["loop_jitter_ratio"] == round(
+        s["period_jitter_p99_us"] / s["loop_floor_jitter_p99_us"], 3)
 
 
 @pytest.fixture

@@ -57,6 +57,7 @@ class TuningSlot:
     def __init__(self) -> None:
         self._slot: deque[Pending] = deque(maxlen=1)
         self.applied = 0
+        self.apply_cpu_max_us = 0.0  # the loop thread's CPU time in one plan's swaps, at most
         self.boundary = threading.Event()
         self.boundary_wanted = False
 
@@ -88,7 +89,9 @@ class TuningSlot:
         pending = self.withdraw()
         if pending is None:
             return
+        cpu = time.thread_time()
         pending.plan.apply(loop)
+        self.apply_cpu_max_us = max(self.apply_cpu_max_us, (time.thread_time() - cpu) * 1e6)
         pending.applied_s = now_s
         self.applied += 1
         pending.done.set()

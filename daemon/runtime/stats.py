@@ -72,6 +72,7 @@ class LoopStats:
             "loop_rate_hz": round(1.0 / self.period_s, 3),
             "period_jitter_p99_us": self.jitter.percentile(0.99),
             "period_jitter_max_us": round(self.jitter.max_us, 1),
+            "cycle_compute_p50_us": self.compute.percentile(0.5),
             "cycle_compute_p99_us": self.compute.percentile(0.99),
             "deadline_misses": self.deadline_misses,
             **self.counters,

@@ -27,6 +27,7 @@ import can
 
 from daemon.config.schema import CrawlerdConfig
 from daemon.reload.sighup import Reloader
+from daemon.runtime.floor import measure_floor
 from daemon.runtime.loop import CycleRecord
 from daemon.runtime.scheduling import GIL_SWITCH_S, realtime
 from daemon.service.daemon import Daemon, resolve_scenario_path
@@ -41,6 +42,7 @@ from sim.scenario.files import Scenario, load_scenario
 
 log = logging.getLogger("crawlerd.demo")
 SAMPLE_EVERY = 10  # cycles between recorded samples (10 ms at 1 kHz)
+FLOOR_S = 2.0  # the pre-run measuring the machine's timing floor (daemon/runtime/floor.py)
 
 
 @dataclass
@@ -161,6 +163,8 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
         notifier = can.Notifier(monitor_handle, [monitor], timeout=0.1)
     # two busy threads from the bring-up on (the loop's own hand-over: daemon/runtime/scheduling.py)
     sys.setswitchinterval(GIL_SWITCH_S)
+    # the machine's floor first, the ticker alone at the loop's rate and priority
+    floor = measure_floor(config.loop.period_s, FLOOR_S, config.loop.realtime_priority)
     telemetry_path = out_dir / "telemetry.csv"
     can_log = out_dir / "can.log" if config.telemetry.can_log else None
     daemon = Daemon(config, scenario.trajectory, telemetry=open_telemetry(
@@ -196,6 +200,8 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
                **score(estimates, vehicle.recorder.samples, until), **daemon.summary(),
                "reloads_applied": reloader.accepted, "reloads_refused": reloader.refused,
                "failure": daemon.failure, "telemetry": str(telemetry_path)}
+    summary.update(floor.beside(summary["period_jitter_p99_us"],
+                                summary["deadline_misses"] / max(1, summary["cycles"]), "loop"))
     if monitor is not None:
         summary.update(monitor.summary(config.can.bitrate))
     out_dir.mkdir(parents=True, exist_ok=True)
