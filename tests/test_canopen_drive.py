@@ -144,28 +144,51 @@ def test_setpoints_reach_the_drives_and_feedback_returns_in_si(running):
     assert rig.right.target_velocity_counts < 0  # mirrored motor turns the other way
     assert rig.left.target_velocity_counts < 0
 
-    rig.left.report(belt_speed_mps=-0.29, belt_position_m=1.5)
-    rig.right.report(belt_speed_mps=0.41, belt_position_m=-2.25)
+    before = rig.step(setpoint)
+    rig.left.report(belt_speed_mps=-0.29, belt_position_m=-0.0015)
+    rig.right.report(belt_speed_mps=0.41, belt_position_m=0.00225)
     rig.step(setpoint)  # the drives sample on this cycle's SYNC
     sync_time = rig.clock()
     sample = rig.step(setpoint)
-    assert sample is not None
+    assert sample is not None and before is not None
     assert sample.t_s == sync_time
     assert sample.left_speed_mps == pytest.approx(-0.29, abs=QUANTUM_M)
     assert sample.right_speed_mps == pytest.approx(0.41, abs=QUANTUM_M)
-    assert sample.left_position_m == pytest.approx(1.5, abs=QUANTUM_M)
-    assert sample.right_position_m == pytest.approx(-2.25, abs=QUANTUM_M)
+    assert sample.left_position_m - before.left_position_m == pytest.approx(
+        -0.0015, abs=QUANTUM_M)
+    assert sample.right_position_m - before.right_position_m == pytest.approx(
+        0.00225, abs=QUANTUM_M)
 
 
 def test_position_stays_continuous_across_the_drive_counter_wrap(running):
     rig = running
     wrap_m = 2**31 / LEFT_UNITS.counts_per_m  # ≈ 16.5 km of belt
-    for position in (wrap_m - 0.01, wrap_m + 0.01):
-        rig.left.report(0.0, position)
+    samples = []
+    for position in (wrap_m - 0.002, wrap_m - 0.001, wrap_m + 0.001):  # 1 m/s of belt
+        rig.left.report(1.0, position)
         rig.step()
+        samples.append(rig.step())
+    assert samples[2].left_position_m - samples[1].left_position_m == pytest.approx(
+        0.002, abs=QUANTUM_M)
+    assert rig.drives.status().left.position_jumps == 1  # from 0 to 16.5 km: the first step
+
+
+def test_a_power_cycled_drive_re_anchors_the_odometry_without_a_jump(running):
+    """The drive's counter restarts (at 0, here from 2 m of belt) while the track runs at
+    0.4 m/s: the position the daemon sees keeps advancing at the reported speed, and the
+    step is counted, not taken as 2 m of travel in a millisecond."""
+    rig = running
+    position_m, positions = 2.0, []
+    for k in range(40):
+        position_m += 0.4 * CYCLE_S
+        rig.left.report(0.4, position_m if k < 20 else position_m - 2.0)
         sample = rig.step()
-    assert sample is not None
-    assert sample.left_position_m == pytest.approx(wrap_m + 0.01, abs=QUANTUM_M)
+        if sample is not None:
+            positions.append(sample.left_position_m)
+    steps = [b - a for a, b in itertools.pairwise(positions)]
+    assert len(steps) > 15
+    assert max(abs(step) for step in steps) < 0.4 * 2 * CYCLE_S + QUANTUM_M
+    assert rig.drives.status().left.position_jumps == 2  # 0 → 2 m at the start, then back
 
 
 def test_setpoints_are_limited_and_nonfinite_ones_stop(running):

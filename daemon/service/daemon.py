@@ -263,6 +263,7 @@ class Daemon:
                 "can_frames_rx": sum(d.frames_rx for d in drives),
                 "can_frames_tx": sum(d.frames_tx for d in drives),
                 "rejected_frames": sum(d.rejected for d in drives),
+                "position_jumps": sum(d.position_jumps for d in drives),
                 **self.rejections(),
                 **self.gc_counts(),
                 **(self.telemetry.counters() if self.telemetry is not None else {}),

@@ -65,6 +65,9 @@ _NOT_AT_REST = frozenset({State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE,
                           State.FAULT_REACTION_ACTIVE, State.UNKNOWN})
 """A drive in these may still move (UNKNOWN: no statusword yet): release() keeps watching."""
 _NOTIFIER_TIMEOUT_S = 0.005  # how long stopping bring_up's notifier may take
+# The shortest time a TPDO1 position step is judged over (_Drive._travel): 10 ms at the
+# feedback plausibility speed (5 m/s) is 5 cm of belt.
+JUMP_WINDOW_S = 0.01
 
 
 @dataclass(frozen=True, slots=True)
@@ -220,7 +223,8 @@ class _Drive:
     __slots__ = (
         "bus", "bus_counters", "clamped", "clock", "controlword", "emcy_code", "emcy_count",
         "fresh", "last_feedback_s",
-        "last_heartbeat_s", "limit_mps", "node", "node_id", "position_counts", "raw_position",
+        "last_heartbeat_s", "limit_mps", "node", "node_id", "position_counts", "position_jumps",
+        "raw_position",
         "rejected", "rpdo", "rx", "speed_mps", "state", "state_changed", "statusword", "tx",
         "units",
     )
@@ -242,8 +246,9 @@ class _Drive:
         self.statusword: int | None = None
         self.state = State.UNKNOWN
         self.speed_mps = 0.0
-        self.position_counts = 0
+        self.position_counts = 0.0
         self.raw_position: int | None = None
+        self.position_jumps = 0
         self.fresh = False
         self.emcy_code: int | None = None
         self.emcy_count = 0
@@ -279,15 +284,30 @@ class _Drive:
             self.rejected += 1
             return
         velocity, raw = decoded
+        now = self.clock()
         if self.raw_position is None:
             self.position_counts = raw
         else:
-            self.position_counts += cia402.delta_i32(raw, self.raw_position)
+            self.position_counts += self._travel(cia402.delta_i32(raw, self.raw_position),
+                                                 velocity, now)
         self.raw_position = raw
         self.speed_mps = velocity / self.units.counts_per_m
         self.fresh = True
-        self.last_feedback_s = self.clock()
+        self.last_feedback_s = now
         self.rx += 1
+
+    def _travel(self, step: int, velocity: int, now: float) -> float:
+        """The belt travel since the last TPDO1, in counts. A step no belt could make in the
+        time (|step| beyond the feedback plausibility speed over that time, at least over
+        JUMP_WINDOW_S so that frames received back to back are not judged on their spacing)
+        is the drive's counter starting again (a power-cycled drive, a replaced encoder):
+        the odometry re-anchors on the new counter, and the travel in between is taken from
+        the reported speed, so the position the daemon sees does not jump."""
+        dt = now - self.last_feedback_s if self.last_feedback_s is not None else 0.0
+        if abs(step) <= self.units.feedback_limit_counts * max(dt, JUMP_WINDOW_S):
+            return step
+        self.position_jumps += 1
+        return velocity * dt
 
     def on_tpdo2(self, msg: can.Message) -> None:
         """Statusword. A drive that leaves operation enabled by itself (fault, its heartbeat
@@ -341,6 +361,7 @@ class _Drive:
             frames_tx=self.tx,
             rejected=self.rejected,
             clamped=self.clamped,
+            position_jumps=self.position_jumps,
             last_feedback_s=self.last_feedback_s,
             last_heartbeat_s=self.last_heartbeat_s,
         )

@@ -47,6 +47,7 @@ class DriveStatus:
     frames_tx: int
     rejected: int  # frames or setpoints refused (bad DLC, out of range, non-finite)
     clamped: int  # setpoints limited to the configured speed range
+    position_jumps: int  # feedback positions no belt could reach in the time: re-anchored
     last_feedback_s: float | None  # injected clock at the last accepted speed/position
     last_heartbeat_s: float | None  # injected clock at the drive's last heartbeat
 
