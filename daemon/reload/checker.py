@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import select
 import subprocess
 import sys
 from pathlib import Path
@@ -24,12 +25,17 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from daemon.config.schema import CrawlerdConfig
 
+# How long a reload waits for the checker's answer: a parse takes milliseconds of idle CPU,
+# its start about 1.5 s; past this the machine has none to give, and the reload is refused.
+CHECK_TIMEOUT_S = 30.0
+
 
 class ConfigChecker:
     """The daemon's side: start the child, ask it for one file at a time."""
 
-    def __init__(self) -> None:
+    def __init__(self, timeout_s: float = CHECK_TIMEOUT_S) -> None:
         self.proc: subprocess.Popen[str] | None = None
+        self.timeout_s = timeout_s
 
     def start(self) -> None:
         env = {k: v for k, v in os.environ.items()
@@ -53,9 +59,15 @@ class ConfigChecker:
         try:
             self.proc.stdin.write(json.dumps(str(path)) + "\n")
             self.proc.stdin.flush()
-            answer = self.proc.stdout.readline()
+            ready, _, _ = select.select([self.proc.stdout], [], [], self.timeout_s)
+            answer = self.proc.stdout.readline() if ready else None
         except OSError:
             answer = ""
+        if answer is None:
+            self.kill()
+            raise ConfigError(f"{path}: the config checker did not answer within "
+                              f"{self.timeout_s:g} s (it runs on idle CPU only, and the "
+                              "machine had none); retried on the next reload")
         if not answer:
             self.close()
             raise ConfigError(f"{path}: the config checker process ended; retried on the "
@@ -70,6 +82,12 @@ class ConfigChecker:
         if answer[0] == "E":
             raise ConfigError(json.loads(answer[1:]))
         return CrawlerdConfig.model_validate_json(answer[1:])
+
+    def kill(self) -> None:
+        """End a child that does not answer: the next request starts a fresh one."""
+        if self.proc is not None:
+            self.proc.kill()
+        self.close()
 
     def close(self) -> None:
         proc, self.proc = self.proc, None
