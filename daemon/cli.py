@@ -56,6 +56,7 @@ def _check_config(args: argparse.Namespace) -> int:
 
     from daemon.config.schema import DynamicsGains, load_config
     from daemon.config.trajectory_file import load_trajectory
+    from daemon.reload.rules import live_keys
     from daemon.service.daemon import resolve_scenario_path
     from daemon.service.figures import derived_figures
 
@@ -73,6 +74,10 @@ def _check_config(args: argparse.Namespace) -> int:
     print("# derived (at the trajectory's mean speed unless the gains name one):")
     for key, value in derived_figures(config, round(speed, 3)).items():
         print(f"#   {key}: {value}")
+    print("# live (SIGHUP applies them while the vehicle drives; every other key is locked "
+          "until a restart):")
+    for line in live_keys(config):
+        print(f"#   {line}")
     return 0
 
 

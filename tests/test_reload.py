@@ -16,7 +16,8 @@ from daemon.config.schema import load_config
 from daemon.core.kinematics import ModelLimits
 from daemon.core.law import Gains, VirtualRobotLaw
 from daemon.core.limiter import SetpointLimiter
-from daemon.estimation.ekf import FilterTuning, VirtualModelFilter
+from daemon.estimation.ekf import VirtualModelFilter
+from daemon.estimation.tuning import EstimatorTuning, FilterTuning
 from daemon.reload.rules import (
     RULES,
     UNDECLARED,
@@ -39,13 +40,16 @@ SCENARIO = config_dir() / "scenarios" / "s_curve.yaml"
 NEW_GAINS = Gains(4.0, 3.0, 2.0)
 
 
+LOOSE = {"scenario: scenarios/s_curve.yaml": f"scenario: {SCENARIO}",
+         "consumer_timeout_s: 0.3 ": "consumer_timeout_s: 2.0 "}
+
+
 def write_config(path: Path, **replace: str) -> Path:
     """default.yaml with its scenario made absolute, a loose heartbeat consumer (a busy
-    machine must not quick-stop the drives mid-test), and `old=new` line edits."""
-    text = DEFAULT.read_text().replace(
-        "scenario: scenarios/s_curve.yaml", f"scenario: {SCENARIO}").replace(
-        "consumer_timeout_s: 0.1 ", "consumer_timeout_s: 2.0 ")
-    for old, new in replace.items():
+    machine must not quick-stop the drives mid-test), and `old=new` line edits, each of
+    which must find its line."""
+    text = DEFAULT.read_text()
+    for old, new in {**LOOSE, **replace}.items():
         assert old in text, old
         text = text.replace(old, new)
     path.write_text(text)
@@ -68,7 +72,16 @@ def test_gain_limit_and_filter_changes_are_one_plan_with_a_line_per_key(tmp_path
         "reload: controller.gains.ktheta 0.81 → 2.0",
         "reload: limits.max_accel_mps2 3.0 → 2.0",
         "reload: estimator.filter.gate_probability 0.999 → 0.99"]
-    assert len(plan.swaps) == 3  # gains, limits, filter: one swap each
+    assert set(plan.tuning) == {"controller", "limits", "estimator"}  # one retune each
+
+
+def test_the_loose_heartbeat_edit_applies(tmp_path):
+    """The real-time runs below need drives that outlast a busy machine's stalls: the edit
+    of default.yaml's consumer timeout took (write_config also refuses an edit that finds
+    no line)."""
+    loaded = load_config(write_config(tmp_path / "a.yaml"))
+    assert loaded.drives.heartbeat.consumer_timeout_s == 2.0
+    assert loaded.trajectory.scenario == str(SCENARIO)
 
 
 def test_a_locked_key_refuses_the_whole_file_naming_key_values_and_reason(tmp_path):
@@ -87,18 +100,45 @@ def test_a_locked_key_refuses_the_whole_file_naming_key_values_and_reason(tmp_pa
         "crawlerd to change it")
 
 
-def test_every_key_of_the_schema_is_decided_and_undeclared_keys_are_locked():
+def test_every_key_of_the_schema_is_live_or_locked_with_a_reason_and_others_are_locked():
+    """The rules come from the schema's own markers: every key that can hold a value (both
+    gain forms, the fixed-icr model, null sections) carries one, with its reason."""
     from daemon.config.schema import CrawlerdConfig
+    from daemon.config.settings import markers
 
+    keys = [(key, m) for key, m, holds_value in markers(CrawlerdConfig) if holds_value]
+    assert len(keys) > 100
+    for key, m in keys:
+        assert m is not None and m.reason.strip(), (
+            f"{key}: define it with setting(..., live=<why> or locked=<why>)")
+        assert rule_for(key) == Rule(key, m.live, m.reason)
     for key, _ in flatten(CrawlerdConfig().model_dump()):
-        assert rule_for(key).reason != UNDECLARED, (
-            f"{key}: add a Rule to daemon/reload/rules.py RULES, live or locked, with its reason")
+        assert rule_for(key).reason != UNDECLARED, key
+    assert rule_for("controller.fixed_icr.model.x_m").reason == rule_for(
+        "controller.fixed_icr.model").reason
     assert not rule_for("newsection.key").live
     assert rule_for("newsection.key").reason == UNDECLARED
     assert rule_for("estimator.filter.gate_probability").live
-    assert not rule_for("estimator.filter.history_s").live  # the longer prefix wins
-    extended = [*RULES, Rule("newsection", "a test's own rule", lambda c: lambda loop: None)]
-    assert rule_for("newsection.key", extended).live
+    assert not rule_for("estimator.filter.history_s").live
+    assert rule_for("newsection.key", {**RULES, "newsection": Rule("newsection", True, "a "
+                                                                   "test's own")}).live
+
+
+def test_every_section_with_a_live_key_converts_to_a_keyword_of_the_loops_retune():
+    """A live key is applied by `getattr(config, section).resolve()` handed to
+    ControlLoop.retune under the section's name: a section marked live without that would
+    fail on the loop thread."""
+    import inspect
+
+    from daemon.config.schema import CrawlerdConfig
+    from daemon.runtime.loop import ControlLoop
+
+    live = {key.partition(".")[0] for key, rule in RULES.items() if rule.live}
+    assert live == {"controller", "limits", "estimator"}
+    keywords = inspect.signature(ControlLoop.retune).parameters
+    for name in live:
+        assert name in keywords
+        getattr(CrawlerdConfig(), name).resolve()
 
 
 def test_a_speed_limit_above_the_start_value_is_refused_below_it_accepted(tmp_path):
@@ -123,7 +163,8 @@ def test_a_filter_retune_keeps_its_state_and_changes_its_noise():
     x, P = list(ekf.x), ekf.P.copy()
     noisier = imu.__class__(imu.rate_hz, 4 * imu.gyro_noise_density_radps_per_rthz,
                             imu.gyro_bias_sigma_radps, imu.gyro_bias_walk_radps_per_rts)
-    ekf.retune(FilterTuning.of(settings, noisier))
+    ekf.retune(EstimatorTuning(FilterTuning.of(settings, noisier),
+                               config.estimator.direct.resolve()))
     assert ekf.x == x and (ekf.P == P).all()
     assert ekf._r_gyro == pytest.approx(16 * FilterTuning.of(settings, imu).r_gyro)
 
@@ -135,6 +176,77 @@ def test_a_limiter_retune_keeps_the_last_setpoint_and_takes_the_new_step():
     last = limiter.last
     limiter.retune(config.limits.model_copy(update={"max_accel_mps2": 10.0}).resolve())
     assert limiter.last == last and limiter.step_mps == pytest.approx(0.01)
+
+
+FIXED_MODEL = {"identified_on: loose_sand": "identified_on: loose_sand\n"
+                                            "    model: {x_m: 0.05, y_m: 0.01, tread_m: 0.4}"}
+
+
+@pytest.mark.parametrize("kind", ["proposed", "conventional", "fixed-icr", "pure-pursuit"])
+def test_a_reload_reaches_the_running_controller_through_retune(tmp_path, kind):
+    """The loop as Daemon.run builds it, on emulated drives: the plan of a gain (and
+    lookahead) edit, applied as TuningSlot applies it, changes what the running controller
+    commands to what a controller built with the new settings commands."""
+    from daemon.core.controllers import build_controller
+    from daemon.core.kinematics import VirtualModel
+    from tests import bad_input as bi
+
+    kind_edit = {"kind: proposed": f"kind: {kind}", **FIXED_MODEL}
+    lookahead = {"  fixed_icr:": "  pure_pursuit: {lookahead_time_s: 0.5}\n  fixed_icr:"}
+    old = load_config(write_config(tmp_path / "a.yaml", **kind_edit))
+    new = load_config(write_config(tmp_path / "b.yaml", **kind_edit, **NEW_GAINS_EDIT,
+                                   **lookahead))
+    rig = bi.make_loop_rig(old)
+    try:
+        for _ in range(20):
+            rig.cycle()
+        trajectory = rig.loop.trajectory
+        desired = trajectory.at(trajectory.start_s + 2.0)
+        pose = Pose(desired.x_m - 0.05, desired.y_m + 0.03, desired.theta_rad + 0.02)
+        model = VirtualModel(0.02, -0.01, 0.36)
+
+        def command(controller):
+            return controller.command(2.0, desired, pose, model)
+
+        def built(config):
+            c = config.controller
+            return build_controller(kind, c.gains.resolve(), config.vehicle.tread_m,
+                                    trajectory, c.pure_pursuit.resolve(),
+                                    c.fixed_icr.resolve())
+
+        assert command(rig.loop.controller) == command(built(old))
+        plan = plan_reload(old, new)
+        assert isinstance(plan, Plan)
+        rig.loop.limiter.reset()
+        plan.apply(rig.loop)
+        assert command(rig.loop.controller) == command(built(new)) != command(built(old))
+        rig.cycle()  # and the loop runs on
+    finally:
+        rig.close()
+
+
+def test_a_reload_reaches_either_estimator_through_retune(tmp_path):
+    """The EKF takes the filter's part of the tuning, the direct method its gains."""
+    from daemon.estimation.direct_model import DirectModelEstimator
+    from daemon.estimation.direct_pose import DirectStateEstimator
+    from daemon.estimation.tuning import chi2_2_ppf
+
+    old = load_config(write_config(tmp_path / "a.yaml"))
+    new = load_config(write_config(tmp_path / "b.yaml",
+                                   **{"gate_probability: 0.999": "gate_probability: 0.99",
+                                      "position_gain: 0.3": "position_gain: 0.5"}))
+    plan = plan_reload(old, new)
+    assert isinstance(plan, Plan) and set(plan.tuning) == {"estimator"}
+    tuning = plan.tuning["estimator"]
+    limits = ModelLimits(0.34, 0.55)
+    ekf = VirtualModelFilter(old.estimator.filter.resolve(), limits,
+                             old.estimator.imu.resolve(), 0.001, 0.0, Pose(0.0, 0.0, 0.0))
+    ekf.retune(tuning)
+    assert ekf._gate2 == pytest.approx(chi2_2_ppf(0.99))
+    direct = DirectStateEstimator(DirectModelEstimator(limits, 10.0, 0.001, 0.01, 0.02),
+                                  old.estimator.direct.resolve(), 0.001, Pose(0.0, 0.0, 0.0))
+    direct.retune(tuning)
+    assert direct.gains == new.estimator.direct.resolve()
 
 
 # -- the reload path, from the file, against the simulated vehicle ------------------------
@@ -264,7 +376,7 @@ def test_hundreds_of_reloads_in_a_real_time_run_cost_the_loop_little_cpu_each():
     machine; the checker runs at SCHED_BATCH nice 10, on idle CPU only, so with the
     machine's cores taken by other work fewer complete (617 seen at a load average of 4.8
     on 2 cores), and the test asks for 200. What the loop thread pays for one is its CPU
-    time in the plan's swaps: a few attribute assignments (94 µs at most seen under that
+    time in the plan's retunes: a few attribute assignments (94 µs at most seen under that
     load), held under a quarter of the 1 ms period. Thread CPU time does not grow with
     other processes' load, so the bound holds on a busy machine; whether the reloading
     blocks stall more often than the quiet ones depends on that load, and is

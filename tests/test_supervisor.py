@@ -13,6 +13,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from daemon.config.schema import SafetySection
 from daemon.core.kinematics import VirtualModel
 from daemon.estimation.interface import Estimate
 from daemon.safety.detectors import (
@@ -20,7 +21,6 @@ from daemon.safety.detectors import (
     Fault,
     FaultDetectors,
     Observation,
-    SafetySettings,
     position_sigma,
 )
 from daemon.safety.monitor import ramp_down
@@ -28,7 +28,7 @@ from daemon.safety.states import State, Supervisor
 from drivers.ports.drives import BusHealth, DriveHealth
 from drivers.ports.samples import BodyVelocity, CrawlerSetpoint, ImuSample, Pose
 
-S = SafetySettings()
+S = SafetySection().resolve()  # the shipped defaults
 PERIOD = 0.001
 
 

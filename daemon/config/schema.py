@@ -1,5 +1,11 @@
 """The daemon's configuration schema (one YAML file per vehicle); defaults are the paper's.
 
+Every setting is defined here once, by `setting(...)` (daemon/config/settings.py): its type
+and bounds, unit (in its name), default, description, and whether a reload may change it
+(live) or not (locked), with the reason. The runtime takes a section's values through that
+section's one converter, `resolve()`, into its plain typed dataclass (no defaults there);
+the reload rules (daemon/reload/rules.py) are derived from the markers.
+
 Sections: vehicle geometry the controller knows, loop rate, controller (gains given
 directly or as dynamics at a nominal speed), setpoint limits, the CAN bus (python-can's own
 setting names), the track drives, the MAVLink sensor link, and the trajectory to follow.
@@ -14,32 +20,68 @@ import can
 from pydantic import Discriminator, Field, Tag, field_validator, model_validator
 
 from daemon.config.paths import config_dir
+from daemon.config.settings import setting
 from daemon.config.yamlconf import TAG_PREFIX, Strict, load
-from daemon.core.controllers import PurePursuitSettings
+from daemon.core.controllers import ControllerTuning, PurePursuitSettings
 from daemon.core.kinematics import VirtualModel
 from daemon.core.law import Gains
 from daemon.core.limiter import SetpointLimits
-from daemon.estimation.direct_pose import ComplementaryGains
-from daemon.estimation.ekf import FilterSettings, ImuNoise
+from daemon.estimation.tuning import (
+    ComplementaryGains,
+    EstimatorTuning,
+    FilterSettings,
+    FilterTuning,
+    ImuNoise,
+)
 from daemon.safety.detectors import SafetySettings
 from drivers.canopen.cia402 import DriveUnits
 from drivers.canopen.drives import HeartbeatSettings, ProfileRamps
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+NodeId = Annotated[int, Field(ge=1, le=127)]
+
+# Why a section's keys are locked (or live), where one reason holds for several keys.
+_GEOMETRY = ("the geometry bounds the estimator's model (§4.3 limits) and is the conventional "
+             "and pure-pursuit controllers' ideal model, both built at start")
+_GAINS = "eq. 15's gains: the law reads them every cycle"
+_PURE_PURSUIT = "the pure-pursuit lookahead and along-track gain: read every cycle"
+_FIXED_ICR = ("the fixed-icr baseline's model, identified offline, is part of the controller "
+              "built at start")
+_HOLD = "the direct method's hold threshold, built into its observer at start (crawlerd evaluate)"
+_LIMITS = "the limiter's saturation and per-cycle step"
+_BUS = "the bus is opened at start"
+_DRIVES = "node ids, units, heartbeats and ramps are set up in the drives over SDO at bring-up"
+_BRING_UP = "a timeout of the bring-up, which runs once, at start"
+_LINK = "the sensor link is opened, and its local frame anchored, at start"
+_FILTER = "the EKF's noise densities, gates and parameter variance caps"
+_START_ONLY = "a prior of the start pose: spent once the filter runs"
+_IMU = "the gyro's noise and bias figures the EKF assumes"
+_DIRECT = "the direct method's per-fix gains"
+_TELEMETRY = ("the log files and the writer's buffer are set up at start, the CAN log's "
+              "listener attached to the bus then")
+_SAFETY = ("the fault detectors are armed with their deadlines and windows at start (and "
+           "checked against the loop period): a deadline changed under a running detector "
+           "could miss a fault or invent one")
 
 
 class VehicleSection(Strict):
-    tread_m: Positive = 0.34
-    track_length_m: Positive = 0.55
-    track_width_m: Positive = 0.08
+    tread_m: Positive = setting(0.34, "T, between the track centre lines", locked=_GEOMETRY)
+    track_length_m: Positive = setting(0.55, "L, the tracks' contact length", locked=_GEOMETRY)
+    track_width_m: Positive = setting(0.08, "b, a track's width", locked=_GEOMETRY)
 
 
 class LoopSection(Strict):
-    rate_hz: Annotated[float, Field(ge=10, le=5000, allow_inf_nan=False)] = 1000.0
-    # 0: normal scheduling; 1-99: SCHED_FIFO for the loop thread (daemon/runtime/scheduling.py)
-    realtime_priority: Annotated[int, Field(ge=0, le=99)] = 0
-    lock_memory: bool = False  # mlockall: no page faults inside a cycle
+    rate_hz: Annotated[float, Field(ge=10, le=5000, allow_inf_nan=False)] = setting(
+        1000.0, "the control loop's rate (the paper's 1 ms period)",
+        locked="the period is the ticker's, the limiter's per-cycle step and the filter's time "
+               "base, all built at start")
+    realtime_priority: Annotated[int, Field(ge=0, le=99)] = setting(
+        0, "0: normal scheduling; 1-99: SCHED_FIFO for the loop thread "
+           "(daemon/runtime/scheduling.py)",
+        locked="the loop thread's scheduling is set once, as it starts")
+    lock_memory: bool = setting(False, "mlockall: no page faults inside a cycle",
+                                locked="the memory is locked once, at start")
 
     @property
     def period_s(self) -> float:
@@ -49,9 +91,10 @@ class LoopSection(Strict):
 class DirectGains(Strict):
     """K_x [1/s], K_y [1/m²], K_θ [1/m] of eq. 15 (paper: 1, 1, 0.81)."""
 
-    kx: Positive = 1.0
-    ky: Positive = 1.0
-    ktheta: Positive = 0.81
+    kx: Positive = setting(1.0, "K_x of eq. 15, 1/s", live=_GAINS)
+    ky: Positive = setting(1.0, "K_y of eq. 15, 1/m²", live=_GAINS)
+    ktheta: Positive = setting(0.81, "K_θ of eq. 15, 1/m (the paper's: damping 0.405)",
+                               live=_GAINS)
 
     def resolve(self) -> Gains:
         return Gains(self.kx, self.ky, self.ktheta)
@@ -60,10 +103,14 @@ class DirectGains(Strict):
 class DynamicsGains(Strict):
     """The same law given as along-track time constant, damping and natural frequency."""
 
-    time_constant_s: Positive
-    damping: Annotated[float, Field(gt=0, le=5, allow_inf_nan=False)]
-    natural_frequency_radps: Positive
-    nominal_speed_mps: Positive
+    time_constant_s: Positive = setting(..., "1/K_x: the along-track error's time constant",
+                                        live=_GAINS)
+    damping: Annotated[float, Field(gt=0, le=5, allow_inf_nan=False)] = setting(
+        ..., "ζ = K_θ/(2√K_y) of the lateral and heading error", live=_GAINS)
+    natural_frequency_radps: Positive = setting(
+        ..., "ω_n = V√K_y of the lateral and heading error at nominal_speed_mps", live=_GAINS)
+    nominal_speed_mps: Positive = setting(..., "the speed V the dynamics are given at",
+                                          live=_GAINS)
 
     def resolve(self) -> Gains:
         return Gains.from_dynamics(self.time_constant_s, self.damping,
@@ -73,17 +120,23 @@ class DynamicsGains(Strict):
 class FixedModelSection(Strict):
     """A virtual model (x_ō, y_ō, T̄) identified offline."""
 
-    x_m: Annotated[float, Field(allow_inf_nan=False)]
-    y_m: Annotated[float, Field(allow_inf_nan=False)]
-    tread_m: Positive
+    x_m: Annotated[float, Field(allow_inf_nan=False)] = setting(
+        ..., "x_ō, the virtual centre's offset along the vehicle's x (forward) axis",
+        locked=_FIXED_ICR)
+    y_m: Annotated[float, Field(allow_inf_nan=False)] = setting(
+        ..., "y_ō, the virtual centre's offset along the vehicle's y (left) axis",
+        locked=_FIXED_ICR)
+    tread_m: Positive = setting(..., "T̄, the virtual tread", locked=_FIXED_ICR)
 
 
 class FixedIcrSection(Strict):
     """The `fixed-icr` baseline's constant model: given, or (offline evaluation only)
     identified by the simulator on the soil `identified_on`."""
 
-    identified_on: str = "loose_sand"
-    model: FixedModelSection | None = None
+    identified_on: str = setting("loose_sand", "the soil (config/soils.yaml) crawlerd "
+                                 "evaluate identifies the model on", locked=_FIXED_ICR)
+    model: FixedModelSection | None = setting(None, "the identified model; null: identify it "
+                                              "(crawlerd evaluate only)", locked=_FIXED_ICR)
 
     def resolve(self) -> VirtualModel | None:
         m = self.model
@@ -91,10 +144,13 @@ class FixedIcrSection(Strict):
 
 
 class PurePursuitSection(Strict):
-    lookahead_time_s: Positive = 1.5
-    min_lookahead_m: Positive = 0.3
-    max_lookahead_m: Positive = 0.9
-    along_track_gain_per_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 1.0
+    """Nav2 Regulated Pure Pursuit's defaults: lookahead = speed × 1.5 s within [0.3, 0.9] m."""
+
+    lookahead_time_s: Positive = setting(1.5, "lookahead = speed × this", live=_PURE_PURSUIT)
+    min_lookahead_m: Positive = setting(0.3, "the shortest lookahead", live=_PURE_PURSUIT)
+    max_lookahead_m: Positive = setting(0.9, "the longest lookahead", live=_PURE_PURSUIT)
+    along_track_gain_per_s: NonNegative = setting(
+        1.0, "speed correction per metre of along-track error", live=_PURE_PURSUIT)
 
     def resolve(self) -> PurePursuitSettings:
         return PurePursuitSettings(**self.model_dump())
@@ -114,20 +170,33 @@ GainsForm = Annotated[
 
 
 class ControllerSection(Strict):
-    kind: Literal["proposed", "conventional", "fixed-icr", "pure-pursuit"] = "proposed"
+    kind: Literal["proposed", "conventional", "fixed-icr", "pure-pursuit"] = setting(
+        "proposed", "the controller (README, Controllers)",
+        locked="another controller mid-track would jump the command: stop, then start with it")
     gains: GainsForm = DirectGains()
-    filter_cutoff_hz: Positive = 10.0
-    hold_min_omega_radps: Positive = 0.01
-    hold_min_curvature_per_m: Positive = 0.02
+    filter_cutoff_hz: Positive = setting(
+        10.0, "low-pass on the observed motion before eq. 6 (§4.3)",
+        locked="the direct method's low-pass is built for its cut-off at start "
+               "(crawlerd evaluate)")
+    hold_min_omega_radps: Positive = setting(
+        0.01, "below this yaw rate eq. 6 is not evaluated: the model is held", locked=_HOLD)
+    hold_min_curvature_per_m: Positive = setting(
+        0.02, "... nor below this yaw rate per m/s of track speed", locked=_HOLD)
     fixed_icr: FixedIcrSection = FixedIcrSection()
     pure_pursuit: PurePursuitSection = PurePursuitSection()
 
+    def resolve(self) -> ControllerTuning:
+        """What a live reload hands the running controller."""
+        return ControllerTuning(self.gains.resolve(), self.pure_pursuit.resolve())
+
 
 class LimitsSection(Strict):
-    # At most the drives' feedback plausibility limit (DriveUnits.feedback_limit_mps): faster,
-    # the daemon would refuse the feedback of the speeds it commands (and DriveUnits raised).
-    max_speed_mps: Annotated[float, Field(gt=0, le=5.0, allow_inf_nan=False)] = 1.5
-    max_accel_mps2: Positive = 3.0
+    max_speed_mps: Annotated[float, Field(gt=0, le=5.0, allow_inf_nan=False)] = setting(
+        1.5, "belt speed; at most the drives' feedback plausibility limit "
+             "(DriveUnits.feedback_limit_mps): faster, the daemon would refuse the feedback of "
+             "the speeds it commands. A reload may lower it, not raise it above its value at "
+             "start (the drives' own setpoint clamp)", live=_LIMITS)
+    max_accel_mps2: Positive = setting(3.0, "belt acceleration", live=_LIMITS)
 
     def resolve(self) -> SetpointLimits:
         return SetpointLimits(self.max_speed_mps, self.max_accel_mps2)
@@ -136,9 +205,12 @@ class LimitsSection(Strict):
 class CanSection(Strict):
     """python-can bus settings, named as python-can names them."""
 
-    interface: str = "virtual"
-    channel: str = "crawlerd"
-    bitrate: Annotated[int, Field(ge=10_000, le=1_000_000)] = 1_000_000
+    interface: str = setting("virtual", "python-can interface: virtual (the demo's "
+                             "in-process bus), socketcan on a vehicle", locked=_BUS)
+    channel: str = setting("crawlerd", "python-can channel (can0 on a vehicle)", locked=_BUS)
+    bitrate: Annotated[int, Field(ge=10_000, le=1_000_000)] = setting(
+        1_000_000, "bit/s; equal to the interface's own (systemd/80-can0.network)",
+        locked=_BUS)
 
     @field_validator("interface")
     @classmethod
@@ -154,10 +226,17 @@ class CanSection(Strict):
 class HeartbeatSection(Strict):
     """CiA 301 heartbeats: the daemon's (watched by the drives) and the drives' own."""
 
-    daemon_node_id: Annotated[int, Field(ge=1, le=127)] = 127
-    producer_period_s: Positive = 0.01
-    consumer_timeout_s: Positive = 0.1
-    drive_period_s: Annotated[float, Field(ge=0.001, le=65.535, allow_inf_nan=False)] = 0.1
+    daemon_node_id: NodeId = setting(127, "the node id the daemon's heartbeat comes from",
+                                     locked=_DRIVES)
+    producer_period_s: Positive = setting(0.01, "the daemon's heartbeat period",
+                                          locked=_DRIVES)
+    consumer_timeout_s: Positive = setting(
+        0.1, "a drive quick-stops when the daemon's heartbeat is this late (0x1016): ten "
+             "producer periods, as long as a gap the daemon counts as a loop stall "
+             "(daemon/safety/detectors.py LOOP_STALL_S)",
+        locked=_DRIVES)
+    drive_period_s: Annotated[float, Field(ge=0.001, le=65.535, allow_inf_nan=False)] = setting(
+        0.1, "the drives' own heartbeat period (0x1017)", locked=_DRIVES)
 
     @model_validator(mode="after")
     def _consumer_outlasts_producer(self) -> HeartbeatSection:
@@ -175,9 +254,11 @@ class HeartbeatSection(Strict):
 class RampsSection(Strict):
     """Drive-side profile ramps (0x6083/0x6084/0x6085) at the belt."""
 
-    accel_mps2: Positive = 4.0
-    decel_mps2: Positive = 4.0
-    quick_stop_decel_mps2: Positive = 6.0
+    accel_mps2: Positive = setting(4.0, "profile acceleration (0x6083)", locked=_DRIVES)
+    decel_mps2: Positive = setting(4.0, "profile deceleration (0x6084)", locked=_DRIVES)
+    quick_stop_decel_mps2: Positive = setting(
+        6.0, "quick-stop deceleration (0x6085): a fault's or a lost heartbeat's stop",
+        locked=_DRIVES)
 
     def resolve(self) -> ProfileRamps:
         return ProfileRamps(**self.model_dump())
@@ -186,17 +267,25 @@ class RampsSection(Strict):
 class DrivesSection(Strict):
     """The two track drives: CANopen CiA 402 nodes in profile velocity mode."""
 
-    protocol: Literal["canopen"] = "canopen"
-    left_node_id: Annotated[int, Field(ge=1, le=127)] = 1
-    right_node_id: Annotated[int, Field(ge=1, le=127)] = 2
-    counts_per_rev: Positive = 4096
-    gear_ratio: Positive = 20.0
-    sprocket_radius_m: Positive = 0.06
-    invert_left: bool = False
-    invert_right: bool = False
-    bring_up_timeout_s: Positive = 5.0
-    sdo_timeout_s: Positive = 0.3   # per SDO answer during bring-up
-    step_timeout_s: Positive = 0.5  # per CiA 402 state change during bring-up
+    protocol: Literal["canopen"] = setting("canopen", "the drives' protocol family",
+                                           locked="the drive backend is built at start")
+    left_node_id: NodeId = setting(1, "the left drive's CANopen node id", locked=_DRIVES)
+    right_node_id: NodeId = setting(2, "the right drive's CANopen node id", locked=_DRIVES)
+    counts_per_rev: Positive = setting(4096, "encoder counts per motor revolution",
+                                       locked=_DRIVES)
+    gear_ratio: Positive = setting(20.0, "motor revolutions per sprocket revolution",
+                                   locked=_DRIVES)
+    sprocket_radius_m: Positive = setting(0.06, "the belt's radius on the sprocket",
+                                          locked=_DRIVES)
+    invert_left: bool = setting(False, "true where the left motor is mounted mirrored",
+                                locked=_DRIVES)
+    invert_right: bool = setting(False, "true where the right motor is mounted mirrored",
+                                 locked=_DRIVES)
+    bring_up_timeout_s: Positive = setting(5.0, "both drives operation enabled within this",
+                                           locked=_BRING_UP)
+    sdo_timeout_s: Positive = setting(0.3, "per SDO answer during bring-up", locked=_BRING_UP)
+    step_timeout_s: Positive = setting(0.5, "per CiA 402 state change during bring-up",
+                                       locked=_BRING_UP)
     heartbeat: HeartbeatSection = HeartbeatSection()
     ramps: RampsSection = RampsSection()
 
@@ -228,13 +317,21 @@ class DrivesSection(Strict):
 class MavlinkSection(Strict):
     """GPS/IMU source: a pymavlink connection string and which messages to use."""
 
-    connection: str = "udpin:127.0.0.1:14550"
-    gnss_source: Literal["gps_raw_int", "global_position_int"] = "gps_raw_int"
-    imu_message: Literal["highres_imu", "scaled_imu", "raw_imu"] = "highres_imu"
-    origin_lat_deg: Annotated[float, Field(ge=-90, le=90, allow_inf_nan=False)] | None = None
-    origin_lon_deg: Annotated[float, Field(ge=-180, le=180, allow_inf_nan=False)] | None = None
-    origin_alt_m: Annotated[float, Field(ge=-500, le=9000, allow_inf_nan=False)] = 0.0
-    sensor_timeout_s: Positive = 10.0
+    connection: str = setting("udpin:127.0.0.1:14550", "pymavlink connection string "
+                              "(/dev/ttyACM0,921600: serial device,baud)", locked=_LINK)
+    gnss_source: Literal["gps_raw_int", "global_position_int"] = setting(
+        "gps_raw_int", "the MAVLink message the GNSS fix comes from", locked=_LINK)
+    imu_message: Literal["highres_imu", "scaled_imu", "raw_imu"] = setting(
+        "highres_imu", "the MAVLink message the IMU sample comes from", locked=_LINK)
+    origin_lat_deg: Annotated[float, Field(ge=-90, le=90, allow_inf_nan=False)] | None = setting(
+        None, "the local ENU origin's latitude; null (with origin_lon_deg): the first good fix",
+        locked=_LINK)
+    origin_lon_deg: Annotated[float, Field(ge=-180, le=180, allow_inf_nan=False)] | None = \
+        setting(None, "the local ENU origin's longitude", locked=_LINK)
+    origin_alt_m: Annotated[float, Field(ge=-500, le=9000, allow_inf_nan=False)] = setting(
+        0.0, "the local ENU origin's altitude", locked=_LINK)
+    sensor_timeout_s: Positive = setting(
+        10.0, "at start, a GNSS fix and an IMU sample within this, or exit 69", locked=_LINK)
 
     @model_validator(mode="after")
     def _origin_pair(self) -> MavlinkSection:
@@ -252,26 +349,48 @@ class MavlinkSection(Strict):
 class TrajectorySection(Strict):
     """What to follow: a scenario file's trajectory (path relative to this config file)."""
 
-    scenario: str = "scenarios/s_curve.yaml"
+    scenario: str = setting(
+        "scenarios/s_curve.yaml", "a scenario file whose trajectory: block the daemon follows",
+        locked="the vehicle is partway along the loaded trajectory: another would jump the "
+               "desired pose")
+
+
 class FilterSection(Strict):
     """The EKF's priors (1σ), random-walk densities and gating (daemon/estimation/ekf.py)."""
 
-    initial_position_sigma_m: Positive = 0.02
-    initial_heading_sigma_rad: Positive = 0.005
-    initial_speed_ratio_sigma: Positive = 0.01
-    initial_inverse_tread_sigma_per_m: Positive = 1.0
-    initial_icr_ratio_sigma: Positive = 0.1
-    speed_ratio_walk_per_rts: NonNegative = 1e-4
-    inverse_tread_walk_per_m_rts: NonNegative = 0.05
-    icr_ratio_walk_per_rts: NonNegative = 0.005
-    odometry_sigma_m_per_rtm: NonNegative = 1e-3
-    heading_sigma_rad_per_rtm: NonNegative = 1e-3
-    gate_probability: Annotated[float, Field(gt=0.5, lt=1, allow_inf_nan=False)] = 0.999
-    gyro_inflation_probability: Annotated[float, Field(gt=0, lt=0.5, allow_inf_nan=False)] = 1e-6
-    yaw_model_sigma_ratio: NonNegative = 0.01
-    max_consecutive_rejections: Annotated[int, Field(ge=1)] = 5
-    history_s: Annotated[float, Field(gt=0, le=5, allow_inf_nan=False)] = 0.6
-    flush_every_steps: Annotated[int, Field(ge=1, le=1000)] = 10
+    initial_position_sigma_m: Positive = setting(
+        0.02, "1σ of the start pose the vehicle is given", locked=_START_ONLY)
+    initial_heading_sigma_rad: Positive = setting(0.005, "1σ of the start heading",
+                                                  locked=_START_ONLY)
+    initial_speed_ratio_sigma: Positive = setting(
+        0.01, "k in v_ox = k V̄ + b Δ (straight-line slip), 1σ; its variance cap", live=_FILTER)
+    initial_inverse_tread_sigma_per_m: Positive = setting(
+        1.0, "a = 1/T̄, 1σ; its variance cap", live=_FILTER)
+    initial_icr_ratio_sigma: Positive = setting(
+        0.1, "b = y_ō/T̄ and c = −x_ō/T̄, 1σ; their variance cap", live=_FILTER)
+    speed_ratio_walk_per_rts: NonNegative = setting(1e-4, "random walk of k, per √s",
+                                                    live=_FILTER)
+    inverse_tread_walk_per_m_rts: NonNegative = setting(0.05, "random walk of a, per √s",
+                                                        live=_FILTER)
+    icr_ratio_walk_per_rts: NonNegative = setting(0.005, "random walk of b and c, per √s",
+                                                  live=_FILTER)
+    odometry_sigma_m_per_rtm: NonNegative = setting(
+        1e-3, "unmodelled slip, per √m of travel", live=_FILTER)
+    heading_sigma_rad_per_rtm: NonNegative = setting(
+        1e-3, "... per √m of track speed difference travelled", live=_FILTER)
+    gate_probability: Annotated[float, Field(gt=0.5, lt=1, allow_inf_nan=False)] = setting(
+        0.999, "χ² gate on GNSS position and velocity", live=_FILTER)
+    gyro_inflation_probability: Annotated[float, Field(gt=0, lt=0.5, allow_inf_nan=False)] = \
+        setting(1e-6, "a gyro innovation this unlikely grows the slip variance", live=_FILTER)
+    yaw_model_sigma_ratio: NonNegative = setting(
+        0.01, "ω = aΔ holds to this fraction (drive/soil lag)", live=_FILTER)
+    max_consecutive_rejections: Annotated[int, Field(ge=1)] = setting(
+        5, "then the GNSS solution moved: re-anchor on it", live=_FILTER)
+    history_s: Annotated[float, Field(gt=0, le=5, allow_inf_nan=False)] = setting(
+        0.6, "the longest GNSS latency handled",
+        locked="it sizes the filter's history buffers at start")
+    flush_every_steps: Annotated[int, Field(ge=1, le=1000)] = setting(
+        10, "covariance propagation at least this often, in cycles", live=_FILTER)
 
     def resolve(self) -> FilterSettings:
         return FilterSettings(**self.model_dump())
@@ -281,23 +400,33 @@ class DirectSection(Strict):
     """The direct method's complementary pose filter: per-fix gains
     (daemon/estimation/direct_pose.py)."""
 
-    position_gain: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = 0.3
-    heading_gain: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = 0.3
-    gyro_bias_gain: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)] = 0.02
-    min_course_speed_mps: Positive = 0.1
+    position_gain: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = setting(
+        0.3, "fraction of a fix's position error taken", live=_DIRECT)
+    heading_gain: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = setting(
+        0.3, "fraction of a fix's course error taken", live=_DIRECT)
+    gyro_bias_gain: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)] = setting(
+        0.02, "fraction of a fix's course error integrated into the gyro bias", live=_DIRECT)
+    min_course_speed_mps: Positive = setting(
+        0.1, "the course of a fix slower than this is not used", live=_DIRECT)
+    history_s: Annotated[float, Field(gt=0, le=5, allow_inf_nan=False)] = setting(
+        0.6, "the longest GNSS latency handled",
+        locked="it sizes the estimator's pose history at start")
 
     def resolve(self) -> ComplementaryGains:
-        return ComplementaryGains(self.position_gain, self.heading_gain, self.gyro_bias_gain,
-                                  self.min_course_speed_mps)
+        return ComplementaryGains(**self.model_dump())
 
 
 class ImuNoiseSection(Strict):
     """The fitted gyro's datasheet figures, as the filter assumes them (consumer MEMS)."""
 
-    rate_hz: Annotated[float, Field(gt=0, le=2000, allow_inf_nan=False)] = 200.0
-    gyro_noise_density_radps_per_rthz: Positive = 2.4e-4
-    gyro_bias_sigma_radps: Positive = 1.7e-3
-    gyro_bias_walk_radps_per_rts: Positive = 2.0e-5
+    rate_hz: Annotated[float, Field(gt=0, le=2000, allow_inf_nan=False)] = setting(
+        200.0, "the IMU's output rate", live=_IMU)
+    gyro_noise_density_radps_per_rthz: Positive = setting(2.4e-4, "gyro white noise",
+                                                          live=_IMU)
+    gyro_bias_sigma_radps: Positive = setting(1.7e-3, "gyro bias, 1σ; its variance cap",
+                                              live=_IMU)
+    gyro_bias_walk_radps_per_rts: Positive = setting(2.0e-5, "gyro bias random walk",
+                                                     live=_IMU)
 
     def resolve(self) -> ImuNoise:
         return ImuNoise(**self.model_dump())
@@ -306,10 +435,18 @@ class ImuNoiseSection(Strict):
 class EstimatorSection(Strict):
     """State estimation when the state is not given: the EKF or the paper's direct method."""
 
-    kind: Literal["filter", "direct"] = "filter"
+    kind: Literal["filter", "direct"] = setting(
+        "filter", "filter (the EKF, daemon/estimation/ekf.py) or direct (the paper's eq. 6 "
+                  "on sensors)", locked="another estimator would start from scratch mid-track")
     filter: FilterSection = FilterSection()
     direct: DirectSection = DirectSection()
     imu: ImuNoiseSection = ImuNoiseSection()
+
+    def resolve(self) -> EstimatorTuning:
+        """What a live reload hands the running estimator (χ² quantiles computed here, off
+        the loop thread)."""
+        return EstimatorTuning(FilterTuning.of(self.filter.resolve(), self.imu.resolve()),
+                               self.direct.resolve())
 
 
 class TelemetrySection(Strict):
@@ -317,12 +454,19 @@ class TelemetrySection(Strict):
     relative to this config file's folder, null for off (`crawlerd demo` always writes the
     CSV into its --out folder)."""
 
-    path: str | None = None
-    max_file_mb: Annotated[float, Field(ge=0.01, le=4096, allow_inf_nan=False)] = 50.0
-    files_kept: Annotated[int, Field(ge=1, le=1000)] = 10
-    every_n_cycles: Annotated[int, Field(ge=1, le=100_000)] = 1
-    buffer_rows: Annotated[int, Field(ge=64, le=1_000_000)] = 8192
-    can_log: str | None = None
+    path: str | None = setting(None, "the per-cycle CSV; null: off", locked=_TELEMETRY)
+    max_file_mb: Annotated[float, Field(ge=0.01, le=4096, allow_inf_nan=False)] = setting(
+        50.0, "per file; then telemetry.csv rotates to telemetry.1.csv, ... (≈ 280 B a row)",
+        locked=_TELEMETRY)
+    files_kept: Annotated[int, Field(ge=1, le=1000)] = setting(
+        10, "files on disk, the one being written included", locked=_TELEMETRY)
+    every_n_cycles: Annotated[int, Field(ge=1, le=100_000)] = setting(
+        1, "a row every this many cycles", locked=_TELEMETRY)
+    buffer_rows: Annotated[int, Field(ge=64, le=1_000_000)] = setting(
+        8192, "rows the loop may queue while the disk is slow; beyond, dropped and counted",
+        locked=_TELEMETRY)
+    can_log: str | None = setting(None, "the CAN traffic in candump -l format (*.log, needs "
+                                  "path); null: off", locked=_TELEMETRY)
 
     @field_validator("path", "can_log")
     @classmethod
@@ -356,30 +500,51 @@ class SafetySection(Strict):
     README "Safety supervisor"). A timeout is how long a signal may be missing before the
     fault is declared; detection happens in the first cycle after it."""
 
-    feedback_timeout_s: Positive = 0.018         # drive TPDO1 (speed/position) missing
-    feedback_frozen_s: Positive = 0.05           # position unchanged while commanded to move
-    frozen_min_speed_mps: Positive = 0.05        # ... at least this setpoint
-    drive_heartbeat_timeout_s: Positive = 0.25   # a drive's own heartbeat (0x1017) missing
-    can_send_fail_s: Positive = 0.005            # python-can refusing every send this long
-    can_error_frames_max: Count = 10             # this many error frames ...
-    can_error_window_s: Positive = 0.1           # ... within this window
-    gnss_timeout_s: Positive = 0.3               # 1.5 × the 5 Hz GNSS period
-    gnss_jump_rejections: Count = 3              # fixes in a row the estimator's gate rejected
-    gnss_jump_min_m: Positive = 0.25             # ... each at least this far from the estimate
-    imu_timeout_s: Positive = 0.025              # 5 periods of the 200 Hz IMU
-    imu_frozen_samples: Count = 10               # identical IMU samples in a row
-    mavlink_timeout_s: Positive = 2.5            # no HEARTBEAT (1 Hz) from the autopilot
-    max_position_sigma_m: Positive = 1.0         # estimator divergence: √(σx² + σy²)
-    max_tracking_error_m: Positive = 0.5         # |desired − estimated position|
-    overruns_max: Count = 100                    # cycles that overran their period ...
-    overrun_window_s: Positive = 1.0             # ... within this window
-    degraded_speed_ratio: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = 0.5
-    degraded_max_s: Positive = 3.0               # dead-reckoning time before stopping
-    stop_decel_mps2: Positive = 2.0              # controlled stop ramp (belt), then quick stop
-    recovery_hold_s: Positive = 0.5              # faults clear this long before re-enabling
-    recovery_timeout_s: Positive = 1.0           # re-enable walk must finish within this
-    reset_drive_faults: bool = True              # a drive fault may be reset automatically
-    max_recoveries: Annotated[int, Field(ge=0, le=10_000)] = 10   # per run
+    feedback_timeout_s: Positive = setting(0.018, "drive TPDO1 (speed/position) missing",
+                                           locked=_SAFETY)
+    feedback_frozen_s: Positive = setting(0.05, "position unchanged while commanded to move",
+                                          locked=_SAFETY)
+    frozen_min_speed_mps: Positive = setting(0.05, "... at least this setpoint",
+                                             locked=_SAFETY)
+    drive_heartbeat_timeout_s: Positive = setting(
+        0.25, "a drive's own heartbeat (0x1017) missing", locked=_SAFETY)
+    can_send_fail_s: Positive = setting(0.005, "python-can refusing every send this long",
+                                        locked=_SAFETY)
+    can_error_frames_max: Count = setting(10, "this many error frames ...", locked=_SAFETY)
+    can_error_window_s: Positive = setting(0.1, "... within this window", locked=_SAFETY)
+    gnss_timeout_s: Positive = setting(0.3, "no fix this long: 1.5 × the 5 Hz GNSS period",
+                                       locked=_SAFETY)
+    gnss_jump_rejections: Count = setting(
+        3, "fixes in a row the estimator's gate rejected ...", locked=_SAFETY)
+    gnss_jump_min_m: Positive = setting(
+        0.25, "... each at least this far from the estimate (the RTK gate, σ 2 cm, also "
+              "rejects fixes 5-10 cm off while the estimator recovers from a stall or a fault)",
+        locked=_SAFETY)
+    imu_timeout_s: Positive = setting(0.025, "no IMU sample this long: 5 periods at 200 Hz",
+                                      locked=_SAFETY)
+    imu_frozen_samples: Count = setting(10, "identical IMU samples in a row", locked=_SAFETY)
+    mavlink_timeout_s: Positive = setting(2.5, "no HEARTBEAT (1 Hz) from the autopilot",
+                                          locked=_SAFETY)
+    max_position_sigma_m: Positive = setting(1.0, "estimator divergence: √(σx² + σy²)",
+                                             locked=_SAFETY)
+    max_tracking_error_m: Positive = setting(0.5, "|desired − estimated position|",
+                                             locked=_SAFETY)
+    overruns_max: Count = setting(100, "cycles that overran their period ...", locked=_SAFETY)
+    overrun_window_s: Positive = setting(1.0, "... within this window", locked=_SAFETY)
+    degraded_speed_ratio: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False)] = setting(
+        0.5, "speed (and trajectory clock) while degraded", locked=_SAFETY)
+    degraded_max_s: Positive = setting(3.0, "dead-reckoning time before stopping",
+                                       locked=_SAFETY)
+    stop_decel_mps2: Positive = setting(2.0, "controlled stop ramp (belt), then quick stop",
+                                        locked=_SAFETY)
+    recovery_hold_s: Positive = setting(0.5, "faults clear this long before re-enabling",
+                                        locked=_SAFETY)
+    recovery_timeout_s: Positive = setting(1.0, "the re-enable walk must finish within this",
+                                           locked=_SAFETY)
+    reset_drive_faults: bool = setting(True, "a drive fault may be reset automatically",
+                                       locked=_SAFETY)
+    max_recoveries: Annotated[int, Field(ge=0, le=10_000)] = setting(
+        10, "recoveries per run", locked=_SAFETY)
 
     def resolve(self) -> SafetySettings:
         return SafetySettings(**self.model_dump())

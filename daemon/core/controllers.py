@@ -36,15 +36,28 @@ class VirtualRobotController:
         setpoint, self.errors = self.law.command(pose, self.fixed_model or model, desired)
         return setpoint
 
+    def retune(self, tuning: ControllerTuning) -> None:
+        """A live reload: eq. 15's gains from the next cycle on."""
+        self.law.gains = tuning.gains
+
 
 @dataclass(frozen=True, slots=True)
 class PurePursuitSettings:
-    """Nav2 Regulated Pure Pursuit's defaults: lookahead = speed × 1.5 s within [0.3, 0.9] m."""
+    """Lookahead = speed × lookahead_time_s within [min, max]_lookahead_m, and the speed's
+    along-track correction: config `controller.pure_pursuit` (Nav2's defaults there)."""
 
-    lookahead_time_s: float = 1.5
-    min_lookahead_m: float = 0.3
-    max_lookahead_m: float = 0.9
-    along_track_gain_per_s: float = 1.0
+    lookahead_time_s: float
+    min_lookahead_m: float
+    max_lookahead_m: float
+    along_track_gain_per_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerTuning:
+    """A live reload's controller settings: each controller takes what it uses."""
+
+    gains: Gains
+    pure_pursuit: PurePursuitSettings
 
 
 class Controller(Protocol):
@@ -54,6 +67,10 @@ class Controller(Protocol):
 
     def command(self, t: float, desired: DesiredState, pose: Pose,
                 model: VirtualModel) -> CrawlerSetpoint: ...
+
+    def retune(self, tuning: ControllerTuning) -> None:
+        """A live reload: take what this controller uses of `tuning`."""
+        ...
 
 
 def build_controller(name: str, gains: Gains, tread_m: float, trajectory: SplineTrajectory,
@@ -78,11 +95,15 @@ class PurePursuitController:
     """Steers onto the arc through a carrot on the path; speed keeps to the path's timing."""
 
     def __init__(self, trajectory: SplineTrajectory, tread_m: float,
-                 settings: PurePursuitSettings | None = None) -> None:
+                 settings: PurePursuitSettings) -> None:
         self.trajectory = trajectory
         self.fixed_model = VirtualModel.ideal(tread_m)
-        self.settings = settings or PurePursuitSettings()
+        self.settings = settings
         self.errors: TrackingErrors | None = None
+
+    def retune(self, tuning: ControllerTuning) -> None:
+        """A live reload: the lookahead and along-track gain from the next cycle on."""
+        self.settings = tuning.pure_pursuit
 
     def command(self, t: float, now: DesiredState, pose: Pose,
                 model: VirtualModel) -> CrawlerSetpoint:

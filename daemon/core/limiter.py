@@ -10,7 +10,7 @@ from drivers.ports.samples import CrawlerSetpoint
 
 @dataclass(frozen=True, slots=True)
 class SetpointLimits:
-    """Belt speed and acceleration bounds of the drives."""
+    """Belt speed and acceleration bounds of the drives: config `limits`."""
 
     max_speed_mps: float
     max_accel_mps2: float

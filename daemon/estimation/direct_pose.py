@@ -13,22 +13,11 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
 
 from daemon.estimation.direct_model import DirectModelEstimator
 from daemon.estimation.interface import Estimate
+from daemon.estimation.tuning import ComplementaryGains, EstimatorTuning
 from drivers.ports.samples import BodyVelocity, GnssFix, ImuSample, Pose, TrackSample
-
-
-@dataclass(frozen=True, slots=True)
-class ComplementaryGains:
-    """Per-fix gains of the pose pull and the bias integrator; course needs this speed."""
-
-    position: float = 0.3
-    heading: float = 0.3
-    gyro_bias: float = 0.02
-    min_course_speed_mps: float = 0.1
-    history_s: float = 0.6
 
 
 class DirectStateEstimator:
@@ -49,6 +38,11 @@ class DirectStateEstimator:
         self.gnss_accepted = 0
         self.gnss_rejected = 0
         self.gnss_rejected_offset_m = math.nan  # it refuses only unusable fixes
+
+    def retune(self, tuning: EstimatorTuning) -> None:
+        """A live reload: the per-fix gains from the next fix on (the history keeps its
+        length; the filter's part is not this estimator's)."""
+        self.gains = tuning.direct
 
     def step(self, t: float, track: TrackSample, imu: ImuSample | None,
              fix: GnssFix | None) -> Estimate:
@@ -82,8 +76,8 @@ class DirectStateEstimator:
         self.gnss_accepted += 1
         g = self.gains
         _, px, py, th = past
-        self.x += g.position * (fix.east_m - px)
-        self.y += g.position * (fix.north_m - py)
+        self.x += g.position_gain * (fix.east_m - px)
+        self.y += g.position_gain * (fix.north_m - py)
         c, s = math.cos(th), math.sin(th)
         ve, vn = fix.vel_east_mps, fix.vel_north_mps
         bx, by = c * ve + s * vn, -s * ve + c * vn
@@ -92,5 +86,5 @@ class DirectStateEstimator:
             m = self.model
             slip = math.atan2(-self.omega * m.x_m, max(bx, 1e-3))
             err = math.remainder(math.atan2(vn, ve) - (th + slip), math.tau)
-            self.theta += g.heading * err
-            self.bias -= g.gyro_bias * err
+            self.theta += g.heading_gain * err
+            self.bias -= g.gyro_bias_gain * err

@@ -49,13 +49,12 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
-from statistics import NormalDist
 
 import numpy as np
 
 from daemon.core.kinematics import ModelLimits, VirtualModel
 from daemon.estimation.interface import Estimate
+from daemon.estimation.tuning import EstimatorTuning, FilterSettings, FilterTuning, ImuNoise
 from drivers.ports.samples import BodyVelocity, GnssFix, ImuSample, Pose, TrackSample
 
 X, Y, TH, K, A, B, C, BG = range(8)
@@ -75,97 +74,6 @@ MAX_INPUT_SPEED_MPS = 100.0
 MAX_INPUT_RATE_RADPS = 100.0
 MAX_INPUT_ACCEL_MPS2 = 1000.0
 MAX_INPUT_DISTANCE_M = 1e9
-# A gyro sample further than this many output intervals after the last one fused starts a
-# new interval instead of closing one: its Δ̄ would average the whole gap (an outage or a
-# freeze), several turns' worth of motion compared with one rate, which put the bias 0.1 rad/s
-# off and had the fixes rejected for seconds after the IMU came back.
-MAX_IMU_GAP_INTERVALS = 4
-
-
-@dataclass(frozen=True, slots=True)
-class ImuNoise:
-    """The fitted gyro's datasheet figures (what the filter assumes, not what the sim draws)."""
-
-    rate_hz: float
-    gyro_noise_density_radps_per_rthz: float
-    gyro_bias_sigma_radps: float
-    gyro_bias_walk_radps_per_rts: float
-
-    @property
-    def gyro_sigma_radps(self) -> float:
-        """σ of one averaged sample: N √f_s."""
-        return self.gyro_noise_density_radps_per_rthz * math.sqrt(self.rate_hz)
-
-
-@dataclass(frozen=True, slots=True)
-class FilterSettings:
-    """Priors (1σ), random-walk densities and gating; config's `estimator.filter` section."""
-
-    initial_position_sigma_m: float = 0.02
-    initial_heading_sigma_rad: float = 0.005
-    initial_speed_ratio_sigma: float = 0.01
-    initial_inverse_tread_sigma_per_m: float = 1.0
-    initial_icr_ratio_sigma: float = 0.1
-    speed_ratio_walk_per_rts: float = 1e-4
-    inverse_tread_walk_per_m_rts: float = 0.05
-    icr_ratio_walk_per_rts: float = 0.005
-    odometry_sigma_m_per_rtm: float = 1e-3
-    heading_sigma_rad_per_rtm: float = 1e-3
-    gate_probability: float = 0.999
-    gyro_inflation_probability: float = 1e-6
-    yaw_model_sigma_ratio: float = 0.01
-    max_consecutive_rejections: int = 5
-    history_s: float = 0.6
-    flush_every_steps: int = 10
-
-
-@dataclass(frozen=True, slots=True)
-class FilterTuning:
-    """What the filter derives from its settings and the gyro's figures. Built apart from
-    the filter (on the reload thread) so that a live retune, on the loop thread, is
-    a few assignments: `VirtualModelFilter.retune`.
-
-    `cap`: the slip parameters' and the bias's prior variances, which their variance never
-    grows beyond; `qrate`: random-walk variance per second; `q_odo`, `q_head`: per metre of
-    travel and of track speed difference travelled; `r_gyro`: one gyro sample's variance;
-    `gate_gyro`, `gate2`: the χ² thresholds of gyro inflation and of the GNSS gates.
-    """
-
-    settings: FilterSettings
-    cap: np.ndarray
-    qrate: np.ndarray
-    q_odo: float
-    q_head: float
-    r_gyro: float
-    gate_gyro: float
-    gate2: float
-    imu_gap_s: float
-
-    @staticmethod
-    def of(settings: FilterSettings, imu: ImuNoise) -> FilterTuning:
-        s = settings
-        prior = np.array([0.0, 0.0, 0.0, s.initial_speed_ratio_sigma,
-                          s.initial_inverse_tread_sigma_per_m, s.initial_icr_ratio_sigma,
-                          s.initial_icr_ratio_sigma, imu.gyro_bias_sigma_radps]) ** 2
-        return FilterTuning(
-            s, np.where(np.arange(N) >= K, prior, np.inf),
-            np.array([0.0, 0.0, 0.0, s.speed_ratio_walk_per_rts, s.inverse_tread_walk_per_m_rts,
-                      s.icr_ratio_walk_per_rts, s.icr_ratio_walk_per_rts,
-                      imu.gyro_bias_walk_radps_per_rts]) ** 2,
-            s.odometry_sigma_m_per_rtm ** 2, s.heading_sigma_rad_per_rtm ** 2,
-            imu.gyro_sigma_radps ** 2, chi2_1_isf(s.gyro_inflation_probability),
-            chi2_2_ppf(s.gate_probability), MAX_IMU_GAP_INTERVALS / imu.rate_hz)
-
-
-def chi2_1_isf(p: float) -> float:
-    """χ²(1) quantile exceeded with probability p: the square of the normal's two-sided
-    one. In closed form, as scipy's chi2 took 140 µs of the reload thread's GIL per retune."""
-    return NormalDist().inv_cdf(0.5 * p) ** 2
-
-
-def chi2_2_ppf(p: float) -> float:
-    """χ²(2) quantile below which probability p lies: −2 ln(1 − p) (an exponential)."""
-    return -2.0 * math.log1p(-p)
 
 
 class VirtualModelFilter:
@@ -183,7 +91,7 @@ class VirtualModelFilter:
         self.x = [pose.x_m, pose.y_m, pose.theta_rad, 1.0, 1.0 / m.tread_m,
                   m.y_m / m.tread_m, -m.x_m / m.tread_m, 0.0]
         tuning = FilterTuning.of(settings, imu)
-        self.retune(tuning)
+        self._tune(tuning)
         pose_prior = np.array([s.initial_position_sigma_m, s.initial_position_sigma_m,
                                s.initial_heading_sigma_rad]) ** 2
         self.P = np.diag(np.concatenate([pose_prior, tuning.cap[K:]]))
@@ -227,9 +135,12 @@ class VirtualModelFilter:
         self.inputs_rejected = 0
         self._speeds_now = (0.0, 0.0)
 
-    def retune(self, tuning: FilterTuning) -> None:
-        """New noise, gates and variance caps from the next cycle on, state and covariance
-        kept (a live reload). The history buffers keep the length they were built with."""
+    def retune(self, tuning: EstimatorTuning) -> None:
+        """A live reload: new noise, gates and variance caps from the next cycle on, state
+        and covariance kept. The history buffers keep the length they were built with."""
+        self._tune(tuning.filter)
+
+    def _tune(self, tuning: FilterTuning) -> None:
         self.settings = tuning.settings
         self._cap = tuning.cap
         self._qrate = tuning.qrate

@@ -9,6 +9,7 @@ from typing import Protocol
 import numpy as np
 
 from daemon.core.kinematics import VirtualModel
+from daemon.estimation.tuning import EstimatorTuning
 from drivers.ports.samples import BodyVelocity, GnssFix, ImuSample, Pose, TrackSample
 
 ESTIMATORS = ("filter", "direct")
@@ -41,4 +42,9 @@ class StateEstimator(Protocol):
     def step(self, t: float, track: TrackSample, imu: ImuSample | None,
              fix: GnssFix | None) -> Estimate:
         """One loop cycle: the encoders' sample, and an IMU sample or GNSS fix when one came."""
+        ...
+
+    def retune(self, tuning: EstimatorTuning) -> None:
+        """A live reload, between two cycles: take this kind's part of `tuning`, keep the
+        state."""
         ...

@@ -9,12 +9,12 @@ Three parties:
   under SCHED_IDLE, so on a busy machine it does not take CPU from the loop either;
 - the reload thread of this process waits for SIGHUP, asks the child, plans the reload
   (about 0.15 ms of Python: the child's JSON back into the config model, 30 µs; a diff of
-  the changed sections' dumps; the swaps' preparation, the filter's 15 µs) and offers the
+  the changed sections' dumps; their conversion, the filter's 15 µs) and offers the
   plan in the single-slot TuningSlot. That work starts just after a cycle ended
   (TuningSlot.wait_for_boundary), and so do the log lines (the loop applies the plan there),
   so both run while the loop sleeps;
 - the loop thread calls `TuningSlot.apply` between cycles: a check of an empty deque, or the
-  plan's O(1) swaps. The log lines (one per changed key, old → new) come from the reload
+  plan's retunes, O(1). The log lines (one per changed key, old → new) come from the reload
   thread, once the loop has taken the plan.
 """
 
@@ -80,7 +80,7 @@ class TuningSlot:
             return None
 
     def apply(self, loop: ControlLoop, now_s: float) -> None:
-        """Loop thread, between two cycles: the offered plan's swaps, if one waits."""
+        """Loop thread, between two cycles: the offered plan's retunes, if one waits."""
         if self.boundary_wanted:
             self.boundary_wanted = False
             self.boundary.set()

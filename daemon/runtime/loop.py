@@ -13,10 +13,11 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from daemon.core.controllers import Controller
-from daemon.core.limiter import SetpointLimiter
+from daemon.core.controllers import Controller, ControllerTuning
+from daemon.core.limiter import SetpointLimiter, SetpointLimits
 from daemon.core.trajectory import DesiredState, SplineTrajectory
 from daemon.estimation.interface import Estimate, StateEstimator
+from daemon.estimation.tuning import EstimatorTuning
 from daemon.runtime.gc_slack import SlackCollector
 from daemon.runtime.stats import LoopStats
 from daemon.runtime.ticker import Ticker
@@ -65,6 +66,18 @@ class ControlLoop:
         # degraded), so after a stop and a recovery tracking resumes where it stopped.
         self.elapsed_s = 0.0
         self._last_now = start_s
+
+    def retune(self, *, controller: ControllerTuning | None = None,
+               estimator: EstimatorTuning | None = None,
+               limits: SetpointLimits | None = None) -> None:
+        """A live reload's new settings (daemon/reload/rules.py), between two cycles: each
+        component given one takes its part; the keywords are the config's live sections."""
+        if controller is not None:
+            self.controller.retune(controller)
+        if estimator is not None:
+            self.estimator.retune(estimator)
+        if limits is not None:
+            self.limiter.retune(limits)
 
     def trajectory_time(self, now: float) -> float:
         return self.trajectory.start_s + self.elapsed_s

@@ -84,34 +84,33 @@ def reaction(fault: Fault) -> Reaction:
 
 @dataclass(frozen=True, slots=True)
 class SafetySettings:
-    """Detection deadlines and reactions (config `safety:`; README "Safety supervisor")."""
+    """Detection deadlines and reactions: config `safety` (daemon/config/schema.py
+    SafetySection, where each is defined; README "Safety supervisor")."""
 
-    feedback_timeout_s: float = 0.018
-    feedback_frozen_s: float = 0.05
-    frozen_min_speed_mps: float = 0.05
-    drive_heartbeat_timeout_s: float = 0.25
-    can_send_fail_s: float = 0.005
-    can_error_frames_max: int = 10
-    can_error_window_s: float = 0.1
-    gnss_timeout_s: float = 0.3
-    gnss_jump_rejections: int = 3
-    gnss_jump_min_m: float = 0.25  # a rejected fix this far off counts towards a jump:
-    # the RTK gate (σ 2 cm) also rejects fixes 5-10 cm off while the estimator recovers from
-    # a stall or a fault, and a run of those stopped the 30-minute soak for good
-    imu_timeout_s: float = 0.025
-    imu_frozen_samples: int = 10
-    mavlink_timeout_s: float = 2.5
-    max_position_sigma_m: float = 1.0
-    max_tracking_error_m: float = 0.5
-    overruns_max: int = 100
-    overrun_window_s: float = 1.0
-    degraded_speed_ratio: float = 0.5
-    degraded_max_s: float = 3.0
-    stop_decel_mps2: float = 2.0
-    recovery_hold_s: float = 0.5
-    recovery_timeout_s: float = 1.0
-    reset_drive_faults: bool = True
-    max_recoveries: int = 10
+    feedback_timeout_s: float
+    feedback_frozen_s: float
+    frozen_min_speed_mps: float
+    drive_heartbeat_timeout_s: float
+    can_send_fail_s: float
+    can_error_frames_max: int
+    can_error_window_s: float
+    gnss_timeout_s: float
+    gnss_jump_rejections: int
+    gnss_jump_min_m: float
+    imu_timeout_s: float
+    imu_frozen_samples: int
+    mavlink_timeout_s: float
+    max_position_sigma_m: float
+    max_tracking_error_m: float
+    overruns_max: int
+    overrun_window_s: float
+    degraded_speed_ratio: float
+    degraded_max_s: float
+    stop_decel_mps2: float
+    recovery_hold_s: float
+    recovery_timeout_s: float
+    reset_drive_faults: bool
+    max_recoveries: int
 
     def recoverable(self, fault: Fault) -> bool:
         if fault is Fault.DRIVE_FAULT:

@@ -23,8 +23,9 @@ from daemon.core.limiter import SetpointLimiter
 from daemon.core.trajectory import SplineTrajectory
 from daemon.estimation.direct_model import DirectModelEstimator
 from daemon.estimation.direct_pose import DirectStateEstimator
-from daemon.estimation.ekf import ImuNoise, VirtualModelFilter
+from daemon.estimation.ekf import VirtualModelFilter
 from daemon.estimation.interface import StateEstimator
+from daemon.estimation.tuning import ImuNoise
 from daemon.safety.monitor import SafetyMonitor
 from drivers.canopen.drives import CanopenTrackDrives
 from drivers.mavlink.decode import DecoderConfig

@@ -25,8 +25,8 @@ import numpy as np
 
 from daemon.config.schema import CrawlerdConfig
 from daemon.core.kinematics import VirtualModel
-from daemon.estimation.ekf import ImuNoise
 from daemon.estimation.interface import StateEstimator
+from daemon.estimation.tuning import ImuNoise
 from daemon.service import assembly
 from drivers.ports.samples import (
     BodyVelocity,
