@@ -19,7 +19,7 @@ import can
 from canopen.nmt import NMT_STATES
 
 from daemon.config.paths import config_dir
-from daemon.config.schema import CrawlerdConfig, load_config
+from daemon.config.schema import CrawlerdConfig, DrivesSection, RampsSection, load_config
 from daemon.core.controllers import build_controller
 from daemon.core.kinematics import ModelLimits
 from daemon.core.limiter import SetpointLimiter
@@ -51,6 +51,14 @@ CONFIG = load_config()
 PERIOD_S = CONFIG.loop.period_s
 VMAX = CONFIG.limits.max_speed_mps
 STEP_MPS = CONFIG.limits.max_accel_mps2 * PERIOD_S
+
+
+def drive_settings() -> dict[str, Any]:
+    """CanopenTrackDrives' settings (heartbeat, ramps, bring-up timeouts) as the daemon's
+    config defaults them."""
+    d = DrivesSection()
+    return {"heartbeat": d.heartbeat.resolve(), "ramps": d.ramps.resolve(),
+            "sdo_timeout_s": d.sdo_timeout_s, "step_timeout_s": d.step_timeout_s}
 
 
 def drive_units(config: CrawlerdConfig = CONFIG) -> tuple[DriveUnits, DriveUnits]:
@@ -301,7 +309,8 @@ def make_loop_rig(config: CrawlerdConfig = CONFIG) -> LoopRig:
     # A long consumer time: bring-up runs in real time on a shared machine.
     heartbeat = HeartbeatSettings(DAEMON, 0.01, 0.5, 0.1)
     drives = CanopenTrackDrives(buses[2], LEFT, RIGHT, left_units, right_units, clock,
-                                heartbeat=heartbeat, sdo_timeout_s=0.5, step_timeout_s=0.5)
+                                heartbeat=heartbeat, ramps=RampsSection().resolve(),
+                                sdo_timeout_s=0.5, step_timeout_s=0.5)
     scenario = load_scenario(config_dir() / config.trajectory.scenario)
     trajectory = scenario.trajectory
     start = trajectory.at(trajectory.start_s)

@@ -25,9 +25,10 @@ import uuid
 import can
 
 from daemon.config.paths import config_dir
+from daemon.config.schema import DrivesSection, HeartbeatSection
 from daemon.runtime.stats import LoopStats
 from drivers.can.bus import open_can_bus
-from drivers.canopen.drives import CanopenTrackDrives, HeartbeatSettings
+from drivers.canopen.drives import CanopenTrackDrives
 from drivers.mavlink.source import MavlinkSensors
 from drivers.ports.samples import CrawlerSetpoint
 from sim.hardware.autopilot import MavlinkEmitter
@@ -71,7 +72,9 @@ class Setup:
             emitter=self.emitter, imu=imu, gnss=gnss)
         self.drives = CanopenTrackDrives(
             self.buses[2], 1, 2, drive_units(ENCODER), drive_units(ENCODER), time.monotonic,
-            heartbeat=HeartbeatSettings(consumer_timeout_s=1.0), sdo_timeout_s=1.0)
+            heartbeat=HeartbeatSection(consumer_timeout_s=1.0).resolve(),
+            ramps=DrivesSection().ramps.resolve(), sdo_timeout_s=1.0,
+            step_timeout_s=DrivesSection().step_timeout_s)
         stop = threading.Event()
         pacer = threading.Thread(target=run_realtime, args=(self.vehicle, stop))
         pacer.start()

@@ -17,8 +17,9 @@ import uuid
 
 import can
 
+from daemon.config.schema import DrivesSection
 from drivers.canopen import cia402
-from drivers.canopen.drives import CanopenTrackDrives, HeartbeatSettings
+from drivers.canopen.drives import CanopenTrackDrives
 from drivers.ports.samples import CrawlerSetpoint
 
 UNITS = cia402.DriveUnits(4096, 20, 0.1)
@@ -63,8 +64,10 @@ def _driver_run(cycles: int) -> tuple[float, float]:
     channel = f"bench-{uuid.uuid4()}"
     daemon_bus = can.Bus(interface="virtual", channel=channel)
     drive_bus = can.Bus(interface="virtual", channel=channel)
+    d = DrivesSection()
     drives = CanopenTrackDrives(daemon_bus, 1, 2, UNITS, MIRRORED, time.monotonic,
-                                heartbeat=HeartbeatSettings())
+                                heartbeat=d.heartbeat.resolve(), ramps=d.ramps.resolve(),
+                                sdo_timeout_s=d.sdo_timeout_s, step_timeout_s=d.step_timeout_s)
     feedback = [can.Message(arbitration_id=0x180 + node, is_extended_id=False,
                             data=cia402.TPDO1.pack(52152, 1_000_000)) for node in (1, 2)]
     setpoint = CrawlerSetpoint(right_mps=0.4, left_mps=-0.3)
@@ -98,7 +101,7 @@ def frame_bits(dlc: int) -> int:
 
 
 def bus_load(loop_hz: float = 1000.0, bitrate: float = 1e6) -> None:
-    heartbeat = HeartbeatSettings()
+    heartbeat = DrivesSection().heartbeat
     # TPDO2 (statusword): on change, at most once per inhibit time (status_inhibit_s =
     # 0.01 s), which is also the worst case when "target reached" toggles with the setpoint.
     status_max_hz = 100.0

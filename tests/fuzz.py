@@ -127,7 +127,8 @@ def fuzz_can(n: int, rng: random.Random, fig: Figures, bus_every: int) -> None:
     bus, sender = (can.Bus(interface="virtual", channel=channel) for _ in range(2))
     units = bi.drive_units()
     limit = max(u.feedback_limit_counts for u in units)
-    drives = CanopenTrackDrives(bus, bi.LEFT, bi.RIGHT, *units, ManualClock())
+    drives = CanopenTrackDrives(bus, bi.LEFT, bi.RIGHT, *units, ManualClock(),
+                                **bi.drive_settings())
     wire = bi.WireCheck(units, step=math.inf)
     expected = {node: {"rejected": 0, "accepted": 0} for node in bi.NODES}
     ids = bi.OUR_IDS

@@ -19,9 +19,10 @@ import time
 
 import can
 
+from daemon.config.schema import DrivesSection, HeartbeatSection
 from drivers.can.bus import open_can_bus
 from drivers.canopen.cia402 import DriveUnits
-from drivers.canopen.drives import CanopenTrackDrives, HeartbeatSettings, ProfileRamps
+from drivers.canopen.drives import CanopenTrackDrives
 from drivers.mavlink.source import MavlinkSensors
 from drivers.ports.samples import CrawlerSetpoint, GnssFix, ImuSample
 from tests.netns import MULTICAST_GROUP
@@ -46,8 +47,9 @@ def drive(bus: can.BusABC, seconds: float, speed_mps: float, mavlink: str) -> di
     units = DriveUnits(*ENCODER)
     drives = CanopenTrackDrives(
         bus, 1, 2, units, units, time.monotonic,
-        heartbeat=HeartbeatSettings(consumer_timeout_s=0.5), ramps=ProfileRamps(),
-        sdo_timeout_s=1.0)
+        heartbeat=HeartbeatSection(consumer_timeout_s=0.5).resolve(),
+        ramps=DrivesSection().ramps.resolve(), sdo_timeout_s=1.0,
+        step_timeout_s=DrivesSection().step_timeout_s)
     counts = {"imu": 0, "gnss": 0}
     with MavlinkSensors(mavlink, time.monotonic) as sensors:
         drives.bring_up(timeout_s=10.0)

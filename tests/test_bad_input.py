@@ -101,7 +101,8 @@ def drives_on_a_bus():
     channel = f"crawlerd-bad-frames-{os.getpid()}"
     bus, sender = (can.Bus(interface="virtual", channel=channel) for _ in range(2))
     units = bi.drive_units()
-    drives = CanopenTrackDrives(bus, bi.LEFT, bi.RIGHT, *units, ManualClock())
+    drives = CanopenTrackDrives(bus, bi.LEFT, bi.RIGHT, *units, ManualClock(),
+                                **bi.drive_settings())
     yield drives, sender, units
     bus.shutdown()
     sender.shutdown()

@@ -131,7 +131,8 @@ def make_rig(imu=None, gnss=None) -> Rig:
         T0, emitter=emitter, imu=imu, gnss=gnss)
     drives = CanopenTrackDrives(buses[2], LEFT, RIGHT, drive_units(ENCODER),
                                 drive_units(ENCODER, invert=True), clock,
-                                heartbeat=HEARTBEAT, ramps=RAMPS, sdo_timeout_s=0.5)
+                                heartbeat=HEARTBEAT, ramps=RAMPS, sdo_timeout_s=0.5,
+                                step_timeout_s=0.5)
     closers = [*(b.shutdown for b in buses), sensors.close, emitter.close]
     return Rig(vehicle, drives, sensors, clock, closers)
 

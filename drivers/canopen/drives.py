@@ -76,13 +76,14 @@ class HeartbeatSettings:
 
     The daemon produces its heartbeat every `producer_period_s`; each drive's consumer
     (0x1016) quick-stops it when none arrived for `consumer_timeout_s`. The drives produce
-    theirs every `drive_period_s` (0x1017).
+    theirs every `drive_period_s` (0x1017). No defaults: the daemon's config defines them
+    (`drives.heartbeat`); the checks are what the objects can hold.
     """
 
-    daemon_node_id: int = 0x7F
-    producer_period_s: float = 0.01
-    consumer_timeout_s: float = 0.05
-    drive_period_s: float = 0.1
+    daemon_node_id: int
+    producer_period_s: float
+    consumer_timeout_s: float
+    drive_period_s: float
 
     def __post_init__(self) -> None:
         if not 1 <= self.daemon_node_id <= 127:
@@ -95,11 +96,12 @@ class HeartbeatSettings:
 
 @dataclass(frozen=True, slots=True)
 class ProfileRamps:
-    """Drive-side profile ramps (0x6083/0x6084/0x6085), m/s² at the belt."""
+    """Drive-side profile ramps (0x6083/0x6084/0x6085), m/s² at the belt; no defaults: the
+    daemon's config defines them (`drives.ramps`)."""
 
-    accel_mps2: float = 4.0
-    decel_mps2: float = 4.0
-    quick_stop_decel_mps2: float = 6.0
+    accel_mps2: float
+    decel_mps2: float
+    quick_stop_decel_mps2: float
 
     def __post_init__(self) -> None:
         for value in (self.accel_mps2, self.decel_mps2, self.quick_stop_decel_mps2):
@@ -381,20 +383,20 @@ class CanopenTrackDrives(TrackDrives):
     def __init__(self, bus: can.BusABC, left_node_id: int, right_node_id: int,
                  left_units: cia402.DriveUnits, right_units: cia402.DriveUnits,
                  clock: Callable[[], float], *,
-                 heartbeat: HeartbeatSettings | None = None,
-                 ramps: ProfileRamps | None = None,
+                 heartbeat: HeartbeatSettings,
+                 ramps: ProfileRamps,
+                 step_timeout_s: float,
+                 sdo_timeout_s: float,
                  status_period_s: float = 0.1,
                  status_inhibit_s: float = 0.01,
-                 step_timeout_s: float = 0.5,
-                 sdo_timeout_s: float = 0.3,
                  max_frames_per_poll: int = 64) -> None:
         ids = {left_node_id, right_node_id}
-        self._hb = heartbeat or HeartbeatSettings()
+        self._hb = heartbeat
         if len(ids) != 2 or not ids <= set(range(1, 128)) or self._hb.daemon_node_id in ids:
             raise ValueError("node ids must be distinct, 1..127, and not the daemon's")
         self._bus = bus
         self._clock = clock
-        self._ramps = ramps or ProfileRamps()
+        self._ramps = ramps
         if not 0 <= status_inhibit_s < status_period_s <= 65.535:
             raise ValueError("need 0 <= status_inhibit_s < status_period_s <= 65.535 s")
         self._status_period_s = status_period_s
