@@ -42,7 +42,7 @@ drives:                   # CANopen CiA 402, profile velocity mode
     daemon_node_id: 127
     producer_period_s: 0.01    # the daemon's heartbeat
     consumer_timeout_s: 0.3    # a drive quick-stops when the daemon's heartbeat is this late
-                               # (0.1 s on a vehicle; a shared VM host stalls ~0.1 s at times)
+                               # (default 0.1 s; a shared VM host stalls ~0.1 s at times)
     drive_period_s: 0.1
   ramps:
     accel_mps2: 4.0

@@ -126,7 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Validate FILE (and the scenario it names), print the resolved config and "
                     "what a tuner wants from it: the law's time constant, damping and natural "
                     "frequency at the nominal speed, the CAN bus load at the loop rate, the "
-                    "loop period. Exit 78 with the file, line and key if it is refused.")
+                    "loop period; and its live keys (a reload applies them), with why. Exit 78 "
+                    "with the file, line and key if it is refused.")
     check.add_argument("config", type=Path, metavar="FILE")
     check.set_defaults(func=_check_config)
     plot = sub.add_parser(
