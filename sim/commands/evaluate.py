@@ -53,14 +53,15 @@ def table(results: list[RunResult]) -> str:
     estimated = any(r.estimation for r in results)
     w = max([16, *(len(r.scenario) + 2 for r in results)])
     head = f"{'scenario':<{w}}{'controller':<14}{'rms cm':>8}{'max cm':>8}{'final cm':>9}" \
-           f"{'rms hdg °':>10}{'rt factor':>10}"
+           f"{'rms hdg °':>10}{'rt factor':>10}{'unconv':>7}"
     if estimated:
         head += f"{'estimator':>10}{'est cm':>8}{'rejected':>9}{'drift %':>8}"
     lines = [head, "-" * len(head)]
     for r in results:
         line = (f"{r.scenario:<{w}}{r.controller:<14}{r.rms_position_error_m * 100:>8.2f}"
                 f"{r.max_position_error_m * 100:>8.2f}{r.final_position_error_m * 100:>9.2f}"
-                f"{r.rms_heading_error_rad * 57.29578:>10.2f}{r.realtime_factor:>10.1f}")
+                f"{r.rms_heading_error_rad * 57.29578:>10.2f}{r.realtime_factor:>10.1f}"
+                f"{r.newton_unconverged_steps:>7d}")
         if r.estimation:
             line += _estimate_columns(r.estimation)
         lines.append(line)

@@ -45,12 +45,15 @@ class RunResult:
     final_position_error_m: float
     realtime_factor: float
     trace: Trace
+    newton_unconverged_steps: int
+    newton_worst_residual: float
     estimation: dict[str, float | str] | None = None
 
     def metrics(self) -> dict[str, float | str]:
         record = {k: getattr(self, k) for k in (
             "scenario", "controller", "rms_position_error_m", "max_position_error_m",
-            "rms_heading_error_rad", "final_position_error_m", "realtime_factor")}
+            "rms_heading_error_rad", "final_position_error_m", "realtime_factor",
+            "newton_unconverged_steps", "newton_worst_residual")}
         return record | (self.estimation or {})
 
 
@@ -72,10 +75,11 @@ class TrackingScore:
         return e
 
     def result(self, scenario: str, controller: str, realtime_factor: float, trace: Trace,
-               estimation: dict | None = None) -> RunResult:
+               plant: TrackedVehicle, estimation: dict | None = None) -> RunResult:
+        """The run's figures; the plant's Newton counters say whether its steps converged."""
         return RunResult(scenario, controller, math.sqrt(self.sum_e2 / self.n), self.max_e,
                          math.sqrt(self.sum_h2 / self.n), self.last_e, realtime_factor, trace,
-                         estimation)
+                         plant.unconverged_steps, plant.worst_residual, estimation)
 
 
 @lru_cache(maxsize=16)

@@ -53,4 +53,5 @@ def run_truth(scenario: Scenario, controller_name: str, config: CrawlerdConfig,
                 progress(t - traj.start_s)
         plant.step(dt, setpoint)
     wall = time.perf_counter() - started
-    return score.result(scenario.name, controller_name, scenario.duration_s / wall, trace)
+    return score.result(scenario.name, controller_name, scenario.duration_s / wall, trace,
+                        plant)

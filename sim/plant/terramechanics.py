@@ -25,18 +25,21 @@ from numba import njit
 
 # Indices into the state vector: pose, velocities q = (u, v, Ω, V_l, V_r), belt travel, the
 # body-frame specific force; then the contact forces and Jacobian at q (cached for the next
-# step), whether that cache is valid, and a count of contact evaluations.
+# step), whether that cache is valid, a count of contact evaluations, a count of steps that
+# ended at NEWTON_MAX_ITER above NEWTON_TOL, the largest residual a step ended with, and each
+# drive's force limit (0 with its power stage off: the belt coasts).
 X, Y, THETA, U, V, W, VL, VR, SL, SR, AX, AY = range(12)
-F0, J0, CACHE_OK, EVALS = 12, 17, 42, 43
-STATE_SIZE = 44
+F0, J0, CACHE_OK, EVALS, CAPPED, WORST, FMAX_L, FMAX_R = 12, 17, 42, 43, 44, 45, 46, 47
+STATE_SIZE = 48
 NEWTON_TOL = 1e-5  # m/s, rad/s: backward-Euler residual accepted
 NEWTON_MAX_ITER = 12
+SOLVED_TOL = 1e-14  # m/s, rad/s: a start state this close already is the step's solution
 # Rows of the element geometry array: x, y, (L²/4 − x²)/2, 1.0 for the left track.
 G_X, G_Y, G_HALF_C2, G_LEFT = range(4)
 # Indices into the parameter vector built by `pack_params`.
 (P_MASS, P_INERTIA, P_TAU_MAX, P_K, P_AREA, P_VMIN, P_EPS, P_ROLL, P_ROLL_V,
- P_DRIVE_TAU, P_FORCE_MAX, P_BELT_MASS, P_HALF_L) = range(13)
-PARAM_SIZE = 13
+ P_DRIVE_TAU, P_BELT_MASS, P_HALF_L) = range(12)
+PARAM_SIZE = 12
 
 
 @njit(cache=True)
@@ -133,11 +136,12 @@ def _solve(a, b):
 
 
 @njit(cache=True)
-def _dynamics(q, f, jac, set_left, set_right, prm, rhs, a):
+def _dynamics(q, f, jac, set_left, set_right, prm, fmax_l, fmax_r, rhs, a):
     """q̇ and ∂q̇/∂q from the contact forces f and their Jacobian at q.
 
     Rigid body: m(u̇ − Ωv) = ΣF_x − R, m(v̇ + Ωu) = ΣF_y, I Ω̇ = ΣM_z. Drives: velocity loops
-    with disturbance feed-forward, m_b V̇_t = F_m − F_x,track, |F_m| ≤ F_max.
+    with disturbance feed-forward, m_b V̇_t = F_m − F_x,track, |F_m| ≤ F_max (per track; 0 is
+    a power stage that is off: F_m = 0, the soil alone moves the belt).
     """
     m, inertia = prm[P_MASS], prm[P_INERTIA]
     u, v, w = q[0], q[1], q[2]
@@ -156,11 +160,11 @@ def _dynamics(q, f, jac, set_left, set_right, prm, rhs, a):
     a[0, 2] += v
     a[1, 0] -= w
     a[1, 2] -= u
-    tau_d, fmax, mb = prm[P_DRIVE_TAU], prm[P_FORCE_MAX], prm[P_BELT_MASS]
+    tau_d, mb = prm[P_DRIVE_TAU], prm[P_BELT_MASS]
     for k in (3, 4):
-        target = set_left if k == 3 else set_right
+        target, fmax = (set_left, fmax_l) if k == 3 else (set_right, fmax_r)
         force = mb * (target - q[k]) / tau_d + f[k]
-        if abs(force) <= fmax:
+        if fmax > 0.0 and abs(force) <= fmax:
             rhs[k] = (target - q[k]) / tau_d
             a[k, k] = -1.0 / tau_d
         else:
@@ -184,12 +188,19 @@ def step(state, set_left, set_right, dt, geom, prm):
     """Advance `state` by dt in place (backward Euler on the velocities, Newton iterations).
 
     The first iteration is the linearly implicit Euler step; further ones run only while the
-    residual exceeds NEWTON_TOL, with step halving when an iteration does not reduce it (the
-    contact saturates: on high-cohesion clay a plain linearised step chatters). The forces at
-    the accepted state are kept in `state` and reused by the next step, so a step that
-    converges at once costs one contact evaluation. Few arguments on purpose: numba's
-    dispatcher costs about 0.3 µs per argument. It releases the GIL (nogil), so a daemon thread
-    sharing the process with the simulator runs meanwhile.
+    residual exceeds NEWTON_TOL, with step halving when an iteration neither reduces the
+    residual nor reaches the tolerance (the contact saturates: on high-cohesion clay a plain
+    linearised step chatters). None runs when the state at the start solves the step to
+    rounding (SOLVED_TOL: at rest, or in a steady turn under a constant command). Not when
+    the first residual is merely below NEWTON_TOL: that residual is h q̇, the step's whole
+    velocity change, and accepting it would hold each drive within τ·NEWTON_TOL/h
+    (0.2 mm/s) of its setpoint. A step that ends at
+    NEWTON_MAX_ITER above the tolerance is counted (state[CAPPED]) and the largest residual a
+    step ended with is kept (state[WORST]): an unconverged step is reported, never hidden.
+    The forces at the accepted state are kept in `state` and reused by the next step, so a
+    step that converges at once costs one contact evaluation. Few arguments on purpose:
+    numba's dispatcher costs about 0.3 µs per argument. It releases the GIL (nogil), so a
+    daemon thread sharing the process with the simulator runs meanwhile.
     """
     q0 = state[U:SL].copy()
     f = state[F0:F0 + 5]
@@ -198,6 +209,7 @@ def step(state, set_left, set_right, dt, geom, prm):
         _contact(q0, geom, prm, f, jac)
         state[EVALS] += 1.0
         state[CACHE_OK] = 1.0
+    fl, fr = state[FMAX_L], state[FMAX_R]
     rhs = np.zeros(5)
     a = np.zeros((5, 5))
     g = np.zeros(5)
@@ -207,9 +219,12 @@ def step(state, set_left, set_right, dt, geom, prm):
     qn = np.zeros(5)
     fn = np.zeros(5)
     jn = np.zeros((5, 5))
-    _dynamics(q, f, jac, set_left, set_right, prm, rhs, a)
+    _dynamics(q, f, jac, set_left, set_right, prm, fl, fr, rhs, a)
     worst = _residual(q, q0, rhs, dt, g)
-    for _ in range(NEWTON_MAX_ITER):
+    iterations = 0
+    while (worst > SOLVED_TOL if iterations == 0 else worst >= NEWTON_TOL) \
+            and iterations < NEWTON_MAX_ITER:
+        iterations += 1
         for r in range(5):
             for c in range(5):
                 m_sys[r, c] = -dt * a[r, c]
@@ -222,17 +237,18 @@ def step(state, set_left, set_right, dt, geom, prm):
                 qn[k] = q[k] + lam * dq[k]
             _contact(qn, geom, prm, fn, jn)
             state[EVALS] += 1.0
-            _dynamics(qn, fn, jn, set_left, set_right, prm, rhs, a)
+            _dynamics(qn, fn, jn, set_left, set_right, prm, fl, fr, rhs, a)
             trial = _residual(qn, q0, rhs, dt, g)
-            if trial < worst:
+            if trial < worst or trial < NEWTON_TOL:
                 break
             lam *= 0.5
         q[:] = qn
         f[:] = fn
         jac[:, :] = jn
         worst = trial
-        if worst < NEWTON_TOL:
-            break
+    if worst >= NEWTON_TOL:
+        state[CAPPED] += 1.0
+    state[WORST] = max(state[WORST], worst)
     state[U:SL] = q
     u, v, w = q[0], q[1], q[2]
     th_mid = state[THETA] + 0.5 * w * dt

@@ -34,6 +34,7 @@ class TrackedVehicle:
         self._elements(vehicle, grid)
         self.params = self._pack(vehicle, soil, grid)
         self.state = np.zeros(tm.STATE_SIZE)
+        self.state[[tm.FMAX_L, tm.FMAX_R]] = vehicle.drive_force_max_n
         if pose is not None:
             self.state[[tm.X, tm.Y, tm.THETA]] = pose.x_m, pose.y_m, pose.theta_rad
 
@@ -67,10 +68,16 @@ class TrackedVehicle:
         p[tm.P_ROLL] = 2.0 * soil.compaction_resistance_n(pressure, vehicle.track_width_m)
         p[tm.P_ROLL_V] = 0.02
         p[tm.P_DRIVE_TAU] = vehicle.drive_time_constant_s
-        p[tm.P_FORCE_MAX] = vehicle.drive_force_max_n
         p[tm.P_BELT_MASS] = vehicle.belt_mass_kg
         p[tm.P_HALF_L] = vehicle.track_length_m / 2
         return p
+
+    def set_power_stages(self, left_on: bool, right_on: bool) -> None:
+        """A drive whose power stage is off exerts no force: its belt coasts, moved by the
+        soil alone, instead of following the setpoint."""
+        force = self.vehicle.drive_force_max_n
+        self.state[tm.FMAX_L] = force if left_on else 0.0
+        self.state[tm.FMAX_R] = force if right_on else 0.0
 
     def step(self, dt: float, setpoint: CrawlerSetpoint) -> None:
         """Advance by dt [s] with the drives following these belt speed setpoints."""
@@ -114,6 +121,16 @@ class TrackedVehicle:
     def contact_evaluations(self) -> int:
         """How many times the contact forces were evaluated (Newton iterations included)."""
         return int(self.state[tm.EVALS])
+
+    @property
+    def unconverged_steps(self) -> int:
+        """Steps whose Newton iterations hit the cap with the residual above tolerance."""
+        return int(self.state[tm.CAPPED])
+
+    @property
+    def worst_residual(self) -> float:
+        """The largest backward-Euler residual a step was accepted with [m/s, rad/s]."""
+        return float(self.state[tm.WORST])
 
     def is_finite(self) -> bool:
         return bool(np.all(np.isfinite(self.state[: tm.AY + 1])))
