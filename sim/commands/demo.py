@@ -38,6 +38,7 @@ from sim.hardware.bus_monitor import BusMonitor
 from sim.hardware.realtime import run_realtime
 from sim.hardware.shared_bus import split_bus
 from sim.hardware.simulated import SimulatedVehicle, VehicleTruth, compile_plant
+from sim.plant.vehicle import TrackedVehicle
 from sim.scenario.files import Scenario, load_scenario
 
 log = logging.getLogger("crawlerd.demo")
@@ -85,6 +86,13 @@ def score(records: list[CycleRecord], truth: list[VehicleTruth], until_s: float
             "max_position_error_m": max(errors)}
 
 
+def newton_figures(plant: TrackedVehicle) -> dict[str, float]:
+    """Whether the plant's implicit steps converged: a step accepted above the Newton
+    tolerance is a simulation that no longer solves its own equations."""
+    return {"newton_unconverged_steps": plant.unconverged_steps,
+            "newton_worst_residual": plant.worst_residual}
+
+
 def demo_config(config: CrawlerdConfig) -> CrawlerdConfig:
     """The config on a fresh in-process bus and a kernel-chosen UDP port."""
     return config.model_copy(update={
@@ -128,7 +136,7 @@ def start_vehicle(config: CrawlerdConfig, scenario: Scenario, port: int,
     vehicle = make_vehicle(scenario, scenario.sensors, wrap(buses[0]), wrap(buses[1]), t0,
                            left_node_id=d.left_node_id, right_node_id=d.right_node_id,
                            invert_left=d.invert_left, invert_right=d.invert_right,
-                           emitter=emitter)
+                           emitter=emitter, clock=time.monotonic)
     recorder = TruthRecorder(vehicle)
     priority = max(0, config.loop.realtime_priority - 1)  # the hardware, just below the loop
     stop = threading.Event()
@@ -199,6 +207,7 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
     summary = {"scenario": scenario.name, "duration_s": round(duration, 3),
                **score(estimates, vehicle.recorder.samples, until), **daemon.summary(),
                "reloads_applied": reloader.accepted, "reloads_refused": reloader.refused,
+               **newton_figures(vehicle.recorder.vehicle.plant),
                "failure": daemon.failure, "telemetry": str(telemetry_path)}
     summary.update(floor.beside(summary["period_jitter_p99_us"],
                                 summary["deadline_misses"] / max(1, summary["cycles"]), "loop"))

@@ -47,14 +47,18 @@ def make_vehicle(scenario: Scenario, sensors: SensorSetup, left_bus: can.BusABC,
                  right_bus: can.BusABC, t0_s: float, *, left_node_id: int = 1,
                  right_node_id: int = 2, invert_left: bool = False,
                  invert_right: bool = False, emitter: MavlinkEmitter | None = None,
-                 seed: int | None = None, attitude_rate_hz: float = 0.0) -> SimulatedVehicle:
+                 seed: int | None = None, attitude_rate_hz: float = 0.0,
+                 clock: Callable[[], float] | None = None) -> SimulatedVehicle:
     """The scenario's vehicle on its soil at the origin, its drives' encoders those of the
-    sensor setup, noise from `seed` (default: the setup's own seed)."""
+    sensor setup, noise from `seed` (default: the setup's own seed). `clock`: the real-time
+    clock the vehicle is stepped on, read by the drives when they take a frame off the bus
+    (None in lockstep, where a step takes no time on its clock)."""
     rng = np.random.default_rng(sensors.seed if seed is None else seed)
     suite = SensorSuite(sensors, 0.001, t0_s, rng)
-    left = DriveEmulator(left_bus, left_node_id, drive_units(sensors.encoders, invert_left))
+    left = DriveEmulator(left_bus, left_node_id, drive_units(sensors.encoders, invert_left),
+                         clock)
     right = DriveEmulator(right_bus, right_node_id,
-                          drive_units(sensors.encoders, invert_right))
+                          drive_units(sensors.encoders, invert_right), clock)
     return SimulatedVehicle(
         TrackedVehicle(scenario.vehicle, scenario.soil), left, right, t0_s, emitter=emitter,
         imu=suite.imu, gnss=suite.gnss,
@@ -100,7 +104,7 @@ def run_sim(section: SimSection, scenario_path: Path | None = None,
         scenario, scenario.sensors, buses[0], buses[1], t0,
         left_node_id=section.left_node_id, right_node_id=section.right_node_id,
         invert_left=section.invert_left, invert_right=section.invert_right, emitter=emitter,
-        seed=section.seed, attitude_rate_hz=section.attitude_rate_hz)
+        seed=section.seed, attitude_rate_hz=section.attitude_rate_hz, clock=clock)
     log.info("scenario %s on %s; CAN %s %s, drives left=%d right=%d; MAVLink %s; %g Hz",
              scenario.name, scenario.soil.name, bus_settings.interface, bus_settings.channel,
              section.left_node_id, section.right_node_id, section.mavlink_connection,

@@ -16,6 +16,11 @@ Quick stop follows option code 6: brake on the quick-stop ramp (0x6085), then st
 stop active. Leaving it takes disable voltage, or an enable-operation command that differs
 from the previous controlword, so a daemon still streaming 0x0F does not re-enable a drive
 that its heartbeat consumer stopped.
+
+The power stage is on in operation enabled and quick stop active, and while a reaction
+brakes: fault reaction per 0x605E (0 coast at once, 1 slow-down ramp 0x6084, 2 quick-stop
+ramp 0x6085), disable operation per 0x605C (0 coast at once, 1 slow-down ramp first).
+Otherwise it is off and exerts no force: the simulated belt coasts (`power_stage_on`).
 """
 
 from __future__ import annotations
@@ -62,6 +67,10 @@ _STATUSWORD = {
 }
 _SW_REMOTE = 0x0200
 _SW_TARGET_REACHED = 0x0400
+
+FAULT_REACTION_COAST, FAULT_REACTION_SLOW_DOWN, FAULT_REACTION_QUICK_STOP = 0, 1, 2
+DISABLE_OPERATION_COAST, DISABLE_OPERATION_SLOW_DOWN = 0, 1
+_OPTION_CODE_MAX = {0x605C: DISABLE_OPERATION_SLOW_DOWN, 0x605E: FAULT_REACTION_QUICK_STOP}
 
 _RPDO_COMM = (0x1400,)
 _TPDO_COMM = (0x1800, 0x1801)
@@ -161,6 +170,10 @@ def build_object_dictionary(node_id: int) -> cod.ObjectDictionary:
         _var("profile deceleration", 0x6084, 0, cod.UNSIGNED32, 1_000_000),
         _var("quick stop deceleration", 0x6085, 0, cod.UNSIGNED32, 2_000_000),
         _var("target velocity", 0x60FF, 0, cod.INTEGER32, 0, mappable=True),
+        _var("disable operation option code", 0x605C, 0, cod.INTEGER16,
+             DISABLE_OPERATION_SLOW_DOWN),
+        _var("fault reaction option code", 0x605E, 0, cod.INTEGER16,
+             FAULT_REACTION_QUICK_STOP),
     ):
         dictionary.add_object(obj)
     return dictionary
@@ -222,13 +235,17 @@ class _Pdo:
 class DriveEmulator:
     """One CiA 402 drive node; the vehicle simulator drives its belt.
 
-    Simulator side: read `target_speed_mps` (the velocity-loop reference after the profile
-    ramp, belt m/s in the vehicle's sense; 0 unless operation enabled or braking to a quick
-    stop), call `report(speed, position)` with the belt's actual motion, and `process(now)`
-    every step. Test levers: `refuse_enable`, `inject_fault(code)`.
+    Simulator side: read `power_stage_on` (off: the belt coasts) and `target_speed_mps`
+    (the velocity-loop reference after the profile ramp, belt m/s in the vehicle's sense; 0
+    unless operation enabled or braking), call `report(speed, position)` with the belt's
+    actual motion, and `process(now)` every step. Test levers: `refuse_enable`,
+    `inject_fault(code)`. `clock`: the time a frame is taken off the bus, when that is later
+    than the `now` process() was given (a real-time step calls it after computing the plant):
+    a heartbeat is stamped with it, so the consumer never fires before its timeout.
     """
 
-    def __init__(self, bus: can.BusABC, node_id: int, units: cia402.DriveUnits) -> None:
+    def __init__(self, bus: can.BusABC, node_id: int, units: cia402.DriveUnits,
+                 clock: Callable[[], float] | None = None) -> None:
         self.units = units
         self.refuse_enable = False
         self.rejected = 0
@@ -237,6 +254,8 @@ class DriveEmulator:
         self.target_velocity_counts = 0
         self.state = State.SWITCH_ON_DISABLED
         self._bus = bus
+        self._clock = clock
+        self._slowing_down = False  # disable operation with 0x605C = 1: braking, then off
         self._network = _LoopNetwork(bus)
         self._node = self._network.create_node(node_id, build_object_dictionary(node_id))
         self._node.add_read_callback(self._on_read)
@@ -272,6 +291,13 @@ class DriveEmulator:
         return self._demand_counts / self.units.counts_per_m
 
     @property
+    def power_stage_on(self) -> bool:
+        """Whether the drive exerts force on its belt (off: the belt coasts)."""
+        return self.state in (State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE,
+                              State.FAULT_REACTION_ACTIVE) \
+            or (self._slowing_down and self.state is State.SWITCHED_ON)
+
+    @property
     def statusword(self) -> int:
         word = _STATUSWORD[self.state] | _SW_REMOTE
         at_goal = self._demand_counts == (
@@ -293,6 +319,7 @@ class DriveEmulator:
         fault; the master must walk it back up."""
         if self.state is not State.FAULT:
             self.state = State.SWITCH_ON_DISABLED
+            self._slowing_down = False
 
     def process(self, now_s: float) -> None:
         """Handle received frames, then the timers: ramps, heartbeats, timeouts, TPDOs."""
@@ -309,7 +336,7 @@ class DriveEmulator:
             self._enter_fault(self._pending_fault, ERROR_REGISTER_GENERIC)
             self._pending_fault = None
         if drained:  # with frames still queued, a heartbeat may be among them
-            self._watch_consumer(now_s)
+            self._watch_consumer(self._received_s())
         self._ramp(dt)
         self._network.service(now_s)
         self._send_event_pdos(now_s)
@@ -324,7 +351,7 @@ class DriveEmulator:
             if cob == COB_SYNC:
                 self._on_sync()
             elif cob == self._consumer_cob:
-                self._consumer_seen_s = self._now_s
+                self._consumer_seen_s = self._received_s()
             elif cob in (0, self._sdo_rx):
                 before = self.nmt_state
                 self._network.notify(cob, msg.data, msg.timestamp)
@@ -334,6 +361,12 @@ class DriveEmulator:
                 self._on_rpdo(msg.data)
         except struct.error:  # canopen's NMT/SDO decoders on a short frame
             self.rejected += 1
+
+    def _received_s(self) -> float:
+        """When the frame being handled came off the bus (and the consumer's time): the
+        clock's reading now, not the `now` of a process() called after the step's compute."""
+        now = self._now_s if self._clock is None else self._clock()
+        return now if self._now_s is None else max(now, self._now_s)
 
     def _on_rpdo(self, data: bytearray) -> None:
         pdo = self._pdo(0x1400)
@@ -431,6 +464,9 @@ class DriveEmulator:
             self._consumer_cob = COB_HEARTBEAT + producer if producer and time_ms else None
             self._consumer_timeout_s = time_ms / 1000.0
             self._consumer_seen_s = None  # armed by the first heartbeat received
+        elif index in _OPTION_CODE_MAX:
+            if not 0 <= struct.unpack("<h", data)[0] <= _OPTION_CODE_MAX[index]:
+                raise SdoAbortedError(SDO_ABORT_VALUE_RANGE)
         elif index == 0x6060 and struct.unpack("<b", data)[0] != cia402.MODE_PROFILE_VELOCITY:
             raise SdoAbortedError(SDO_ABORT_VALUE_RANGE)
         elif index == 0x6040:
@@ -496,11 +532,19 @@ class DriveEmulator:
         if self.state is State.FAULT and new is not State.FAULT:
             self._error_code = 0
             self._node.emcy.reset()
+        if self.state is State.OPERATION_ENABLED and new is State.SWITCHED_ON:
+            option = self._stored(0x605C, 0, "<h")
+            self._slowing_down = option == DISABLE_OPERATION_SLOW_DOWN
+        elif new is not State.SWITCHED_ON:
+            self._slowing_down = False
         self.state = new
 
     def _enter_fault(self, code: int, register: int) -> None:
+        """Fault reaction per 0x605E; with 0 (coast) the drive is in fault at once."""
         self._error_code = code
-        self.state = State.FAULT_REACTION_ACTIVE
+        self._slowing_down = False
+        coast = self._stored(0x605E, 0, "<h") == FAULT_REACTION_COAST
+        self.state = State.FAULT if coast else State.FAULT_REACTION_ACTIVE
         self._node.emcy.send(code, register)
 
     def _watch_consumer(self, now_s: float) -> None:
@@ -524,14 +568,20 @@ class DriveEmulator:
 
     def _ramp(self, dt: float) -> None:
         """Profile velocity: the demand follows the target on 0x6083/0x6084, brakes to 0 on
-        0x6085 in quick stop and fault reaction, and is 0 with the power stage off."""
+        0x6085 in quick stop, on the ramp 0x605E names in fault reaction, on 0x6084 in a
+        disable-operation slow-down, and is 0 with the power stage off."""
         state = self.state
         if state is State.OPERATION_ENABLED:
             goal = float(self.target_velocity_counts)
             speeding_up = abs(goal) > abs(self._demand_counts) and goal * self._demand_counts >= 0
             rate = self._stored(0x6083 if speeding_up else 0x6084, 0, "<L")
-        elif state in (State.QUICK_STOP_ACTIVE, State.FAULT_REACTION_ACTIVE):
+        elif state is State.QUICK_STOP_ACTIVE:
             goal, rate = 0.0, self._stored(0x6085, 0, "<L")
+        elif state is State.FAULT_REACTION_ACTIVE:
+            slow = self._stored(0x605E, 0, "<h") == FAULT_REACTION_SLOW_DOWN
+            goal, rate = 0.0, self._stored(0x6084 if slow else 0x6085, 0, "<L")
+        elif self._slowing_down and state is State.SWITCHED_ON:
+            goal, rate = 0.0, self._stored(0x6084, 0, "<L")
         else:
             self._demand_counts = 0.0
             return
@@ -539,8 +589,10 @@ class DriveEmulator:
         error = goal - self._demand_counts
         self._demand_counts = goal if abs(error) <= step else \
             self._demand_counts + math.copysign(step, error)
-        if state is State.FAULT_REACTION_ACTIVE and self._demand_counts == 0.0:
-            self.state = State.FAULT
+        if self._demand_counts == 0.0:
+            self._slowing_down = False
+            if state is State.FAULT_REACTION_ACTIVE:
+                self.state = State.FAULT
 
 
 class EmulatorPump:

@@ -3,7 +3,8 @@
 One object ties the track–soil plant to the protocol emulators. `step(now)` advances the
 plant to `now` in substeps of at most 1 ms (the step the plant is validated at) with the
 belt speed the two DriveEmulators demand; the IMU and GNSS models sample the plant every
-substep, and what they emit goes out over MAVLink, stamped with its time of validity. Then
+substep, and what they emit goes out over MAVLink, stamped with its time of validity; a
+drive whose power stage is off lets its belt coast (DriveEmulator.power_stage_on). Then
 the drives get their belt's actual speed and position (TPDO1 quantises them to encoder
 counts) and process their frames and timers at `now` (SYNC → TPDO1, heartbeats, the
 consumer heartbeat timeout, profile and quick-stop ramps). At the 1 kHz rate a step is one
@@ -165,6 +166,7 @@ class SimulatedVehicle:
             start, h = self._t, span / n
             left, right = self._drives["left"], self._drives["right"]
             eff = self._efficiency
+            self.plant.set_power_stages(left.power_stage_on, right.power_stage_on)
             demand = CrawlerSetpoint(right.target_speed_mps * eff["right"],
                                      left.target_speed_mps * eff["left"])
             for k in range(1, n + 1):
