@@ -10,6 +10,7 @@ from daemon.cli import main
 from daemon.config.paths import config_dir
 from daemon.config.schema import load_config
 from sim.lockstep.run import run
+from sim.plant import terramechanics as tm
 from sim.scenario.files import load_scenario
 
 CONFIG = load_config()
@@ -20,6 +21,20 @@ TIGHT = load_scenario(config_dir() / "scenarios" / "tight_turn.yaml")
 def tight_turn_results():
     return {name: run(TIGHT, name, CONFIG)
             for name in ("proposed", "conventional", "fixed-icr", "pure-pursuit")}
+
+
+SHIPPED = sorted((config_dir() / "scenarios").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_every_shipped_scenario_runs_on_converged_plant_steps(path, tight_turn_results):
+    """A plant step accepted above the Newton tolerance no longer solves the model: any one
+    fails the scenario (tight_turn: every controller; the others: proposed)."""
+    results = tight_turn_results.values() if path.stem == "tight_turn" else \
+        [run(load_scenario(path), "proposed", CONFIG)]
+    for result in results:
+        assert result.newton_unconverged_steps == 0, result.controller
+        assert result.newton_worst_residual < tm.NEWTON_TOL
 
 
 def test_proposed_tracks_within_3cm_and_a_fifth_of_conventional(tight_turn_results):
@@ -57,7 +72,9 @@ def test_evaluate_writes_metrics_and_a_figure(tmp_path: Path, capsys):
     for r in records:
         assert set(r) == {"scenario", "controller", "rms_position_error_m",
                           "max_position_error_m", "rms_heading_error_rad",
-                          "final_position_error_m", "realtime_factor"}
+                          "final_position_error_m", "realtime_factor",
+                          "newton_unconverged_steps", "newton_worst_residual"}
+        assert r["newton_unconverged_steps"] == 0
         assert all(math.isfinite(v) for k, v in r.items() if k not in ("scenario", "controller"))
     assert (out / "s_curve.png").stat().st_size > 10_000
     assert "proposed" in capsys.readouterr().out

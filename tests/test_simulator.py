@@ -6,6 +6,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from daemon.config.schema import load_config
+from daemon.core.limiter import SetpointLimiter
 from drivers.ports.samples import CrawlerSetpoint
 from sim.plant import terramechanics as tm
 from sim.plant.params import VehicleParams
@@ -97,3 +99,64 @@ def test_one_millisecond_step_is_stable_and_accurate_on_every_soil(name):
     drift = math.hypot(coarse.pose.x_m - fine.pose.x_m, coarse.pose.y_m - fine.pose.y_m)
     assert drift < 0.01
     assert abs(coarse.pose.theta_rad - fine.pose.theta_rad) < 0.01
+
+
+def test_at_rest_a_step_costs_no_contact_evaluation():
+    plant = TrackedVehicle(PAPER, SOILS["dry_clay"])
+    for _ in range(1000):
+        plant.step(0.001, CrawlerSetpoint(right_mps=0.0, left_mps=0.0))
+    assert plant.contact_evaluations == 1  # the first step's forces, then none
+    assert plant.unconverged_steps == 0 and plant.worst_residual == 0.0
+
+
+def spin_reversal(plant, dt, speed_mps=1.0, seconds=0.5):
+    """Spin one way, then the other at once."""
+    for sign in (1.0, -1.0):
+        for _ in range(round(seconds / dt)):
+            plant.step(dt, CrawlerSetpoint(right_mps=sign * speed_mps, left_mps=-sign * speed_mps))
+
+
+def test_a_step_that_cannot_converge_is_reported_not_hidden():
+    """At 20 ms a spin reversed at once on heavy clay is beyond Newton even in 16 substeps:
+    the plant says so, with the residual it accepted. At 1 ms it converges (split)."""
+    plant = TrackedVehicle(PAPER, SOILS["heavy_clay_25"])
+    spin_reversal(plant, 0.02)
+    assert plant.unconverged_steps > 0
+    assert plant.worst_residual > 100 * tm.NEWTON_TOL
+    fine = TrackedVehicle(PAPER, SOILS["heavy_clay_25"])
+    spin_reversal(fine, 0.001)
+    assert fine.unconverged_steps == 0 and fine.worst_residual < tm.NEWTON_TOL
+
+
+def test_a_belt_whose_drive_is_off_coasts():
+    """Power stage off: no drive force, the vehicle rolls on against the compaction
+    resistance instead of being braked to rest by its belts."""
+    driven, coasting = (TrackedVehicle(PAPER, SOILS["dry_clay"]) for _ in range(2))
+    for plant in (driven, coasting):
+        for _ in range(2000):
+            plant.step(0.001, CrawlerSetpoint(right_mps=0.5, left_mps=0.5))
+    coasting.set_power_stages(False, False)
+    for plant in (driven, coasting):
+        for _ in range(200):
+            plant.step(0.001, CrawlerSetpoint(right_mps=0.0, left_mps=0.0))
+    assert abs(driven.body_velocity.vx_mps) < 0.05  # braked at up to 300 N a track
+    right, left = coasting.track_speeds
+    assert coasting.body_velocity.vx_mps > 0.3
+    assert right == pytest.approx(coasting.body_velocity.vx_mps, abs=0.02)
+    assert left == pytest.approx(right, abs=1e-9)
+    assert coasting.unconverged_steps == 0
+
+
+@pytest.mark.parametrize("name", sorted(SOILS))
+def test_reversals_at_the_daemons_acceleration_limit_converge_on_every_soil(name):
+    """The daemon's limiter (limits.max_accel_mps2) between the command and the drives:
+    spin and straight-line reversals at full speed, every step converged."""
+    limits = load_config().limits.resolve()
+    plant = TrackedVehicle(PAPER, SOILS[name])
+    limiter = SetpointLimiter(limits, 0.001)
+    v = limits.max_speed_mps
+    for right, left in ((v, -v), (-v, v), (v, v), (-v, -v)):  # 1 s: a reversal at the limit
+        for _ in range(1000):
+            plant.step(0.001, limiter.apply(CrawlerSetpoint(right_mps=right, left_mps=left)))
+    assert plant.unconverged_steps == 0
+    assert plant.worst_residual < tm.NEWTON_TOL

@@ -33,6 +33,7 @@ F0, J0, CACHE_OK, EVALS, CAPPED, WORST, FMAX_L, FMAX_R = 12, 17, 42, 43, 44, 45,
 STATE_SIZE = 48
 NEWTON_TOL = 1e-5  # m/s, rad/s: backward-Euler residual accepted
 NEWTON_MAX_ITER = 12
+MAX_SPLIT = 16  # substeps a step that did not converge is done again in, at most
 SOLVED_TOL = 1e-14  # m/s, rad/s: a start state this close already is the step's solution
 # Rows of the element geometry array: x, y, (L²/4 − x²)/2, 1.0 for the left track.
 G_X, G_Y, G_HALF_C2, G_LEFT = range(4)
@@ -183,9 +184,9 @@ def _residual(q, q0, rhs, dt, g):
     return worst
 
 
-@njit(cache=True, nogil=True)
-def step(state, set_left, set_right, dt, geom, prm):
-    """Advance `state` by dt in place (backward Euler on the velocities, Newton iterations).
+@njit(cache=True)
+def _substep(state, set_left, set_right, h, geom, prm):
+    """One backward-Euler step of h; returns the residual it ended with.
 
     The first iteration is the linearly implicit Euler step; further ones run only while the
     residual exceeds NEWTON_TOL, with step halving when an iteration neither reduces the
@@ -194,13 +195,8 @@ def step(state, set_left, set_right, dt, geom, prm):
     rounding (SOLVED_TOL: at rest, or in a steady turn under a constant command). Not when
     the first residual is merely below NEWTON_TOL: that residual is h q̇, the step's whole
     velocity change, and accepting it would hold each drive within τ·NEWTON_TOL/h
-    (0.2 mm/s) of its setpoint. A step that ends at
-    NEWTON_MAX_ITER above the tolerance is counted (state[CAPPED]) and the largest residual a
-    step ended with is kept (state[WORST]): an unconverged step is reported, never hidden.
-    The forces at the accepted state are kept in `state` and reused by the next step, so a
-    step that converges at once costs one contact evaluation. Few arguments on purpose:
-    numba's dispatcher costs about 0.3 µs per argument. It releases the GIL (nogil), so a
-    daemon thread sharing the process with the simulator runs meanwhile.
+    (0.2 mm/s) of its setpoint. The forces at the accepted state are kept in `state` and
+    reused by the next step, so a step that converges at once costs one contact evaluation.
     """
     q0 = state[U:SL].copy()
     f = state[F0:F0 + 5]
@@ -220,14 +216,14 @@ def step(state, set_left, set_right, dt, geom, prm):
     fn = np.zeros(5)
     jn = np.zeros((5, 5))
     _dynamics(q, f, jac, set_left, set_right, prm, fl, fr, rhs, a)
-    worst = _residual(q, q0, rhs, dt, g)
+    worst = _residual(q, q0, rhs, h, g)
     iterations = 0
     while (worst > SOLVED_TOL if iterations == 0 else worst >= NEWTON_TOL) \
             and iterations < NEWTON_MAX_ITER:
         iterations += 1
         for r in range(5):
             for c in range(5):
-                m_sys[r, c] = -dt * a[r, c]
+                m_sys[r, c] = -h * a[r, c]
             m_sys[r, r] += 1.0
             dq[r] = -g[r]
         _solve(m_sys, dq)
@@ -238,7 +234,7 @@ def step(state, set_left, set_right, dt, geom, prm):
             _contact(qn, geom, prm, fn, jn)
             state[EVALS] += 1.0
             _dynamics(qn, fn, jn, set_left, set_right, prm, fl, fr, rhs, a)
-            trial = _residual(qn, q0, rhs, dt, g)
+            trial = _residual(qn, q0, rhs, h, g)
             if trial < worst or trial < NEWTON_TOL:
                 break
             lam *= 0.5
@@ -246,17 +242,43 @@ def step(state, set_left, set_right, dt, geom, prm):
         f[:] = fn
         jac[:, :] = jn
         worst = trial
+    state[U:SL] = q
+    u, v, w = q[0], q[1], q[2]
+    th_mid = state[THETA] + 0.5 * w * h
+    c, s = math.cos(th_mid), math.sin(th_mid)
+    state[X] += (u * c - v * s) * h
+    state[Y] += (u * s + v * c) * h
+    state[THETA] += w * h
+    state[SL] += q[3] * h
+    state[SR] += q[4] * h
+    state[AX] = (f[0] - prm[P_ROLL] * math.tanh(u / prm[P_ROLL_V])) / prm[P_MASS]
+    state[AY] = f[1] / prm[P_MASS]
+    return worst
+
+
+@njit(cache=True, nogil=True)
+def step(state, set_left, set_right, dt, geom, prm):
+    """Advance `state` by dt in place (backward Euler on the velocities, Newton iterations).
+
+    A step whose Newton iterations end above NEWTON_TOL is done again from its start as 2,
+    4, ... up to MAX_SPLIT substeps (the setpoint held): a spin reversed at once on
+    high-cohesion clay is beyond Newton at 1 ms. One that still ends above the tolerance is
+    counted (state[CAPPED]), and the largest residual a step ended with is kept
+    (state[WORST]): an unconverged step is reported, never hidden. Few arguments on purpose:
+    numba's dispatcher costs about 0.3 µs per argument. It releases the GIL (nogil), so a
+    daemon thread sharing the process with the simulator runs meanwhile.
+    """
+    start = state.copy()
+    worst = _substep(state, set_left, set_right, dt, geom, prm)
+    pieces = 1
+    while worst >= NEWTON_TOL and pieces < MAX_SPLIT:
+        evals = state[EVALS]
+        state[:] = start
+        state[EVALS] = evals
+        pieces *= 2
+        worst = 0.0
+        for _ in range(pieces):
+            worst = max(worst, _substep(state, set_left, set_right, dt / pieces, geom, prm))
     if worst >= NEWTON_TOL:
         state[CAPPED] += 1.0
     state[WORST] = max(state[WORST], worst)
-    state[U:SL] = q
-    u, v, w = q[0], q[1], q[2]
-    th_mid = state[THETA] + 0.5 * w * dt
-    c, s = math.cos(th_mid), math.sin(th_mid)
-    state[X] += (u * c - v * s) * dt
-    state[Y] += (u * s + v * c) * dt
-    state[THETA] += w * dt
-    state[SL] += q[3] * dt
-    state[SR] += q[4] * dt
-    state[AX] = (f[0] - prm[P_ROLL] * math.tanh(u / prm[P_ROLL_V])) / prm[P_MASS]
-    state[AY] = f[1] / prm[P_MASS]
