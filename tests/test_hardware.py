@@ -228,7 +228,24 @@ def test_frozen_feedback_and_injected_fault(running):
     rig.run(CrawlerSetpoint(0.3, 0.3), 0.3)
     status = rig.drives.status()
     assert status.right.fault and status.right.state == "fault"
-    assert abs(rig.vehicle.truth().right_speed_mps) < 0.01  # braked on the quick-stop ramp
+    # the quick-stop ramp (0x605E = 2), then the power stage is off: the faulted track rolls
+    # with the vehicle the left one still drives, as a free motor lets it
+    truth = rig.vehicle.truth()
+    assert not rig.vehicle.drive("right").power_stage_on
+    assert truth.right_speed_mps == pytest.approx(truth.body.vx_mps, abs=0.02)
+
+
+def test_a_drive_whose_enable_dropped_lets_its_track_coast(running):
+    """Power stage off (enable input lost): no force on the belt, which the soil drags along
+    at the vehicle's speed, while the other drive brakes its own track to the setpoint."""
+    rig = running
+    rig.run(CrawlerSetpoint(right_mps=0.5, left_mps=0.5), 1.0)
+    rig.vehicle.drop_enable("left")
+    rig.run(CrawlerSetpoint(right_mps=0.5, left_mps=0.5), 0.2)
+    truth = rig.vehicle.truth()
+    assert rig.vehicle.drive("left").state is State.SWITCH_ON_DISABLED
+    assert truth.left_speed_mps > 0.3  # braked at up to 300 N it would be at rest by now
+    assert rig.vehicle.plant.unconverged_steps == 0
 
 
 def test_imu_and_gnss_from_the_sensor_models_arrive_through_mavlink():
