@@ -26,6 +26,7 @@ import yaml
 
 from daemon.config.schema import load_config
 from tests.hil import run_in_vm
+from tests.hil.hil_scenario import CLOCKS_AGREE_MS
 from tests.netns import MULTICAST_GROUP, NetnsUnavailable, in_netns, private_netns
 
 pytestmark = pytest.mark.hil
@@ -52,10 +53,11 @@ def assert_hil_summary(summary: dict, log: Path) -> None:
     assert summary["path_error_max_m"] <= PATH_BOUND_M
     assert summary["kill_stop_after_ms"] <= kill_bound_ms(summary["kill_speed_mps"])
     assert summary["kill_speed_mps"] >= 0.1  # killed while the tracks were moving
-    # the drives' consumers fired (EMCY 0x8130, quick stop) by the timeout + margin, on the
-    # log's clock (in the emulated guest that read 469.7 ms for a 500 ms timeout once: the
-    # guest's log timestamps are not the emulator's clock to a few tens of ms)
+    # the drives' consumers fired (EMCY 0x8130, quick stop) after the timeout, on the log's
+    # clock, and by the timeout + margin (the guest once read 469.7 ms for 500 ms: the drives
+    # stamped a heartbeat with the start of the simulator's step, before it arrived)
     consumer_ms = 1e3 * load_config(CONFIG).drives.heartbeat.consumer_timeout_s
+    assert consumer_ms - CLOCKS_AGREE_MS <= summary["kill_emcy_first_after_last_heartbeat_ms"]
     assert summary["kill_emcy_after_last_heartbeat_ms"] <= consumer_ms + 1e3 * KILL_MARGIN_S
     assert summary["cycles"] >= 0.5 * 12.0 * summary["loop_rate_hz"]
     assert summary["rejected_frames"] == 0

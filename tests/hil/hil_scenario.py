@@ -22,7 +22,9 @@ At the end the candump log must replay with can.LogReader and hold the RPDOs, TP
 SYNC and the daemon's heartbeat of the configured nodes (and, after a kill, the drives'
 heartbeat-lost EMCY: kill_emcy_after_last_heartbeat_ms, from the daemon's last heartbeat on
 the bus to the later of the two, is when the drives' consumers fired and began their quick
-stops, the consumer timeout + their detection latency). The last stdout line is the summary
+stops, the consumer timeout + their detection latency; kill_emcy_first_after_last_heartbeat_ms,
+to the earlier, must not be below the consumer timeout: the emulated drive stamps a heartbeat
+when it takes it off the bus, never before it arrived). The last stdout line is the summary
 as JSON; exit 0 only if all passed.
 
 Under emulation a process needs ~20 s for its imports, so the children start before this
@@ -87,6 +89,9 @@ ENABLED = "operation enabled"
 DISABLED = "switch on disabled"
 QUICK_STOP = "quick stop active"
 EMCY_HEARTBEAT_LOST = bytes((0x30, 0x81))  # 0x8130, little-endian in the EMCY frame
+# The log's timestamps (the kernel's CLOCK_REALTIME) against the drives' clock (the simulator's
+# CLOCK_MONOTONIC): NTP slews them apart by at most 500 ppm, 0.25 ms over a 0.5 s timeout.
+CLOCKS_AGREE_MS = 0.5
 DAEMON_FIGURES = ("loop_rate_hz", "period_jitter_p99_us", "deadline_misses", "cycles",
                   "can_frames_rx", "can_frames_tx", "rejected_frames", "cycle_compute_p99_us")
 
@@ -378,6 +383,12 @@ def log_problems(path: Path, config: CrawlerdConfig, min_sync: int, killed: bool
     elif killed:
         # when the drives' consumers fired (and their quick stops began), on the bus's clock
         figures["kill_emcy_after_last_heartbeat_ms"] = round(max(emcy_lost.values()) * 1e3, 1)
+        first_ms = figures["kill_emcy_first_after_last_heartbeat_ms"] = round(
+            min(emcy_lost.values()) * 1e3, 1)
+        consumer_ms = 1e3 * d.heartbeat.consumer_timeout_s
+        if first_ms < consumer_ms - CLOCKS_AGREE_MS:
+            problems.append(f"a drive's consumer fired {first_ms} ms after the daemon's last "
+                            f"heartbeat, before its {consumer_ms:g} ms timeout")
     return figures, problems
 
 
