@@ -1,6 +1,7 @@
 """The daemon against the simulated vehicle in one process, in real time: CANopen over a
 python-can virtual bus, MAVLink over UDP on 127.0.0.1."""
 
+import csv
 import json
 import math
 
@@ -26,8 +27,20 @@ def test_demo_tracks_the_scenario_and_stops(tmp_path):
     s = json.loads(out.read_text())
     assert s["failure"] is None
     assert s["rms_position_error_m"] < 0.03
-    # 6 s of 1 kHz deadlines, each run or counted as missed (a loaded machine misses some)
-    assert s["cycles"] + s["deadline_misses"] > 5500
+    # The summary's loop figures are the loop's: every telemetry row is one of its cycles, and
+    # between the first and the last, every 1 ms deadline was run or counted as missed, to
+    # the microsecond on the rows' own clock (t_s − lateness is the deadline served). Exact
+    # however loaded the machine is: only the count of misses depends on that.
+    rows = telemetry_rows(tmp_path / "telemetry.csv")
+    assert len(rows) == s["cycles"] and s["telemetry_dropped"] == 0
+    assert [int(r["cycle"]) for r in rows] == list(range(1, len(rows) + 1))
+    first, last = rows[0], rows[-1]
+    served_s = (float(last["t_s"]) - float(last["lateness_us"]) * 1e-6) - \
+        (float(first["t_s"]) - float(first["lateness_us"]) * 1e-6)
+    deadlines = sum(1 + int(r["deadlines_missed"]) for r in rows[:-1])
+    assert deadlines == pytest.approx(served_s / 0.001, abs=0.5)
+    assert s["deadline_misses"] == sum(int(r["deadlines_missed"]) for r in rows)
+    assert deadlines >= 5900  # the 6 s tracked, then the stop ramp
     assert s["rejected_frames"] == 0
     # a clean run refuses nothing: every rejection counter is in the summary, and at zero
     assert s["setpoints_rejected"] == s["estimator_inputs_rejected"] == 0
@@ -38,6 +51,11 @@ def test_demo_tracks_the_scenario_and_stops(tmp_path):
     assert s["loop_floor_jitter_p99_us"] > 0
     assert s["loop_jitter_ratio"] == round(
         s["period_jitter_p99_us"] / s["loop_floor_jitter_p99_us"], 3)
+
+
+def telemetry_rows(path) -> list[dict[str, str]]:
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
 
 
 @pytest.fixture

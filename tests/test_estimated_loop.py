@@ -12,10 +12,12 @@ from daemon.cli import main
 from daemon.config.schema import load_config
 from sim.lockstep.run import run
 from sim.scenario.files import load_scenario, shipped_scenarios
+from sim.scenario.sensors import load_sensor_presets
 
 TIGHT_TURN = next(p for p in shipped_scenarios() if p.stem == "tight_turn")
 TRUTH_KEYS = {"scenario", "controller", "rms_position_error_m", "max_position_error_m",
-              "rms_heading_error_rad", "final_position_error_m", "realtime_factor"}
+              "rms_heading_error_rad", "final_position_error_m", "realtime_factor",
+              "newton_unconverged_steps", "newton_worst_residual"}
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +47,11 @@ def test_estimated_records_score_the_estimate(estimated_records) -> None:
     assert 0 < r["rms_estimate_position_error_m"] < 0.05
     assert set(r["rms_virtual_model_error"]) == {"x_m", "y_m", "tread_m"}
     assert r["rms_virtual_model_error"]["tread_m"] < 0.02
-    assert r["gnss_rejected"] >= 0
+    # the fixes are RTK white noise of the σ they report, the gate's probability 0.999: a
+    # consistent filter refuses about one in a thousand, also just after the outage
+    gnss = load_sensor_presets().gnss["rtk"]
+    fixes = gnss.rate_hz * (load_scenario(TIGHT_TURN).duration_s - 2.0)
+    assert r["gnss_rejected"] <= 0.01 * fixes
     assert 0 < r["outage_distance_m"] < 1.0
     assert 0 <= r["outage_drift_m"] < 0.05
     assert math.isfinite(r["nees_pose_mean"])

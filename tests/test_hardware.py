@@ -33,6 +33,7 @@ from sim.hardware.realtime import run_realtime
 from sim.hardware.simulated import MAX_CATCH_UP_S, EncoderGeometry, SimulatedVehicle, drive_units
 from sim.plant.vehicle import TrackedVehicle
 from sim.scenario.files import load_scenario
+from sim.scenario.sensors import SensorSuite, load_sensor_presets
 from tests.manual_clock import ManualClock
 
 LEFT, RIGHT, DAEMON = 1, 2, 0x7F
@@ -249,9 +250,8 @@ def test_a_drive_whose_enable_dropped_lets_its_track_coast(running):
 
 
 def test_imu_and_gnss_from_the_sensor_models_arrive_through_mavlink():
-    sensors = pytest.importorskip("sim.scenario.sensors")
-    setup = sensors.load_sensor_presets().default_setup()
-    suite = sensors.SensorSuite(setup, CYCLE_S, T0)
+    setup = load_sensor_presets().default_setup()
+    suite = SensorSuite(setup, CYCLE_S, T0)
     rig = make_rig(imu=suite.imu, gnss=suite.gnss)
     try:
         rig.bring_up()

@@ -108,7 +108,6 @@ def test_two_processes_exchange_can_frames_over_udp_multicast(netns):
 
 
 def test_crawlerd_sim_process_answers_the_drives_and_stops_cleanly(netns, tmp_path):
-    pytest.importorskip("sim.scenario.sensors")
     config = tmp_path / "sim.yaml"
     config.write_text(
         "sim:\n"
@@ -139,7 +138,6 @@ def test_crawlerd_sim_process_answers_the_drives_and_stops_cleanly(netns, tmp_pa
 
 
 def test_crawlerd_sim_refuses_udp_multicast_outside_a_namespace(tmp_path):
-    pytest.importorskip("sim.scenario.sensors")
     if set(network_interfaces()) <= {"lo"}:
         pytest.skip(reason="this process already runs in a loopback-only namespace")
     config = tmp_path / "sim.yaml"
