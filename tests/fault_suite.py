@@ -272,7 +272,7 @@ def run_case(rig: Rig, case: Case) -> dict:
         active = sorted({d.fault.value for d in rig.daemon.safety.last}) if rig.daemon.safety \
             else []
         return {**record, "error": f"not tracking at speed before injection ({rig.state}, "
-                f"active: {', '.join(active)})"}
+                f"active: {', '.join(active)})", "active_before": active}
     # Earlier truth is not needed: a long list would only lengthen the gc's full collections,
     # which stall the loop and the simulator alike.
     del rig.recorder.samples[:-100]
@@ -371,7 +371,9 @@ def run_suite(config: CrawlerdConfig | None = None, only: set[str] | None = None
     """Every case; a case that could not start (the vehicle was not tracking at speed) or
     whose fault was never seen (another stop came first and the fault cleared meanwhile:
     on a loaded machine a starved in-process simulator stops its TPDOs for real) is run
-    once more in a fresh demo; its record then says `"attempt": 2`."""
+    once more in a fresh demo; its record then says `"attempt": 2` and keeps what the first
+    attempt saw in `first_attempt`, with the `cause` it names (None: it names none, and
+    tests/test_fault_matrix.py fails)."""
     config = config or suite_config()
     sys.setswitchinterval(0.0005)
     recoverable, final = cases(config)
@@ -383,10 +385,23 @@ def run_suite(config: CrawlerdConfig | None = None, only: set[str] | None = None
     again = {r["fault"] for r in results if failed(r)}
     if again:
         log.warning("running again in a fresh demo: %s", ", ".join(sorted(again)))
-        retried = {r["fault"]: {**r, "attempt": 2}
+        first = {r["fault"]: first_attempt(r) for r in results if failed(r)}
+        retried = {r["fault"]: {**r, "attempt": 2, "first_attempt": first[r["fault"]]}
                    for r in _run_batches(config, recoverable, final, again)}
         results = [retried.get(r["fault"], r) if failed(r) else r for r in results]
     return results
+
+
+def first_attempt(record: dict) -> dict:
+    """What a failed first attempt saw and the cause it names: the faults active when the
+    vehicle was not tracking at speed, or the reaction to another fault that came first.
+    None when it names none (not tracking with nothing active, or the fault simply unseen)."""
+    if "error" in record:
+        cause = ", ".join(record.get("active_before", [])) or None
+    else:
+        cause = record["first_reaction"]
+    keys = ("error", "first_reaction", "state_after", "active_after", "latched_after")
+    return {k: record[k] for k in keys if k in record} | {"cause": cause}
 
 
 def _run_batches(config: CrawlerdConfig, recoverable: list[Case], final: list[Case],
@@ -445,7 +460,8 @@ def kill_record(out: Path) -> dict:
 
 def markdown(results: list[dict]) -> str:
     keys = ("fault", "detected_after_ms", "deadline_ms", "vehicle_stopped_after_ms",
-            "distance_after_fault_m", "recovered", "daemon_running", "detected_as")
+            "distance_after_fault_m", "recovered", "daemon_running", "detected_as", "attempt",
+            "first_attempt_cause")
     lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
     for r in results:
         if "error" in r:
@@ -453,7 +469,8 @@ def markdown(results: list[dict]) -> str:
             continue
         cells = []
         for k in keys:
-            v = r.get(k)
+            v = r.get("first_attempt", {}).get("cause") if k == "first_attempt_cause" else \
+                r.get(k, 1 if k == "attempt" else None)
             cells.append(", ".join(v) if isinstance(v, list) else ("–" if v is None else str(v)))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

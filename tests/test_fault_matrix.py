@@ -57,6 +57,13 @@ def test_fault_detected_within_its_deadline_and_handled(matrix, fault):
         assert r["distance_after_fault_m"] <= stop_distance_bound_m(r), r
 
 
+def test_a_case_run_twice_names_what_spoiled_its_first_attempt(matrix):
+    """The suite runs a case again when its first attempt could not start or never saw its
+    fault; that is allowed only for a named cause (another fault first, faults active)."""
+    again = {name: r["first_attempt"] for name, r in matrix.items() if r.get("attempt") == 2}
+    assert all(first["cause"] for first in again.values()), again
+
+
 def test_feedback_loss_and_drive_fault_meet_the_issue_targets(matrix):
     assert matrix["drive_tpdo_stop"]["detected_after_ms"] <= 20
     assert matrix["gnss_lost"]["detected_after_ms"] <= 1.5 * 200  # GNSS at 5 Hz
