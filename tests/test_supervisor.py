@@ -138,6 +138,32 @@ def test_gnss_jump_is_a_run_of_gate_rejections():
     assert d.check(obs(2.0, gnss_accepted=accepted + 1, gnss_rejected=rejected), True) == []
 
 
+def test_a_stuck_gyro_is_detected_while_the_accelerometer_lives():
+    d = FaultDetectors(S, 0.0)
+    rng = np.random.default_rng(1)
+    hits, messages = [], []
+    for k in range(S.imu_frozen_samples + 2):
+        t = 1.0 + k * 0.005
+        ax, ay = rng.normal(0.0, 0.05, 2)
+        found = d.check(obs(t, imu=ImuSample(t, 0.3, float(ax), float(ay))), True)
+        hits.append(Fault.IMU_FROZEN in faults(found))
+        messages += [f.detail for f in found if f.fault is Fault.IMU_FROZEN]
+    assert hits.index(True) == S.imu_frozen_samples
+    assert "gyro" in messages[0]
+
+
+def test_a_live_gyro_quantised_to_scaled_imu_is_not_stuck():
+    """SCALED_IMU carries mrad/s integers: a gyro at rest with the consumer part's noise
+    (3.4 mrad/s per sample at 200 Hz) repeats a value now and then, never ten times."""
+    d = FaultDetectors(S, 0.0)
+    rng = np.random.default_rng(2)
+    for k in range(20_000):  # 100 s at 200 Hz
+        t = 1.0 + k * 0.005
+        gyro = round(rng.normal(0.0, 3.4e-3) * 1e3) / 1e3
+        found = d.check(obs(t, imu=ImuSample(t, gyro, 0.01 * k, 0.0)), True)
+        assert Fault.IMU_FROZEN not in faults(found), k
+
+
 def test_a_frozen_imu_repeats_its_sample():
     d = FaultDetectors(S, 0.0)
     hits = []

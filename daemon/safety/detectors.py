@@ -182,6 +182,7 @@ class FaultDetectors:
         self._settle_until = -math.inf
         self._imu_last: tuple[float, float, float] | None = None
         self._imu_repeats = 0
+        self._gyro_repeats = 0
 
     def rearm(self, obs: Observation) -> None:
         """Forget past EMCYs and rejection runs (after a recovery); keep counters aligned."""
@@ -278,11 +279,21 @@ class FaultDetectors:
                                    f"{self._age(t, obs.last_imu_s) * 1e3:.0f} ms"))
         if obs.imu is not None:
             values = (obs.imu.gyro_z_radps, obs.imu.accel_x_mps2, obs.imu.accel_y_mps2)
-            self._imu_repeats = self._imu_repeats + 1 if values == self._imu_last else 0
+            last = self._imu_last
+            self._imu_repeats = self._imu_repeats + 1 if values == last else 0
+            # a gyro stuck while the accelerometer lives (a hung rate channel): its noise
+            # all but never repeats a value, even quantised to SCALED_IMU's 1 mrad/s (for a
+            # gyro of σ ≥ 3 mrad/s per sample; a quieter one needs HIGHRES_IMU's floats)
+            same_gyro = last is not None and values[0] == last[0]
+            self._gyro_repeats = self._gyro_repeats + 1 if same_gyro else 0
             self._imu_last = values
         if self._imu_repeats >= s.imu_frozen_samples:
             found.append(Detection(Fault.IMU_FROZEN, f"IMU repeated the same sample "
                                    f"{self._imu_repeats} times"))
+        elif self._gyro_repeats >= s.imu_frozen_samples:
+            found.append(Detection(Fault.IMU_FROZEN, f"gyro repeated the same rate "
+                                   f"{self._gyro_repeats} times while the accelerometer "
+                                   "changed"))
         if self._age(t, obs.mavlink_heartbeat_s) > s.mavlink_timeout_s:
             found.append(Detection(Fault.MAVLINK_LOST, f"no MAVLink HEARTBEAT for "
                                    f"{self._age(t, obs.mavlink_heartbeat_s):.1f} s"))

@@ -132,6 +132,8 @@ class SimulatedVehicle:
         self._imu_on = self._gnss_on = self._mavlink_on = True
         self._imu_frozen: ImuSample | None = None
         self._freeze_imu = False
+        self._gyro_held: float | None = None  # a stuck gyro's rate; None: it lives
+        self._freeze_gyro = False
         self._gnss_offset = (0.0, 0.0)
         self._efficiency = {"left": 1.0, "right": 1.0}
         self._frozen: set[Side] = set()
@@ -203,6 +205,10 @@ class SimulatedVehicle:
                 held = self._imu_frozen = self._imu_frozen or imu
                 imu = ImuSample(imu.t_s, held.gyro_z_radps, held.accel_x_mps2,
                                 held.accel_y_mps2)
+            elif imu is not None and self._freeze_gyro:
+                if self._gyro_held is None:
+                    self._gyro_held = imu.gyro_z_radps
+                imu = ImuSample(imu.t_s, self._gyro_held, imu.accel_x_mps2, imu.accel_y_mps2)
             if imu is not None and self._imu_on and emitter is not None:
                 emitter.send_imu(imu.t_s, imu.gyro_z_radps, imu.accel_x_mps2, imu.accel_y_mps2)
                 self.counters.imu_sent += 1
@@ -262,6 +268,12 @@ class SimulatedVehicle:
         """A hung IMU: samples keep coming, all with the values of the first frozen one."""
         self._freeze_imu = frozen
         self._imu_frozen = None
+
+    def freeze_gyro(self, frozen: bool = True) -> None:
+        """A stuck rate channel: the gyro repeats the rate of the first frozen sample while
+        the accelerometer goes on measuring."""
+        self._freeze_gyro = frozen
+        self._gyro_held = None
 
     def set_mavlink_output(self, on: bool) -> None:
         """The flight controller goes silent (or comes back): no HEARTBEAT, IMU or GNSS."""
