@@ -10,11 +10,25 @@ from pathlib import Path
 
 from daemon.config.paths import config_dir
 from daemon.config.schema import load_config
+from daemon.config.yamlconf import ConfigError
 from daemon.core.controllers import CONTROLLER_NAMES
 from daemon.estimation.interface import ESTIMATORS
 from daemon.service.logs import setup_logging
 
 Subparsers = argparse._SubParsersAction  # what add_subparsers() returns
+
+
+def with_sensor_setup(scenarios: list, name: str) -> list:
+    """The scenarios with a named setup of config/sensors.yaml fitted, each keeping its own
+    GNSS outages and noise seed; ConfigError for an unknown name."""
+    from sim.scenario.sensors import load_sensor_presets
+
+    try:
+        setup = load_sensor_presets().setup(name)
+    except KeyError as exc:
+        raise ConfigError(f"--sensors {exc.args[0]}") from None
+    return [s.with_sensors(setup.model_copy(update={
+        "gnss_outages": s.sensors.gnss_outages, "seed": s.sensors.seed})) for s in scenarios]
 
 
 def _evaluate(args: argparse.Namespace) -> int:
@@ -25,6 +39,8 @@ def _evaluate(args: argparse.Namespace) -> int:
     soils = load_soils()
     paths = args.scenario or shipped_scenarios()
     scenarios = [load_scenario(Path(p), soils) for p in paths]
+    if args.sensors is not None:
+        scenarios = with_sensor_setup(scenarios, args.sensors)
     controllers = args.controller or list(DEFAULT_CONTROLLERS)
     results = evaluate(scenarios, controllers, config, args.out, show_progress=not args.quiet,
                        state=args.state, estimator=args.estimator)
@@ -71,6 +87,10 @@ def register_evaluate(sub: Subparsers) -> None:
     ev.add_argument("--estimator", choices=ESTIMATORS,
                     help="with --state estimated: the EKF (filter) or the paper's direct "
                          "method (direct); default: the config's estimator.kind")
+    ev.add_argument("--sensors", metavar="SETUP",
+                    help="with --state estimated: fit this named sensor setup of "
+                         "config/sensors.yaml (rtk, realistic_rtk, cheap_gnss) to every "
+                         "scenario instead of its own")
     ev.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
     ev.set_defaults(func=_evaluate)
