@@ -42,6 +42,7 @@ def test_demo_tracks_the_scenario_and_stops(tmp_path):
     assert s["deadline_misses"] == sum(int(r["deadlines_missed"]) for r in rows)
     assert deadlines >= 5900  # the 6 s tracked, then the stop ramp
     assert s["rejected_frames"] == 0
+    assert s["newton_unconverged_steps"] == 0  # the plant solved every step it took
     # a clean run refuses nothing: every rejection counter is in the summary, and at zero
     assert s["setpoints_rejected"] == s["estimator_inputs_rejected"] == 0
     assert not {k: v for k, v in s.items() if k.startswith("mavlink_") and v}
