@@ -60,7 +60,8 @@ def test_unknown_key_inside_inline_values_names_key_and_line(tmp_path: Path) -> 
 def test_unknown_block_key_and_unknown_preset_are_refused(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"probe.yaml:6: unknown key 'sensors.gnss_outage'"):
         _load(tmp_path, "sensors:\n  gnss_outage: [[1, 2]]\n")
-    with pytest.raises(ConfigError, match=r"sensors.gnss = 'rtk2'.*known presets: cheap_gnss, realistic_rtk, rtk, standard"):
+    with pytest.raises(ConfigError, match=r"sensors.gnss = 'rtk2'.*known presets: "
+                                          r"cheap_gnss, realistic_rtk, rtk, standard"):
         _load(tmp_path, "sensors:\n  gnss: rtk2\n")
 
 
