@@ -21,7 +21,8 @@ import pytest
 from filterpy.kalman import ExtendedKalmanFilter
 
 from daemon.config.schema import load_config
-from daemon.estimation.ekf import MAX_IMU_GAP_INTERVALS, SLOT_EVERY_S, chi2_1_isf
+from daemon.estimation.ekf import SLOT_EVERY_S
+from daemon.estimation.tuning import MAX_IMU_GAP_INTERVALS, chi2_1_isf
 from drivers.ports.samples import CrawlerSetpoint, TrackSample
 from sim.lockstep.estimated import make_estimator, record_truth, sense
 from sim.scenario.files import load_scenario, shipped_scenarios
