@@ -87,6 +87,10 @@ class Bench:
         self._unread.remove(got)
         return got
 
+    def drain(self) -> None:
+        """Forget what no `reply` took yet."""
+        self._unread.clear()
+
     def close(self) -> None:
         self.client.close()
         self.link.close()

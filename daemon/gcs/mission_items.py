@@ -68,11 +68,17 @@ class Item:
 
 
 def item_of(msg: Any) -> Item:
-    """MISSION_ITEM_INT (degE7) or legacy MISSION_ITEM (degrees, float) → `Item`."""
+    """MISSION_ITEM_INT (degE7) or legacy MISSION_ITEM (degrees as float32: about 0.4 m
+    steps at mid latitudes, the legacy message's own limit) → `Item`."""
     scale = 1e-7 if msg.get_type() == "MISSION_ITEM_INT" else 1.0
-    return Item(msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue,
-                (msg.param1, msg.param2, msg.param3, msg.param4),
+    params = tuple(_typed(p) for p in (msg.param1, msg.param2, msg.param3, msg.param4))
+    return Item(msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue, params,
                 msg.x * scale, msg.y * scale, msg.z)
+
+
+def _typed(value: float) -> float:
+    """A float32 parameter as the user typed it (0.3, not 0.30000001192092896)."""
+    return float(f"{value:.7g}") if math.isfinite(value) else value
 
 
 @dataclass(frozen=True, slots=True)
