@@ -63,11 +63,22 @@ Send = Callable[[Any], None]
 Say = Callable[[str, int], None]
 
 
-def _set_key(data: dict, key: str, value: object) -> None:
+def with_key(config: CrawlerdConfig, key: str, value: object) -> CrawlerdConfig:
+    """`config` with one leaf changed: the leaf's section is validated by its own model and
+    the sections above are copied around it, each one's cross-field checks run again. A
+    whole-config validation took 0.5 ms (and 4 ms on a busy host); this, tens of µs."""
     *path, leaf = key.split(".")
+    chain: list[Any] = [config]
     for part in path:
-        data = data[part]
-    data[leaf] = value
+        chain.append(getattr(chain[-1], part))
+    section = chain[-1]
+    new = type(section).model_validate({**section.model_dump(), leaf: value})
+    for parent, name in zip(reversed(chain[:-1]), reversed(path), strict=True):
+        new = parent.model_copy(update={name: new})
+        for check in type(new).__pydantic_decorators__.model_validators.values():
+            if check.info.mode == "after":
+                check.func(new)
+    return new
 
 
 class ParameterServer:
@@ -80,21 +91,23 @@ class ParameterServer:
         self.started = started or running
         self.accepted = self.refused = 0
         self._send, self._say, self._on_plan = send, say, on_plan
-        self._names = self._offered(running)
+        self._values = self._flat(running)
+        self._names = [n for n, key in PARAMETERS.items() if key in self._values]
 
     @staticmethod
-    def _offered(config: CrawlerdConfig) -> list[str]:
+    def _flat(config: CrawlerdConfig) -> dict[str, float | int]:
+        """The numeric values of the table's keys present in `config`."""
         present = dict(flatten(config.model_dump()))
-        return [name for name, key in PARAMETERS.items()
-                if isinstance(present.get(key), int | float)
-                and not isinstance(present.get(key), bool)]
+        return {key: v for key in PARAMETERS.values() if isinstance(v := present.get(key),
+                                                                    int | float)
+                and not isinstance(v, bool)}
 
     @property
     def names(self) -> list[str]:
         return list(self._names)
 
     def value(self, name: str) -> float | int:
-        return dict(flatten(self.running.model_dump()))[PARAMETERS[name]]
+        return self._values[PARAMETERS[name]]
 
     def param_value(self, name: str) -> Any:
         value = self.value(name)
@@ -132,18 +145,19 @@ class ParameterServer:
         new_value: object = float(f"{value:.7g}")  # the float32 on the wire, as typed
         if isinstance(old, int) and math.isfinite(value) and value == int(value):
             new_value = int(value)
-        data = self.running.model_dump()
-        _set_key(data, key, new_value)
         try:
-            new = CrawlerdConfig.model_validate(data)
+            new = with_key(self.running, key, new_value)
         except ValidationError as exc:
             return self._refuse(name, f"{name} {value:g} invalid: "
                                       f"{exc.errors()[0]['msg']}")
+        except ValueError as exc:
+            return self._refuse(name, f"{name} {value:g} invalid: {exc}")
         outcome = plan_reload(self.running, new, self.started)
         if isinstance(outcome, Refused):
             locked = "locked" if " is locked" in outcome.reasons[0] else "out of bounds"
             return self._refuse(name, f"{name} {value:g} refused: {locked}", outcome.reasons)
         self.running = new
+        self._values[key] = new_value  # type: ignore[assignment]
         self.accepted += 1
         if outcome.changes:
             self._on_plan(outcome, new)
