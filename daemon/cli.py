@@ -35,7 +35,7 @@ def _run(args: argparse.Namespace) -> int:
     telemetry = open_telemetry(t, resolve_path(t.path, args.config) if t.path else None,
                                resolve_path(t.can_log, args.config) if t.can_log else None,
                                config.can.bus_kwargs())
-    daemon = Daemon(config, trajectory, telemetry=telemetry)
+    daemon = Daemon(config, trajectory, telemetry=telemetry, config_dir=args.config.parent)
     notify = SdNotify()  # a no-op unless systemd set $NOTIFY_SOCKET
     try:
         serve(daemon, notify, args.duration,

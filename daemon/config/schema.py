@@ -346,6 +346,38 @@ class MavlinkSection(Strict):
         return self.origin_lat_deg, self.origin_lon_deg, self.origin_alt_m
 
 
+class GcsSection(Strict):
+    """The ground-control link (daemon/gcs/): null connection, no link. Heartbeats from
+    `gcs_system_ids` (empty: any MAV_TYPE_GCS) feed the failsafe; the signing key file holds
+    the 32-byte key (raw, or 64 hex digits) and is never logged."""
+
+    connection: str | None = None
+    system_id: Annotated[int, Field(ge=1, le=255)] = 1
+    component_id: Literal[1] = 1  # MAVSDK and QGroundControl take component 1 as the vehicle
+    gcs_system_ids: tuple[Annotated[int, Field(ge=1, le=255)], ...] = ()
+    failsafe_timeout_s: Annotated[float, Field(ge=1, le=600, allow_inf_nan=False)] = 5.0
+    failsafe_action: Literal["hold", "rtl"] = "hold"
+    signing_key_file: str | None = None
+    require_signing: bool = True
+    autostart: bool = True  # arm and run the trajectory at start, as without a GCS
+    cruise_speed_mps: Positive = 0.5
+    poll_period_s: Annotated[float, Field(ge=0.001, le=0.1, allow_inf_nan=False)] = 0.01
+
+    @field_validator("connection", "signing_key_file")
+    @classmethod
+    def _not_empty(cls, v: str | None) -> str | None:
+        if v is not None and not v.strip():
+            raise ValueError("give a value, or null for none")
+        return v
+
+    @model_validator(mode="after")
+    def _autostart_until_the_loop_obeys(self) -> GcsSection:
+        if self.connection is not None and not self.autostart:
+            raise ValueError("autostart: false needs the loop to follow the GCS's modes, "
+                             "which it does not yet (issue 14 step 5): keep autostart true")
+        return self
+
+
 class TrajectorySection(Strict):
     """What to follow: a scenario file's trajectory (path relative to this config file)."""
 
@@ -562,6 +594,7 @@ class CrawlerdConfig(Strict):
     estimator: EstimatorSection = EstimatorSection()
     telemetry: TelemetrySection = TelemetrySection()
     safety: SafetySection = SafetySection()
+    gcs: GcsSection = GcsSection()
 
     @model_validator(mode="after")
     def _fixed_icr_has_its_model(self) -> CrawlerdConfig:

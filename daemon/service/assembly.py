@@ -13,6 +13,7 @@ without its model on the vehicle) is refused by the schema, before any drive is 
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
 import can
 
@@ -26,8 +27,17 @@ from daemon.estimation.direct_pose import DirectStateEstimator
 from daemon.estimation.ekf import VirtualModelFilter
 from daemon.estimation.interface import StateEstimator
 from daemon.estimation.tuning import ImuNoise
+from daemon.gcs.keyfile import load_key
+from daemon.gcs.link import GcsLink
+from daemon.gcs.modes import RoverMode
+from daemon.gcs.observe import LoopView
+from daemon.gcs.params import ParameterServer
+from daemon.gcs.runner import GcsRunner
+from daemon.gcs.vehicle import GcsSettings, GcsVehicle
+from daemon.reload.rules import Plan
 from daemon.safety.monitor import SafetyMonitor
 from drivers.canopen.drives import CanopenTrackDrives
+from drivers.mavlink.codec import MavlinkCodec
 from drivers.mavlink.decode import DecoderConfig
 from drivers.mavlink.source import MavlinkSensors
 from drivers.ports.drives import TrackDrives
@@ -110,3 +120,25 @@ def build_safety(config: CrawlerdConfig, drives: TrackDrives,
                  mavlink_heartbeat_s: Callable[[], float | None], start_s: float
                  ) -> SafetyMonitor:
     return SafetyMonitor(config.safety.resolve(), drives, mavlink_heartbeat_s, start_s)
+
+
+def build_gcs(config: CrawlerdConfig, config_dir: Path, clock: Clock,
+              view: Callable[[], LoopView], on_plan: Callable[[Plan], None]) -> GcsRunner | None:
+    """The ground-control link of the `gcs:` section (None when it has no connection);
+    its key file is relative to the config file's folder."""
+    g = config.gcs
+    if g.connection is None:
+        return None
+    key = None
+    if g.signing_key_file is not None:
+        path = Path(g.signing_key_file)
+        key = load_key(path if path.is_absolute() else config_dir / path)
+    settings = GcsSettings(g.system_id, g.component_id, g.failsafe_timeout_s,
+                           RoverMode[g.failsafe_action.upper()], frozenset(g.gcs_system_ids),
+                           config.limits.max_speed_mps, g.cruise_speed_mps)
+    vehicle = GcsVehicle(settings)
+    vehicle.params = ParameterServer(config, vehicle.outbox.append, vehicle.say,
+                                     lambda plan, _new: on_plan(plan))
+    link = GcsLink(g.connection, vehicle, MavlinkCodec(g.system_id, g.component_id, key,
+                                                       g.require_signing))
+    return GcsRunner(link, view, clock, g.poll_period_s)

@@ -20,7 +20,9 @@ import can
 
 from daemon.config.schema import CrawlerdConfig
 from daemon.core.trajectory import SplineTrajectory
-from daemon.reload.sighup import TuningSlot
+from daemon.gcs.observe import LoopView
+from daemon.reload.rules import Plan
+from daemon.reload.sighup import Pending, TuningSlot
 from daemon.runtime.gc_slack import SlackCollector
 from daemon.runtime.loop import ZERO, ControlLoop, CycleRecord, run_fixed_rate
 from daemon.runtime.scheduling import realtime
@@ -58,8 +60,8 @@ class Daemon:
 
     def __init__(self, config: CrawlerdConfig, trajectory: SplineTrajectory,
                  clock: Callable[[], float] = time.monotonic,
-                 bus: can.BusABC | None = None, telemetry: TelemetryLog | None = None
-                 ) -> None:
+                 bus: can.BusABC | None = None, telemetry: TelemetryLog | None = None,
+                 config_dir: Path = Path()) -> None:
         """Every part is built here, before a drive is enabled (daemon/service/assembly.py):
         what fails to build fails before the vehicle can move."""
         self.config = config
@@ -79,6 +81,23 @@ class Daemon:
         self.loop: ControlLoop | None = None
         self.gc_slack: SlackCollector | None = None
         self.resume: tuple[float, Pose] | None = None  # start_point(): trajectory time, pose
+        self.last_record: CycleRecord | None = None  # the GCS thread's view of the loop
+        self.gcs = assembly.build_gcs(config, config_dir, clock, self.loop_view,
+                                      self._offer_plan)
+        if self.gcs is not None:
+            self.gcs.start()
+
+    def loop_view(self) -> LoopView:
+        """The loop's state for the GCS thread: references, no copies (daemon/gcs/observe.py)."""
+        left, right, _ = self.drives.health()
+        fix = self.loop.fixes[-1] if self.loop is not None and self.loop.fixes else None
+        return LoopView(self.last_record, self.safety, self.sensors.frame,
+                        left.enabled and right.enabled and not (left.fault or right.fault),
+                        None if fix is None else fix.sigma_m)
+
+    def _offer_plan(self, plan: Plan) -> None:
+        """A PARAM_SET's plan goes to the loop as a reload's does."""
+        self.tuning.offer(Pending(plan))
 
     def mavlink_heartbeat_s(self) -> float | None:
         """Arrival of the latest MAVLink HEARTBEAT from any system (None before one)."""
@@ -182,6 +201,7 @@ class Daemon:
         log.info("tracking at %.0f Hz", self.config.loop.rate_hz)
 
         def each_cycle(record: CycleRecord) -> None:
+            self.last_record = record
             self.tuning.apply(loop, record.t_s)
             if self.telemetry is not None:
                 s = self.stats
@@ -290,6 +310,8 @@ class Daemon:
         return out
 
     def close(self) -> None:
+        if self.gcs is not None:
+            self.gcs.close()
         if self.telemetry is not None:
             self.telemetry.close()
         self.sensors.close()

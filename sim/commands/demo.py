@@ -168,7 +168,8 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
     telemetry_path = out_dir / "telemetry.csv"
     can_log = out_dir / "can.log" if config.telemetry.can_log else None
     daemon = Daemon(config, scenario.trajectory, telemetry=open_telemetry(
-        config.telemetry, telemetry_path, can_log, config.can.bus_kwargs()))
+        config.telemetry, telemetry_path, can_log, config.can.bus_kwargs()),
+        config_dir=config_path.parent)
     vehicle = start_vehicle(config, scenario, daemon.sensors.local_address[1])
     estimates: list[CycleRecord] = []
     reloader = Reloader(config_path, started, daemon.tuning)

@@ -1,0 +1,47 @@
+"""The GCS link's thread: polls the link every `period_s` with a fresh snapshot of the loop.
+
+The link's work (a PARAM_SET's validation and plan, 0.6-1.2 ms; a mission item's checks) is
+too long for a 1 ms cycle, so it runs here, never on the loop thread; each poll starts just
+after a cycle ended when a `boundary` wait is given (daemon/reload/sighup.py
+TuningSlot.wait_for_boundary), so its Python runs while the loop sleeps.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable
+
+from daemon.gcs.link import GcsLink
+from daemon.gcs.observe import LoopView, Observer
+
+View = Callable[[], LoopView]
+
+
+class GcsRunner:
+    def __init__(self, link: GcsLink, view: View, clock: Callable[[], float],
+                 period_s: float = 0.01,
+                 boundary: Callable[[float], None] | None = None) -> None:
+        self.link = link
+        self.observer = Observer(clock())
+        self._view = view
+        self._clock = clock
+        self._period_s = period_s
+        self._boundary = boundary
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._serve, name="crawlerd-gcs", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def _serve(self) -> None:
+        while not self._stop.wait(self._period_s):
+            if self._boundary is not None:
+                self._boundary(self._period_s)
+            now = self._clock()
+            self.link.poll(self.observer.snapshot(now, self._view()))
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2)
+        self.link.close()

@@ -1,0 +1,138 @@
+"""The GCS link's shell (issue 14 step 4): MAVLink 2 signing, the GCS heartbeat failsafe,
+the key file, the `gcs:` section, supervisor transitions as STATUSTEXT, over real UDP."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from daemon.config.schema import CrawlerdConfig
+from daemon.config.yamlconf import ConfigError
+from daemon.gcs.keyfile import load_key
+from daemon.gcs.modes import RoverMode
+from daemon.gcs.observe import LoopView, Observer
+from daemon.gcs.vehicle import GcsSettings
+from daemon.safety.detectors import SafetySettings
+from daemon.safety.states import Supervisor
+from drivers.mavlink.wire import mavlink
+from tests.gcs_bench import READY, Bench, of, texts
+
+M = mavlink
+KEY = hashlib.sha256(b"crawlerd test passphrase").digest()  # MAVProxy's `signing setup`
+ARM = M.MAV_CMD_COMPONENT_ARM_DISARM
+GCS_BEAT = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+
+
+def test_a_signed_link_obeys_signed_commands_and_refuses_and_counts_unsigned() -> None:
+    signed = Bench(key=KEY, client_key=KEY)
+    try:
+        signed.command(ARM, 1)
+        assert signed.reply("COMMAND_ACK", command=ARM).result == M.MAV_RESULT_ACCEPTED
+        hb = signed.reply("HEARTBEAT")
+        assert hb.get_signed() and signed.client.mav.signing.goodsig_count > 0
+    finally:
+        signed.close()
+    unsigned = Bench(key=KEY)
+    try:
+        for _ in range(3):
+            unsigned.command(ARM, 1)
+        heard = unsigned.pump(sim_s=0.5)
+        assert not of("COMMAND_ACK", heard) and not unsigned.vehicle.armed
+        assert unsigned.link.codec.stats["unsigned_refused"] == 3
+    finally:
+        unsigned.close()
+    wrong = Bench(key=KEY, client_key=hashlib.sha256(b"guess").digest())
+    try:
+        wrong.command(ARM, 1)
+        assert not of("COMMAND_ACK", wrong.pump(sim_s=0.3)) and not wrong.vehicle.armed
+    finally:
+        wrong.close()
+
+
+@pytest.mark.parametrize("action", [RoverMode.HOLD, RoverMode.RTL])
+def test_losing_the_gcs_heartbeat_in_guided_runs_the_failsafe_action(action) -> None:
+    b = Bench(settings=GcsSettings(failsafe_timeout_s=2.0, failsafe_action=action))
+    try:
+        b.send(GCS_BEAT)
+        b.command(ARM, 1)
+        b.reply("COMMAND_ACK", command=ARM)
+        b.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, RoverMode.GUIDED)
+        assert b.reply("COMMAND_ACK", command=M.MAV_CMD_DO_SET_MODE).result == 0
+        for _ in range(3):  # heartbeats at 1 Hz keep it in GUIDED
+            b.send(GCS_BEAT)
+            last = b.t_s
+            b.pump(sim_s=1.0)
+        assert b.vehicle.mode is RoverMode.GUIDED and b.vehicle.failsafes == 0
+        b.drain()
+        b.reply("HEARTBEAT", sim_s=4.0, custom_mode=action)
+        assert 2.0 < b.t_s - last <= 2.05  # the timeout after the last beat, within a poll
+        assert any(t.startswith("GCS failsafe") for t in texts(b.heard))
+        assert b.vehicle.failsafes == 1
+    finally:
+        b.close()
+
+
+def test_the_failsafe_ignores_heartbeats_of_other_systems_when_ids_are_given() -> None:
+    b = Bench(settings=GcsSettings(failsafe_timeout_s=1.0, gcs_system_ids=frozenset({255})))
+    try:
+        b.send(GCS_BEAT)  # from 245: not the configured GCS, so no failsafe is armed by it
+        b.command(ARM, 1)
+        b.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, RoverMode.GUIDED)
+        b.pump(sim_s=3.0)
+        assert b.vehicle.mode is RoverMode.GUIDED and b.vehicle.failsafes == 0
+    finally:
+        b.close()
+
+
+def test_key_file_raw_or_hex_and_errors_name_the_file_not_the_key(tmp_path: Path) -> None:
+    raw, hexed, bad = tmp_path / "raw.key", tmp_path / "hex.key", tmp_path / "bad.key"
+    raw.write_bytes(KEY)
+    hexed.write_text(KEY.hex() + "\n")
+    bad.write_text("secret-passphrase")
+    assert load_key(raw) == load_key(hexed) == KEY
+    with pytest.raises(ConfigError, match=r"bad\.key") as err:
+        load_key(bad)
+    assert "secret" not in str(err.value)
+    with pytest.raises(ConfigError, match=r"missing\.key"):
+        load_key(tmp_path / "missing.key")
+
+
+def test_the_gcs_section_is_strict_and_autostart_false_waits_for_the_loop() -> None:
+    config = CrawlerdConfig.model_validate({"gcs": {"connection": "udpin:0.0.0.0:14550"}})
+    assert config.gcs.autostart and config.gcs.component_id == 1
+    with pytest.raises(ValueError, match="component_id"):
+        CrawlerdConfig.model_validate({"gcs": {"component_id": 2}})
+    with pytest.raises(ValueError, match="sysid"):
+        CrawlerdConfig.model_validate({"gcs": {"sysid": 2}})
+    with pytest.raises(ValueError, match="step 5"):
+        CrawlerdConfig.model_validate({"gcs": {"connection": "udpin:0.0.0.0:14550",
+                                               "autostart": False}})
+
+
+def test_every_supervisor_transition_goes_out_once_as_statustext() -> None:
+    sup = Supervisor(SafetySettings())
+    observer = Observer(0.0)
+
+    class Safety:
+        supervisor, state, last_fix_s, last_imu_s = sup, sup.state, 0.0, 0.0
+
+    view = LoopView(None, Safety(), None, True, 0.02)  # type: ignore[arg-type]
+    b = Bench()
+    try:
+        b.send(GCS_BEAT)  # a udpin link answers the clients it heard
+        b.pump(sim_s=0.02)
+        sup.ready(1.0)
+        sup.start(1.1)
+        b.snap = replace(observer.snapshot(1.2, view), t_s=1.2)
+        b.pump(sim_s=0.1)
+        b.snap = replace(observer.snapshot(1.3, view), t_s=1.3)  # nothing new
+        b.pump(sim_s=0.1)
+        said = [t for t in texts(b.heard) if "->" in t]
+        assert said == ["init -> ready: drives enabled, sensors live",
+                        "ready -> tracking: tracking started"]
+    finally:
+        b.close()
+    assert READY.gnss is not None
