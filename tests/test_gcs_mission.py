@@ -60,7 +60,8 @@ def upload(bench: Bench, items: list[object], answer: dict[int, object] | None =
             bench.drain()
             return acks[0].type
         req = (of("MISSION_REQUEST_INT", got) + of("MISSION_REQUEST", got))[-1]
-        assert (req.target_system, req.target_component) == (245, 190)
+        assert (req.target_system, req.target_component) == (
+            bench.client.mav.srcSystem, bench.client.mav.srcComponent)
         bench.send((answer or {}).pop(req.seq, None) or items[req.seq])
 
 

@@ -34,6 +34,7 @@ class GcsLink:
         self.codec = codec
         self.stats: dict[str, int] = dict.fromkeys(STAT_KEYS, 0)
         self.poll_cpu_max_us = 0.0
+        self.poll_cpu_total_s = 0.0
         self._max_reads = max_reads
         self._cpu = cpu_clock
         self._conn = mavutil.mavlink_connection(connection, source_system=vehicle.s.system_id,
@@ -52,7 +53,18 @@ class GcsLink:
                 self.stats["received"] += 1
                 self._send(self._guarded(lambda m=msg: self.vehicle.handle(m, snap)))
         self._send(self._guarded(lambda: self.vehicle.tick(snap)))
-        self.poll_cpu_max_us = max(self.poll_cpu_max_us, (self._cpu() - start) * 1e6)
+        spent = self._cpu() - start
+        self.poll_cpu_total_s += spent
+        self.poll_cpu_max_us = max(self.poll_cpu_max_us, spent * 1e6)
+
+    def counters(self) -> dict[str, float | int]:
+        """For the run's summary: the link's traffic and its thread's CPU per poll."""
+        polls = max(self.stats["polls"], 1)
+        return {"gcs_polls": self.stats["polls"], "gcs_received": self.stats["received"],
+                "gcs_sent": self.stats["sent"], "gcs_handler_errors": self.stats["handler_error"],
+                "gcs_unsigned_refused": self.codec.stats["unsigned_refused"],
+                "gcs_poll_cpu_mean_us": round(self.poll_cpu_total_s / polls * 1e6, 1),
+                "gcs_poll_cpu_max_us": round(self.poll_cpu_max_us, 1)}
 
     def _read(self) -> bytes:
         try:

@@ -59,6 +59,7 @@ class Streams:
         stream or a value that is not an interval."""
         if not self.knows(msg_id) or not math.isfinite(interval_us):
             return False
+        self._next_s[msg_id] = 0.0  # the new rate starts now, not at the old schedule's turn
         if interval_us == -1:
             self.interval_s[msg_id] = 0.0
         elif interval_us == 0:
@@ -74,6 +75,7 @@ class Streams:
         ids = (sorted({i for g in DATA_STREAMS.values() for i in g})
                if stream_id == mavlink.MAV_DATA_STREAM_ALL else DATA_STREAMS.get(stream_id, ()))
         for msg_id in ids:
+            self._next_s[msg_id] = 0.0
             on = start and rate_hz > 0
             self.interval_s[msg_id] = 1.0 / min(rate_hz, MAX_RATE_HZ) if on else 0.0
 

@@ -287,6 +287,7 @@ class Daemon:
                 **self.rejections(),
                 **self.gc_counts(),
                 **(self.telemetry.counters() if self.telemetry is not None else {}),
+                **(self.gcs.link.counters() if self.gcs is not None else {}),
                 "start_s": self.start_s}
 
     def gc_counts(self) -> dict[str, int]:
