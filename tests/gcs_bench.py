@@ -102,3 +102,33 @@ def of(kind: str, messages: list[Any]) -> list[Any]:
 
 def texts(messages: list[Any]) -> list[str]:
     return [m.text for m in of("STATUSTEXT", messages)]
+
+
+class LiveVehicle:
+    """The GCS link served in real time on its own thread (for real clients: MAVSDK,
+    MAVProxy), the vehicle standing ready at the origin."""
+
+    def __init__(self, snap: VehicleSnapshot = READY, params: ParameterServer | None = None,
+                 settings: GcsSettings | None = None, connection: str = "udpin:127.0.0.1:0"
+                 ) -> None:
+        import threading
+        self.vehicle = GcsVehicle(settings or GcsSettings(), params)
+        self.link = GcsLink(connection, self.vehicle, MavlinkCodec(1, 1))
+        self.snap = snap
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._serve, daemon=True)
+        self._thread.start()
+
+    @property
+    def port(self) -> int:
+        return self.link.local_address[1]
+
+    def _serve(self) -> None:
+        t0 = time.monotonic()
+        while not self._stop.wait(0.005):
+            self.link.poll(replace(self.snap, t_s=time.monotonic() - t0))
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2)
+        self.link.close()

@@ -30,6 +30,10 @@ SENSOR_PREARM = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 PRESENT = SENSOR_GYRO | SENSOR_GPS | SENSOR_MOTORS | SENSOR_AHRS | SENSOR_PREARM
 """What crawlerd has, all enabled: no fence, no battery monitor, no RC, so none claimed."""
 
+NO_FENCE_BREACH = mavlink.MAV_SYS_STATUS_GEOFENCE
+"""Health bits mean "not failing": no fence, no breach. ArduPilot sets it so; without it
+MAVProxy's fence module announces "fence breach" on the first SYS_STATUS."""
+
 UINT16_UNKNOWN = 65535
 
 
@@ -103,7 +107,7 @@ def gps_raw_int(snap: VehicleSnapshot) -> Any:
 def sys_status(snap: VehicleSnapshot, prearm_ok: bool, drop_rate: int = 0,
                comm_errors: int = 0) -> Any:
     """Every bit present is enabled; healthy only what the snapshot says works."""
-    healthy = 0
+    healthy = NO_FENCE_BREACH
     if snap.imu_ok:
         healthy |= SENSOR_GYRO
     if snap.gnss is not None and snap.gnss.fix_type >= mavlink.GPS_FIX_TYPE_2D_FIX:

@@ -252,9 +252,11 @@ class GcsVehicle:
     def _mission_start(self, cmd: Command) -> int:
         if cmd.params[0] != 0 or cmd.params[1] != 0:
             return R.MAV_RESULT_DENIED  # ArduPilot: a sub-range is not started
+        fresh = self.mode is RoverMode.AUTO and self.mission_state == MISSION_ACTIVE \
+            and self.mission_seq == 1  # MAVSDK sends it right after DO_SET_MODE AUTO
         was_auto = self.mode is RoverMode.AUTO
         result = self._set_mode(RoverMode.AUTO)
-        if result == R.MAV_RESULT_ACCEPTED:
+        if result == R.MAV_RESULT_ACCEPTED and not fresh:
             self.mission_seq = 1  # from the first item, whatever ran before
             if was_auto:
                 self._enter(RoverMode.AUTO)
