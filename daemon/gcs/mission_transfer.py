@@ -115,7 +115,7 @@ class MissionServer:
         if up is None or up.peer != peer:
             return  # not asked for: an echo of a finished transfer, or someone else's
         if getattr(msg, "mission_type", MISSION) != MISSION:
-            self._end(mavlink.MAV_MISSION_INVALID_MISSION_TYPE, "Mission item of another type")
+            self._end(mavlink.MAV_MISSION_UNSUPPORTED, "Mission item of another type")
             return
         up.legacy = msg.get_type() == "MISSION_ITEM"
         if msg.seq != len(up.items):

@@ -1,9 +1,10 @@
 """The GCS link's thread: polls the link every `period_s` with a fresh snapshot of the loop.
 
 The link's work (a PARAM_SET's validation and plan, 0.6-1.2 ms; a mission item's checks) is
-too long for a 1 ms cycle, so it runs here, never on the loop thread; each poll starts just
-after a cycle ended when a `boundary` wait is given (daemon/reload/sighup.py
-TuningSlot.wait_for_boundary), so its Python runs while the loop sleeps.
+too long for a 1 ms cycle, so it runs here, never on the loop thread. Each poll starts just
+after a cycle ended (`Boundary`, as the reload thread does with its TuningSlot), so its
+Python (70-150 µs a poll with telemetry at 10 Hz) runs while the loop sleeps instead of
+taking the GIL from it mid-cycle.
 """
 
 from __future__ import annotations
@@ -17,10 +18,30 @@ from daemon.gcs.observe import LoopView, Observer
 View = Callable[[], LoopView]
 
 
+class Boundary:
+    """The loop's cycle ends, as the GCS thread waits for them: `notify()` on the loop thread
+    costs an attribute test unless a wait is pending; `wait(timeout_s)` returns just after a
+    cycle ended (or after the timeout when the loop does not run)."""
+
+    def __init__(self) -> None:
+        self.wanted = False
+        self._event = threading.Event()
+
+    def notify(self) -> None:
+        if self.wanted:
+            self.wanted = False
+            self._event.set()
+
+    def wait(self, timeout_s: float) -> None:
+        self._event.clear()
+        self.wanted = True
+        self._event.wait(timeout_s)
+        self.wanted = False
+
+
 class GcsRunner:
     def __init__(self, link: GcsLink, view: View, clock: Callable[[], float],
-                 period_s: float = 0.01,
-                 boundary: Callable[[float], None] | None = None) -> None:
+                 period_s: float = 0.01, boundary: Boundary | None = None) -> None:
         self.link = link
         self.observer = Observer(clock())
         self._view = view
@@ -36,7 +57,7 @@ class GcsRunner:
     def _serve(self) -> None:
         while not self._stop.wait(self._period_s):
             if self._boundary is not None:
-                self._boundary(self._period_s)
+                self._boundary.wait(self._period_s)
             now = self._clock()
             self.link.poll(self.observer.snapshot(now, self._view()))
 

@@ -32,7 +32,7 @@ from daemon.gcs.link import GcsLink
 from daemon.gcs.modes import RoverMode
 from daemon.gcs.observe import LoopView
 from daemon.gcs.params import ParameterServer
-from daemon.gcs.runner import GcsRunner
+from daemon.gcs.runner import Boundary, GcsRunner
 from daemon.gcs.vehicle import GcsSettings, GcsVehicle
 from daemon.reload.rules import Plan
 from daemon.safety.monitor import SafetyMonitor
@@ -123,7 +123,8 @@ def build_safety(config: CrawlerdConfig, drives: TrackDrives,
 
 
 def build_gcs(config: CrawlerdConfig, config_dir: Path, clock: Clock,
-              view: Callable[[], LoopView], on_plan: Callable[[Plan], None]) -> GcsRunner | None:
+              view: Callable[[], LoopView], on_plan: Callable[[Plan], None],
+              boundary: Boundary | None = None) -> GcsRunner | None:
     """The ground-control link of the `gcs:` section (None when it has no connection);
     its key file is relative to the config file's folder."""
     g = config.gcs
@@ -141,4 +142,4 @@ def build_gcs(config: CrawlerdConfig, config_dir: Path, clock: Clock,
                                      lambda plan, _new: on_plan(plan))
     link = GcsLink(g.connection, vehicle, MavlinkCodec(g.system_id, g.component_id, key,
                                                        g.require_signing))
-    return GcsRunner(link, view, clock, g.poll_period_s)
+    return GcsRunner(link, view, clock, g.poll_period_s, boundary)

@@ -21,6 +21,7 @@ import can
 from daemon.config.schema import CrawlerdConfig
 from daemon.core.trajectory import SplineTrajectory
 from daemon.gcs.observe import LoopView
+from daemon.gcs.runner import Boundary
 from daemon.reload.rules import Plan
 from daemon.reload.sighup import Pending, TuningSlot
 from daemon.runtime.gc_slack import SlackCollector
@@ -82,8 +83,9 @@ class Daemon:
         self.gc_slack: SlackCollector | None = None
         self.resume: tuple[float, Pose] | None = None  # start_point(): trajectory time, pose
         self.last_record: CycleRecord | None = None  # the GCS thread's view of the loop
+        self.cycle_ends = Boundary()
         self.gcs = assembly.build_gcs(config, config_dir, clock, self.loop_view,
-                                      self._offer_plan)
+                                      self._offer_plan, self.cycle_ends)
         if self.gcs is not None:
             self.gcs.start()
 
@@ -202,6 +204,7 @@ class Daemon:
 
         def each_cycle(record: CycleRecord) -> None:
             self.last_record = record
+            self.cycle_ends.notify()
             self.tuning.apply(loop, record.t_s)
             if self.telemetry is not None:
                 s = self.stats
