@@ -44,6 +44,19 @@ class GcsSettings:
     """Whose HEARTBEATs count for the failsafe (empty: any MAV_TYPE_GCS)."""
     max_speed_mps: float = 1.5
     cruise_speed_mps: float = 0.5
+    obeyed: bool = True
+    """False while the loop does not follow the GCS (crawlerd today, `gcs.autostart`): the
+    commands that would move or stop the vehicle are refused, and HEARTBEAT reports what the
+    loop does (armed while the drives follow the config's trajectory, AUTO while tracking)."""
+
+
+CONTROL_COMMANDS = frozenset({
+    mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_CMD_DO_SET_MODE,
+    mavlink.MAV_CMD_MISSION_START, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    mavlink.MAV_CMD_DO_CHANGE_SPEED, mavlink.MAV_CMD_DO_REPOSITION})
+NOT_OBEYED = "crawlerd follows its config's path: GCS control is not wired to the loop yet"
+ENGAGED = frozenset({"tracking", "degraded", "stopping"})
+TRACKING = frozenset({"tracking", "degraded"})
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,6 +148,8 @@ class GcsVehicle:
             self._heartbeat_in(msg, snap.t_s)
         elif kind in ("COMMAND_LONG", "COMMAND_INT"):
             self._command(command_of(msg), snap.t_s)
+        elif not self.s.obeyed and (kind == "SET_MODE" or kind.startswith("SET_POSITION_")):
+            self.say(NOT_OBEYED, mavlink.MAV_SEVERITY_WARNING)
         elif kind == "SET_MODE":
             mode = requested_mode(msg.base_mode, msg.custom_mode)
             if mode is not None:
@@ -184,6 +199,10 @@ class GcsVehicle:
             self.outbox.insert(0, ack(cmd, result))
             return
         handler = self._commands.get(cmd.command)
+        if not self.s.obeyed and cmd.command in CONTROL_COMMANDS:
+            self.outbox.append(ack(cmd, R.MAV_RESULT_DENIED))
+            self.say(NOT_OBEYED, mavlink.MAV_SEVERITY_WARNING)
+            return
         extra_start = len(self.outbox)
         result = R.MAV_RESULT_UNSUPPORTED if handler is None else handler(cmd)
         self.outbox.insert(extra_start, ack(cmd, result))
@@ -341,6 +360,9 @@ class GcsVehicle:
     def tick(self, snap: VehicleSnapshot) -> list[Any]:
         """What is due at `snap.t_s`: streams, paced PARAM_VALUEs, supervisor texts."""
         self._snap = snap
+        if not self.s.obeyed:
+            self.armed = snap.supervisor_state in ENGAGED
+            self.mode = RoverMode.AUTO if snap.supervisor_state in TRACKING else RoverMode.HOLD
         self.mission.tick(snap.t_s)
         self._failsafe(snap.t_s)
         for serial, text, severity in snap.transitions:
@@ -357,7 +379,7 @@ class GcsVehicle:
 
     def _failsafe(self, now_s: float) -> None:
         last = self._last_gcs_s
-        if last is None or self.mode not in MOVING or not self.armed:
+        if last is None or self.mode not in MOVING or not self.armed or not self.s.obeyed:
             return
         if now_s - last > self.s.failsafe_timeout_s and self.mode is not self.s.failsafe_action:
             self.failsafes += 1

@@ -136,7 +136,8 @@ def build_gcs(config: CrawlerdConfig, config_dir: Path, clock: Clock,
         key = load_key(path if path.is_absolute() else config_dir / path)
     settings = GcsSettings(g.system_id, g.component_id, g.failsafe_timeout_s,
                            RoverMode[g.failsafe_action.upper()], frozenset(g.gcs_system_ids),
-                           config.limits.max_speed_mps, g.cruise_speed_mps)
+                           config.limits.max_speed_mps, g.cruise_speed_mps,
+                           obeyed=not g.autostart)  # autostart: the loop runs the config's path
     vehicle = GcsVehicle(settings)
     vehicle.params = ParameterServer(config, vehicle.outbox.append, vehicle.say,
                                      lambda plan, _new: on_plan(plan))
