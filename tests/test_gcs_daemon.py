@@ -70,6 +70,9 @@ def test_the_daemon_serves_a_gcs_while_it_tracks() -> None:
             daemon.stop_requested.set()
 
     try:
+        end = time.monotonic() + 10
+        while not client.of("HEARTBEAT") and time.monotonic() < end:  # connected first
+            time.sleep(0.05)
         daemon.bring_up()
         daemon.wait_for_sensors()
         daemon.run(on_cycle)
@@ -84,12 +87,13 @@ def test_the_daemon_serves_a_gcs_while_it_tracks() -> None:
     # AUTO only while tracking, and tracking is armed (a loaded host may stop it midway)
     assert all(b.base_mode & armed for b in beats if b.custom_mode == RoverMode.AUTO)
     said = [m.text for m in client.of("STATUSTEXT")]
-    assert "ready -> tracking: tracking started" in said
-    assert any(t.startswith("tracking -> stopping") for t in said)
+    assert "ready -> tracking: tracking started" in said, said
+    assert any(t.startswith("tracking -> stopping") for t in said), said
     assert len(client.of("GLOBAL_POSITION_INT")) >= 3
     echo = [m for m in client.of("PARAM_VALUE") if m.param_id == "GAIN_KX"]
     assert echo and echo[-1].param_value == 1.5
-    assert daemon.tuning.applied == 1 and daemon.loop is not None
+    assert daemon.tuning.applied == 1, echo
+    assert daemon.loop is not None
     assert isinstance(daemon.loop.controller, VirtualRobotController)
     assert daemon.loop.controller.law.gains.kx == 1.5
     arm = [m for m in client.of("COMMAND_ACK") if m.command == 400]

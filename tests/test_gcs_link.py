@@ -136,3 +136,11 @@ def test_every_supervisor_transition_goes_out_once_as_statustext() -> None:
     finally:
         b.close()
     assert READY.gnss is not None
+
+
+def test_fuzzed_messages_neither_crash_the_core_nor_leave_its_limits() -> None:
+    """A slice of tests/fuzz_gcs.py (the full run: python -m tests.fuzz_gcs)."""
+    from tests.fuzz_gcs import run
+    result = run(1500, seed=7)
+    assert result["messages"] == 1500
+    assert result["crashes"] == result["unencodable"] == result["outside_limits"] == 0

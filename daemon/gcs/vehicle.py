@@ -361,8 +361,11 @@ class GcsVehicle:
         """What is due at `snap.t_s`: streams, paced PARAM_VALUEs, supervisor texts."""
         self._snap = snap
         if not self.s.obeyed:
-            self.armed = snap.supervisor_state in ENGAGED
-            self.mode = RoverMode.AUTO if snap.supervisor_state in TRACKING else RoverMode.HOLD
+            now = (snap.supervisor_state in ENGAGED,
+                   RoverMode.AUTO if snap.supervisor_state in TRACKING else RoverMode.HOLD)
+            if now != (self.armed, self.mode):
+                self.armed, self.mode = now
+                self._stream_one(mavlink.MAVLINK_MSG_ID_HEARTBEAT)  # at once, as on a change
         self.mission.tick(snap.t_s)
         self._failsafe(snap.t_s)
         for serial, text, severity in snap.transitions:
