@@ -155,6 +155,12 @@ def reload_under_load() -> dict[str, float]:
             "reloads_applied": figures["reloads_applied"]}
 
 
+def gcs_attached() -> dict[str, object]:
+    """The loop with a GCS attached against without, side by side (tests/bench_gcs.py)."""
+    from tests.bench_gcs import compare
+    return compare(20.0)
+
+
 def main() -> None:
     started = time.perf_counter()
     results: dict[str, object] = {"python": platform.python_version(),
@@ -168,6 +174,7 @@ def main() -> None:
         results.update(loop_in_process(config_path, folder))
         results.update(loop_cross_process(config_path, folder))
     results.update(reload_under_load())
+    results.update(gcs_attached())
     results["bench_wall_s"] = round(time.perf_counter() - started, 1)
     path = ROOT / "bench-results.json"
     path.write_text(json.dumps(results, indent=2) + "\n")

@@ -58,20 +58,26 @@ def one_run(config: CrawlerdConfig, path: Path, folder: Path, seconds: float,
     return out
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--seconds", type=float, default=25.0)
-    args = parser.parse_args()
+def compare(seconds: float) -> dict[str, object]:
+    """Four runs, without / with / with / without the GCS: `gcs_loop_jitter_ratio` is the
+    worse pair's period jitter p99 with over without."""
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         path = sixty_second_config(folder)
         config = load_config(path)
-        runs = [one_run(config, path, folder, args.seconds, with_gcs)
+        runs = [one_run(config, path, folder, seconds, with_gcs)
                 for with_gcs in (False, True, True, False)]
     pairs = [(runs[1], runs[0]), (runs[2], runs[3])]
     ratio = max(w["period_jitter_p99_us"] / max(n["period_jitter_p99_us"], 1e-9)
                 for w, n in pairs)
-    print(json.dumps({"runs": runs, "gcs_loop_jitter_ratio": round(ratio, 3)}, indent=2))
+    return {"gcs_loop_jitter_ratio": round(ratio, 3), "gcs_runs": runs}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--seconds", type=float, default=25.0)
+    args = parser.parse_args()
+    print(json.dumps(compare(args.seconds), indent=2))
 
 
 if __name__ == "__main__":
