@@ -144,3 +144,33 @@ def test_telemetry_positions_match_the_pose(bench: Bench) -> None:
     gps = M.MAV_SYS_STATUS_SENSOR_GPS
     assert status.onboard_control_sensors_health & gps
     assert not status.onboard_control_sensors_present & M.MAV_SYS_STATUS_GEOFENCE
+
+
+def test_guided_targets_reposition_local_target_and_yaw_only_pivot(bench: Bench) -> None:
+    lat, lon, _ = FRAME.to_geodetic(5.0, 2.0, 0.0)
+    reposition = M.MAVLink_command_int_message(
+        1, 1, M.MAV_FRAME_GLOBAL_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1,
+        M.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, 0, math.nan, round(lat * 1e7), round(lon * 1e7), 0)
+    bench.send(reposition)
+    assert ack_for(bench, M.MAV_CMD_DO_REPOSITION).result == M.MAV_RESULT_ACCEPTED
+    g = bench.vehicle.guided
+    assert bench.vehicle.mode is RoverMode.GUIDED and g is not None
+    assert (g.x_m, g.y_m, g.heading_rad) == (pytest.approx(5.0, abs=0.02),
+                                             pytest.approx(2.0, abs=0.02), None)
+    ignore_all_but_position = 0b0000_1111_1111_1000
+    bench.send(M.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, ignore_all_but_position, 3.0, 1.0, 0, 0, 0, 0, 0, 0, 0,
+        0, 0))  # north 3, east 1
+    bench.pump(sim_s=0.05)
+    assert (bench.vehicle.guided.x_m, bench.vehicle.guided.y_m) == (1.0, 3.0)
+    yaw_only = 0b0000_1001_1111_1111  # position, velocity, acceleration, yaw rate ignored
+    bench.send(M.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, yaw_only, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0.0, 0))
+    bench.pump(sim_s=0.05)
+    g = bench.vehicle.guided
+    assert g.x_m is None and g.heading_rad == pytest.approx(math.pi / 2)  # north: a pivot
+    bench.send(M.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, M.MAV_FRAME_LOCAL_NED, ignore_all_but_position, math.nan, 1.0, 0, 0, 0, 0, 0,
+        0, 0, 0, 0))
+    bench.pump(sim_s=0.05)
+    assert bench.vehicle.guided == g  # a NaN target is not flown
