@@ -41,9 +41,11 @@ class GcsLink:
                                                 source_component=vehicle.s.component_id)
         self._datagram = isinstance(self._conn, mavutil.mavudp)
 
-    def poll(self, snap: VehicleSnapshot) -> None:
-        """Answer what arrived, send what is due at `snap.t_s`; bounded work, no waiting."""
+    def poll(self, snap: VehicleSnapshot) -> int:
+        """Answer what arrived, send what is due at `snap.t_s`; bounded work, no waiting.
+        Returns how many messages came."""
         start = self._cpu()
+        received = self.stats["received"]
         self.stats["polls"] += 1
         for _ in range(self._max_reads):
             data = self._read()
@@ -56,6 +58,7 @@ class GcsLink:
         spent = self._cpu() - start
         self.poll_cpu_total_s += spent
         self.poll_cpu_max_us = max(self.poll_cpu_max_us, spent * 1e6)
+        return self.stats["received"] - received
 
     def counters(self) -> dict[str, float | int]:
         """For the run's summary: the link's traffic and its thread's CPU per poll."""

@@ -55,11 +55,15 @@ class GcsRunner:
         self._thread.start()
 
     def _serve(self) -> None:
-        while not self._stop.wait(self._period_s):
+        """Every `period_s`; at the next cycle's end instead while messages keep coming (a
+        mission upload is one round trip per item: 1,000 items took 10 s at 10 ms)."""
+        pause = self._period_s
+        while not self._stop.wait(pause):
             if self._boundary is not None:
                 self._boundary.wait(self._period_s)
             now = self._clock()
-            self.link.poll(self.observer.snapshot(now, self._view()))
+            busy = self.link.poll(self.observer.snapshot(now, self._view()))
+            pause = 0.0 if busy and self._boundary is not None else self._period_s
 
     def close(self) -> None:
         self._stop.set()
