@@ -16,6 +16,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 from daemon.config.schema import CrawlerdConfig, load_config
@@ -58,6 +59,22 @@ def one_run(config: CrawlerdConfig, path: Path, folder: Path, seconds: float,
     return out
 
 
+def loop_hook_ns(n: int = 1_000_000) -> float:
+    """What a GCS costs the loop thread per cycle: the record reference stored for the GCS
+    thread and the cycle-end flag tested (daemon/service/daemon.py each_cycle)."""
+    from daemon.gcs.runner import Boundary
+
+    class Holder:
+        last_record: object = None
+
+    holder, boundary, record = Holder(), Boundary(), object()
+    start = time.perf_counter()
+    for _ in range(n):
+        holder.last_record = record
+        boundary.notify()
+    return round((time.perf_counter() - start) / n * 1e9, 1)
+
+
 def compare(seconds: float) -> dict[str, object]:
     """Four runs, without / with / with / without the GCS: `gcs_loop_jitter_ratio` is the
     worse pair's period jitter p99 with over without."""
@@ -70,7 +87,8 @@ def compare(seconds: float) -> dict[str, object]:
     pairs = [(runs[1], runs[0]), (runs[2], runs[3])]
     ratio = max(w["period_jitter_p99_us"] / max(n["period_jitter_p99_us"], 1e-9)
                 for w, n in pairs)
-    return {"gcs_loop_jitter_ratio": round(ratio, 3), "gcs_runs": runs}
+    return {"gcs_loop_jitter_ratio": round(ratio, 3), "gcs_loop_hook_ns": loop_hook_ns(),
+            "gcs_runs": runs}
 
 
 def main() -> None:
