@@ -66,8 +66,8 @@ def test_the_daemon_serves_a_gcs_while_it_tracks() -> None:
         if elapsed > 1.5 and not steps["arm"]:
             steps["arm"] = True
             client.send(M.MAVLink_command_long_message(1, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0))
-        if elapsed > 15.0 or elapsed > 4.0 and daemon.tuning.applied and client.of(
-                "COMMAND_ACK") and client.of("PARAM_VALUE"):
+        if elapsed > 15.0 or (elapsed > 4.0 and daemon.tuning.applied and client.of(
+                "COMMAND_ACK") and client.of("PARAM_VALUE")):
             daemon.stop_requested.set()  # a loaded host may answer late: wait for it
 
     try:
