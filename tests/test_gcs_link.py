@@ -9,13 +9,12 @@ from pathlib import Path
 
 import pytest
 
-from daemon.config.schema import CrawlerdConfig
+from daemon.config.schema import CrawlerdConfig, load_config
 from daemon.config.yamlconf import ConfigError
 from daemon.gcs.keyfile import load_key
 from daemon.gcs.modes import RoverMode
 from daemon.gcs.observe import LoopView, Observer
 from daemon.gcs.vehicle import GcsSettings
-from daemon.safety.detectors import SafetySettings
 from daemon.safety.states import Supervisor
 from drivers.mavlink.wire import mavlink
 from tests.gcs_bench import READY, Bench, of, texts
@@ -113,7 +112,7 @@ def test_the_gcs_section_is_strict_and_autostart_false_waits_for_the_loop() -> N
 
 
 def test_every_supervisor_transition_goes_out_once_as_statustext() -> None:
-    sup = Supervisor(SafetySettings())
+    sup = Supervisor(load_config().safety.resolve())
     observer = Observer(0.0)
 
     class Safety:

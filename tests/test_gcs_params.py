@@ -4,7 +4,6 @@ reload's validation and live/locked rules, refusals echoed with the running valu
 from __future__ import annotations
 
 from collections.abc import Iterator
-from types import SimpleNamespace
 
 import pytest
 
@@ -64,10 +63,9 @@ def test_a_live_gain_is_planned_for_the_loop_and_echoed(bench) -> None:
     assert echo.param_value == 1.5
     (plan, new), = plans
     assert [c.line() for c in plan.changes] == ["reload: controller.gains.kx 1.0 → 1.5"]
-    loop = SimpleNamespace(controller=VirtualRobotController(load_config().controller.gains
-                                                             .resolve()))
-    plan.apply(loop)  # what the loop does between two cycles (daemon/reload/sighup.py)
-    assert loop.controller.law.gains.kx == 1.5
+    controller = VirtualRobotController(load_config().controller.gains.resolve())
+    controller.retune(plan.tuning["controller"])  # what ControlLoop.retune does with it
+    assert controller.law.gains.kx == 1.5
     assert b.vehicle.params.running.controller.gains.kx == 1.5 == new.controller.gains.kx
 
 

@@ -54,6 +54,7 @@ _BUS = "the bus is opened at start"
 _DRIVES = "node ids, units, heartbeats and ramps are set up in the drives over SDO at bring-up"
 _BRING_UP = "a timeout of the bring-up, which runs once, at start"
 _LINK = "the sensor link is opened, and its local frame anchored, at start"
+_GCS = "the ground-control link is opened, and its signing key read, at start"
 _FILTER = "the EKF's noise densities, gates and parameter variance caps"
 _START_ONLY = "a prior of the start pose: spent once the filter runs"
 _IMU = "the gyro's noise and bias figures the EKF assumes"
@@ -351,17 +352,28 @@ class GcsSection(Strict):
     `gcs_system_ids` (empty: any MAV_TYPE_GCS) feed the failsafe; the signing key file holds
     the 32-byte key (raw, or 64 hex digits) and is never logged."""
 
-    connection: str | None = None
-    system_id: Annotated[int, Field(ge=1, le=255)] = 1
-    component_id: Literal[1] = 1  # MAVSDK and QGroundControl take component 1 as the vehicle
-    gcs_system_ids: tuple[Annotated[int, Field(ge=1, le=255)], ...] = ()
-    failsafe_timeout_s: Annotated[float, Field(ge=1, le=600, allow_inf_nan=False)] = 5.0
-    failsafe_action: Literal["hold", "rtl"] = "hold"
-    signing_key_file: str | None = None
-    require_signing: bool = True
-    autostart: bool = True  # arm and run the trajectory at start, as without a GCS
-    cruise_speed_mps: Positive = 0.5
-    poll_period_s: Annotated[float, Field(ge=0.001, le=0.1, allow_inf_nan=False)] = 0.01
+    connection: str | None = setting(None, "pymavlink connection string of the GCS link; "
+                                     "null: no link", locked=_GCS)
+    system_id: Annotated[int, Field(ge=1, le=255)] = setting(1, "our MAVLink system id",
+                                                             locked=_GCS)
+    component_id: Literal[1] = setting(1, "MAVSDK and QGroundControl take component 1 as the "
+                                       "vehicle", locked=_GCS)
+    gcs_system_ids: tuple[Annotated[int, Field(ge=1, le=255)], ...] = setting(
+        (), "whose HEARTBEATs feed the failsafe; empty: any MAV_TYPE_GCS", locked=_GCS)
+    failsafe_timeout_s: Annotated[float, Field(ge=1, le=600, allow_inf_nan=False)] = setting(
+        5.0, "GCS heartbeat loss in AUTO/GUIDED/RTL before the failsafe action", locked=_GCS)
+    failsafe_action: Literal["hold", "rtl"] = setting("hold", "what the GCS failsafe does",
+                                                      locked=_GCS)
+    signing_key_file: str | None = setting(None, "MAVLink 2 signing key: 32 raw bytes or 64 "
+                                           "hex digits; relative to this file", locked=_GCS)
+    require_signing: bool = setting(True, "with a key: unsigned frames dropped and counted",
+                                    locked=_GCS)
+    autostart: bool = setting(True, "arm and run the trajectory at start, as without a GCS",
+                              locked=_GCS)
+    cruise_speed_mps: Positive = setting(0.5, "mission speed before any DO_CHANGE_SPEED",
+                                         locked=_GCS)
+    poll_period_s: Annotated[float, Field(ge=0.001, le=0.1, allow_inf_nan=False)] = setting(
+        0.01, "the GCS thread's poll period when the link is quiet", locked=_GCS)
 
     @field_validator("connection", "signing_key_file")
     @classmethod
