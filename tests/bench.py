@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import math
 import platform
+import random
 import signal
 import subprocess
 import tempfile
@@ -15,6 +16,7 @@ import time
 from pathlib import Path
 
 from daemon.config.schema import CrawlerdConfig, load_config
+from daemon.core.path import Mission, PathTrajectory, Waypoint
 from daemon.core.trajectory import SplineTrajectory
 from daemon.runtime.floor import measure_floor
 from sim.commands.demo import run_demo
@@ -56,6 +58,33 @@ def sim_realtime_factor(repeats: int = 3) -> dict[str, float]:
     return {"sim_realtime_factor": round(best, 2),
             "sim_60s_scenario_wall_s": round(60.0 / best, 3),
             "sim_60s_rms_position_error_m": round(result.rms_position_error_m, 5)}
+
+
+def two_hundred_waypoints() -> Mission:
+    """A seeded random walk of 200 waypoints, legs 1-5 m, turns up to ±100°: blended
+    corners and pivots both, 0.5 m/s."""
+    rng = random.Random(13)
+    x = y = heading = 0.0
+    points = [Waypoint(x, y)]
+    for _ in range(199):
+        heading += math.radians(rng.uniform(-100.0, 100.0))
+        leg = rng.uniform(1.0, 5.0)
+        x, y = x + leg * math.cos(heading), y + leg * math.sin(heading)
+        points.append(Waypoint(x, y))
+    return Mission(tuple(points), 0.5)
+
+
+def path_plan_200_ms(repeats: int = 5) -> dict[str, float]:
+    """Planning a 200-waypoint mission (issue 13: ≤ 50 ms, to replan while the vehicle
+    waits): wall ms, best of `repeats`. Alone: python -c 'from tests.bench import *;
+    print(path_plan_200_ms())'."""
+    mission = two_hundred_waypoints()
+    best = math.inf
+    for _ in range(repeats):
+        started = time.perf_counter()
+        PathTrajectory(mission)
+        best = min(best, time.perf_counter() - started)
+    return {"path_plan_200_ms": round(best * 1e3, 2)}
 
 
 def sixty_second_config(folder: Path) -> Path:
@@ -166,6 +195,7 @@ def main() -> None:
     results: dict[str, object] = {"python": platform.python_version(),
                                   "machine": platform.machine()}
     results.update(sim_realtime_factor())
+    results.update(path_plan_200_ms())
     results["estimator_step_p99_us"] = estimator_step_cost()["estimator_step_p99_us"]
     results.update(telemetry_cost())
     with tempfile.TemporaryDirectory() as tmp:
