@@ -80,6 +80,11 @@ class SplineTrajectory:
         speed = math.sqrt(v2)
         return DesiredState(t, x, y, math.atan2(dy, dx), speed, omega, dot / speed, omega_dot)
 
+    def segment_span(self, t: float) -> tuple[float, float]:
+        """The stretch of constant kind around t (a path has runs, holds and pivots; a
+        spline is one run)."""
+        return self.start_s, self.end_s
+
     def nearest(self, x_m: float, y_m: float, step_s: float = 0.02) -> tuple[float, float]:
         """The time whose desired position is nearest (x, y), on a step_s grid, and that
         distance: where a vehicle that is on the path but not at its start resumes."""

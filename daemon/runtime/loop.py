@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 from daemon.core.controllers import Controller, ControllerTuning
 from daemon.core.limiter import SetpointLimiter, SetpointLimits
+from daemon.core.path import PathTrajectory
 from daemon.core.trajectory import DesiredState, SplineTrajectory
 from daemon.estimation.interface import Estimate, StateEstimator
 from daemon.estimation.tuning import EstimatorTuning
@@ -46,7 +47,8 @@ class ControlLoop:
     """Estimator + controller between the drives and the sensors (DESIGN.md §1, §3)."""
 
     def __init__(self, drives: TrackDrives, sensors: SensorSource, estimator: StateEstimator,
-                 controller: Controller, trajectory: SplineTrajectory, limiter: SetpointLimiter,
+                 controller: Controller, trajectory: SplineTrajectory | PathTrajectory,
+                 limiter: SetpointLimiter,
                  stats: LoopStats, start_s: float, safety: SafetyMonitor | None = None
                  ) -> None:
         self.drives = drives

@@ -19,6 +19,7 @@ from pathlib import Path
 import can
 
 from daemon.config.schema import CrawlerdConfig
+from daemon.core.path import PathTrajectory
 from daemon.core.trajectory import SplineTrajectory
 from daemon.gcs.observe import LoopView
 from daemon.gcs.runner import Boundary
@@ -59,7 +60,7 @@ def resolve_scenario_path(config: CrawlerdConfig, config_path: Path) -> Path:
 class Daemon:
     """Owns the bus, the drives, the sensor link and the loop for one run."""
 
-    def __init__(self, config: CrawlerdConfig, trajectory: SplineTrajectory,
+    def __init__(self, config: CrawlerdConfig, trajectory: SplineTrajectory | PathTrajectory,
                  clock: Callable[[], float] = time.monotonic,
                  bus: can.BusABC | None = None, telemetry: TelemetryLog | None = None,
                  config_dir: Path = Path()) -> None:

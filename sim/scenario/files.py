@@ -1,4 +1,5 @@
-"""Scenario files (config/scenarios/*.yaml): soil, vehicle, trajectory, duration.
+"""Scenario files (config/scenarios/*.yaml): soil, vehicle, trajectory (timed waypoints) or
+path (a mission: waypoints, speed, limits, stops), duration.
 
 The format is shared with other tools, so it is strict: unknown keys and bad values are
 errors that name the key and its line.
@@ -14,8 +15,15 @@ from typing import Annotated
 from pydantic import Field, model_validator
 
 from daemon.config.paths import config_dir
-from daemon.config.trajectory_file import TrajectorySpec, build_trajectory, read_yaml
+from daemon.config.trajectory_file import (
+    PathSpec,
+    TrajectorySpec,
+    build_path,
+    build_trajectory,
+    read_yaml,
+)
 from daemon.config.yamlconf import ConfigError, Strict, load, name_or_inline, validate
+from daemon.core.path import PathTrajectory
 from daemon.core.trajectory import SplineTrajectory
 from sim.plant.params import VehicleParams
 from sim.plant.soil import Soil
@@ -83,16 +91,25 @@ class ScenarioSpec(Strict):
     name: str
     soil: str | SoilSpec
     vehicle: VehicleOverrides = VehicleOverrides()
-    trajectory: TrajectorySpec
+    trajectory: TrajectorySpec | None = None
+    path: PathSpec | None = None
     duration_s: Positive | None = None
     sensors: name_or_inline(SensorsSpec) | None = None
+
+    @model_validator(mode="after")
+    def _one_of_trajectory_or_path(self) -> ScenarioSpec:
+        if (self.trajectory is None) == (self.path is None):
+            raise ValueError("give either trajectory: (timed waypoints) or path: (a "
+                             "mission), not " + ("both" if self.path else "neither"))
+        return self
 
 
 class Scenario:
     """A validated scenario, resolved: soil, vehicle parameters, trajectory, duration."""
 
     def __init__(self, name: str, soil: Soil, vehicle: VehicleParams,
-                 trajectory: SplineTrajectory, duration_s: float, path: Path | None,
+                 trajectory: SplineTrajectory | PathTrajectory, duration_s: float,
+                 path: Path | None,
                  sensors: SensorSetup | None = None) -> None:
         self.name = name
         self.soil = soil
@@ -162,10 +179,14 @@ def resolve(spec: ScenarioSpec, soils: dict[str, Soil], source: str,
     else:
         soil = spec.soil.to_soil(f"{spec.name}-inline")
     vehicle = replace(VehicleParams(), **spec.vehicle.model_dump(exclude_none=True))
-    trajectory = build_trajectory(spec.trajectory, source, lines)
+    if spec.path is not None:
+        trajectory = build_path(spec.path, source, lines)
+    else:
+        trajectory = build_trajectory(spec.trajectory, source, lines)
     span = trajectory.end_s - trajectory.start_s
     duration = spec.duration_s if spec.duration_s is not None else span
-    if duration > span + 1e-9:
+    # a path ends at rest: running on after its end shows how the vehicle settles
+    if spec.path is None and duration > span + 1e-9:
         raise ConfigError(
             f"{source}:{lines.get(('duration_s',), '?')}: duration_s = {duration}: "
             f"longer than the trajectory ({span} s from the first to the last waypoint)")
