@@ -24,8 +24,9 @@ from daemon.config.settings import setting
 from daemon.config.yamlconf import TAG_PREFIX, Strict, load
 from daemon.core.controllers import ControllerTuning, PurePursuitSettings
 from daemon.core.kinematics import VirtualModel
-from daemon.core.law import Gains
+from daemon.core.law import Gains, RestSettings
 from daemon.core.limiter import SetpointLimits
+from daemon.core.rover_pivot import RoverPivotSettings
 from daemon.estimation.tuning import (
     ComplementaryGains,
     EstimatorTuning,
@@ -170,11 +171,45 @@ GainsForm = Annotated[
     Discriminator(_gains_form)]
 
 
+_AT_REST = "eq. 15r's heading gain and lead: the law reads them every cycle"
+_ROVER = "the rover-pivot baseline's parameters are built into its steering loop at start"
+
+
+class RoverPivotSection(Strict):
+    """ArduPilot Rover's pivot and steering-rate parameters (daemon/core/rover_pivot.py)."""
+
+    pivot_angle_deg: Annotated[float, Field(gt=5, le=180, allow_inf_nan=False)] = setting(
+        60.0, "WP_PIVOT_ANGLE: pivot above this heading error", locked=_ROVER)
+    pivot_rate_dps: Positive = setting(60.0, "WP_PIVOT_RATE", locked=_ROVER)
+    steer_accel_max_dps2: Positive = setting(120.0, "ATC_STR_ACC_MAX", locked=_ROVER)
+    rate_ff: NonNegative = setting(0.2, "ATC_STR_RAT_FF", locked=_ROVER)
+    rate_p: NonNegative = setting(0.2, "ATC_STR_RAT_P", locked=_ROVER)
+    rate_i: NonNegative = setting(0.2, "ATC_STR_RAT_I", locked=_ROVER)
+
+    def resolve(self, full_scale_mps: float) -> RoverPivotSettings:
+        return RoverPivotSettings(**self.model_dump(), full_scale_mps=full_scale_mps)
+
+
+class RestSection(Strict):
+    """Eq. 15r, the law at V_od = 0 (stops, pivots; daemon/core/law.py)."""
+
+    heading_gain_per_s: Positive = setting(
+        4.0, "K_ψ, the heading feedback at V_od = 0", live=_AT_REST)
+    actuator_lag_s: NonNegative = setting(
+        0.02, "τ_a, the drives' velocity-loop lag the pivot's rate ramps are led by",
+        live=_AT_REST)
+
+    def resolve(self) -> RestSettings:
+        return RestSettings(self.heading_gain_per_s, self.actuator_lag_s)
+
+
 class ControllerSection(Strict):
-    kind: Literal["proposed", "conventional", "fixed-icr", "pure-pursuit"] = setting(
+    kind: Literal["proposed", "conventional", "fixed-icr", "pure-pursuit",
+                  "rover-pivot"] = setting(
         "proposed", "the controller (README, Controllers)",
         locked="another controller mid-track would jump the command: stop, then start with it")
     gains: GainsForm = DirectGains()
+    at_rest: RestSection = RestSection()
     filter_cutoff_hz: Positive = setting(
         10.0, "low-pass on the observed motion before eq. 6 (§4.3)",
         locked="the direct method's low-pass is built for its cut-off at start "
@@ -185,10 +220,12 @@ class ControllerSection(Strict):
         0.02, "... nor below this yaw rate per m/s of track speed", locked=_HOLD)
     fixed_icr: FixedIcrSection = FixedIcrSection()
     pure_pursuit: PurePursuitSection = PurePursuitSection()
+    rover_pivot: RoverPivotSection = RoverPivotSection()
 
     def resolve(self) -> ControllerTuning:
         """What a live reload hands the running controller."""
-        return ControllerTuning(self.gains.resolve(), self.pure_pursuit.resolve())
+        return ControllerTuning(self.gains.resolve(), self.pure_pursuit.resolve(),
+                                self.at_rest.resolve())
 
 
 class LimitsSection(Strict):

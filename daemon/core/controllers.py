@@ -7,6 +7,15 @@ once per cycle by the caller (which also needs it for errors and telemetry).
 - `fixed-icr`: the virtual-robot law with a constant model identified offline (Martinez 2005).
 - `pure-pursuit`: geometric path following with a time-based carrot, ideal kinematics
   (what ArduPilot Rover and Nav2 users run).
+- `rover-pivot`: ArduPilot Rover's skid-steer waypoint behaviour, pivot turns included
+  (daemon/core/rover_pivot.py).
+
+On a path's rest segments (V_od = 0: stops, holds, pivots) the virtual-robot controllers
+run eq. 15r (daemon/core/law.py) with their own model: `proposed` with the observed T̄ and
+Ō, `conventional` with T and O, `fixed-icr` with its identified model. `pure-pursuit` has
+no carrot at rest: it turns to θ_od by the same eq. 15r with the ideal model and holds the
+along-track position, and its carrot never runs past the end of the current run (it would
+cut through a pivot's corner).
 """
 
 from __future__ import annotations
@@ -16,18 +25,22 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from daemon.core.kinematics import VirtualModel, crawler_speeds
-from daemon.core.law import Gains, TrackingErrors, VirtualRobotLaw
+from daemon.core.law import Gains, RestSettings, TrackingErrors, VirtualRobotLaw
+from daemon.core.path import PathTrajectory
+from daemon.core.rover_pivot import RoverPivotController, RoverPivotSettings
 from daemon.core.trajectory import DesiredState, SplineTrajectory
 from drivers.ports.samples import CrawlerSetpoint, Pose
 
-CONTROLLER_NAMES = ("proposed", "conventional", "fixed-icr", "pure-pursuit")
+CONTROLLER_NAMES = ("proposed", "conventional", "fixed-icr", "pure-pursuit", "rover-pivot")
+Trajectory = SplineTrajectory | PathTrajectory
 
 
 class VirtualRobotController:
     """Eqs. 10–15 each cycle; `fixed_model` replaces the observed model when given."""
 
-    def __init__(self, gains: Gains, fixed_model: VirtualModel | None = None) -> None:
-        self.law = VirtualRobotLaw(gains)
+    def __init__(self, gains: Gains, fixed_model: VirtualModel | None = None,
+                 rest: RestSettings | None = None) -> None:
+        self.law = VirtualRobotLaw(gains, rest)
         self.fixed_model = fixed_model
         self.errors: TrackingErrors | None = None
 
@@ -37,8 +50,9 @@ class VirtualRobotController:
         return setpoint
 
     def retune(self, tuning: ControllerTuning) -> None:
-        """A live reload: eq. 15's gains from the next cycle on."""
+        """A live reload: eq. 15's gains and eq. 15r's from the next cycle on."""
         self.law.gains = tuning.gains
+        self.law.rest = tuning.rest
 
 
 @dataclass(frozen=True, slots=True)
@@ -58,6 +72,7 @@ class ControllerTuning:
 
     gains: Gains
     pure_pursuit: PurePursuitSettings
+    rest: RestSettings
 
 
 class Controller(Protocol):
@@ -73,44 +88,53 @@ class Controller(Protocol):
         ...
 
 
-def build_controller(name: str, gains: Gains, tread_m: float, trajectory: SplineTrajectory,
+def build_controller(name: str, gains: Gains, tread_m: float, trajectory: Trajectory,
                      pure_pursuit: PurePursuitSettings,
-                     fixed_model: VirtualModel | None = None
-                     ) -> VirtualRobotController | PurePursuitController:
+                     fixed_model: VirtualModel | None = None,
+                     rest: RestSettings | None = None,
+                     rover_pivot: RoverPivotSettings | None = None
+                     ) -> VirtualRobotController | PurePursuitController | RoverPivotController:
     """The named controller; `fixed-icr` needs its identified model."""
     if name == "proposed":
-        return VirtualRobotController(gains)
+        return VirtualRobotController(gains, None, rest)
     if name == "conventional":
-        return VirtualRobotController(gains, VirtualModel.ideal(tread_m))
+        return VirtualRobotController(gains, VirtualModel.ideal(tread_m), rest)
     if name == "fixed-icr":
         if fixed_model is None:
             raise ValueError("fixed-icr needs an identified model (controller.fixed_icr.model)")
-        return VirtualRobotController(gains, fixed_model)
+        return VirtualRobotController(gains, fixed_model, rest)
     if name == "pure-pursuit":
-        return PurePursuitController(trajectory, tread_m, pure_pursuit)
+        return PurePursuitController(trajectory, tread_m, pure_pursuit, rest)
+    if name == "rover-pivot":
+        return RoverPivotController(trajectory, tread_m, pure_pursuit,
+                                    rover_pivot or RoverPivotSettings())
     raise ValueError(f"unknown controller {name!r}; known: {', '.join(CONTROLLER_NAMES)}")
 
 
 class PurePursuitController:
     """Steers onto the arc through a carrot on the path; speed keeps to the path's timing."""
 
-    def __init__(self, trajectory: SplineTrajectory, tread_m: float,
-                 settings: PurePursuitSettings) -> None:
+    def __init__(self, trajectory: Trajectory, tread_m: float,
+                 settings: PurePursuitSettings, rest: RestSettings | None = None) -> None:
         self.trajectory = trajectory
         self.fixed_model = VirtualModel.ideal(tread_m)
         self.settings = settings
+        self.rest = rest or RestSettings()
         self.errors: TrackingErrors | None = None
 
     def retune(self, tuning: ControllerTuning) -> None:
-        """A live reload: the lookahead and along-track gain from the next cycle on."""
+        """A live reload: the lookahead, along-track gain and eq. 15r from the next cycle on."""
         self.settings = tuning.pure_pursuit
+        self.rest = tuning.rest
 
     def command(self, t: float, now: DesiredState, pose: Pose,
                 model: VirtualModel) -> CrawlerSetpoint:
+        if now.speed_mps <= 0.0:
+            return self._at_rest(now, pose)
         s = self.settings
         lookahead = min(max(now.speed_mps * s.lookahead_time_s, s.min_lookahead_m),
                         s.max_lookahead_m)
-        t_carrot = min(t + lookahead / now.speed_mps, self.trajectory.end_s)
+        t_carrot = min(t + lookahead / now.speed_mps, self.trajectory.segment_span(t)[1])
         carrot = self.trajectory.at(t_carrot)
         c, sn = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
         dx, dy = carrot.x_m - pose.x_m, carrot.y_m - pose.y_m
@@ -122,3 +146,14 @@ class PurePursuitController:
         theta_e = math.remainder(now.theta_rad - pose.theta_rad, math.tau)
         self.errors = TrackingErrors(x_e, y_e, theta_e, speed, speed * curvature)
         return crawler_speeds(speed, speed * curvature, self.fixed_model)
+
+    def _at_rest(self, now: DesiredState, pose: Pose) -> CrawlerSetpoint:
+        """Eq. 15r with the ideal model: turn to θ_od, hold the along-track position."""
+        c, sn = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
+        dx, dy = now.x_m - pose.x_m, now.y_m - pose.y_m
+        x_e, y_e = c * dx + sn * dy, -sn * dx + c * dy
+        theta_e = math.remainder(now.theta_rad - pose.theta_rad, math.tau)
+        speed = self.settings.along_track_gain_per_s * x_e
+        omega = self.rest.omega(now, theta_e)
+        self.errors = TrackingErrors(x_e, y_e, theta_e, speed, omega)
+        return crawler_speeds(speed, omega, self.fixed_model)

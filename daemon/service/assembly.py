@@ -21,6 +21,7 @@ from daemon.config.schema import CrawlerdConfig
 from daemon.core.controllers import Controller, build_controller
 from daemon.core.kinematics import ModelLimits, VirtualModel
 from daemon.core.limiter import SetpointLimiter
+from daemon.core.path import PathTrajectory
 from daemon.core.trajectory import SplineTrajectory
 from daemon.estimation.direct_model import DirectModelEstimator
 from daemon.estimation.direct_pose import DirectStateEstimator
@@ -101,7 +102,7 @@ def build_estimator(config: CrawlerdConfig, start_s: float, pose: Pose, *,
     raise ValueError(f"unknown estimator kind {kind!r}")
 
 
-def build_control(config: CrawlerdConfig, trajectory: SplineTrajectory, *,
+def build_control(config: CrawlerdConfig, trajectory: SplineTrajectory | PathTrajectory, *,
                   kind: str | None = None, tread_m: float | None = None,
                   fixed_model: VirtualModel | None = None) -> Controller:
     """`controller.kind` (or `kind`) on `trajectory`; fixed-icr takes `fixed_model`, else the
@@ -109,7 +110,8 @@ def build_control(config: CrawlerdConfig, trajectory: SplineTrajectory, *,
     c = config.controller
     return build_controller(kind or c.kind, c.gains.resolve(), tread_m or config.vehicle.tread_m,
                             trajectory, c.pure_pursuit.resolve(),
-                            fixed_model or c.fixed_icr.resolve())
+                            fixed_model or c.fixed_icr.resolve(), c.at_rest.resolve(),
+                            c.rover_pivot.resolve(config.limits.max_speed_mps))
 
 
 def build_limiter(config: CrawlerdConfig) -> SetpointLimiter:
