@@ -3,6 +3,7 @@ time, virtual model (the offline evaluation); paths, true error and loop timing 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -12,8 +13,10 @@ from daemon.telemetry.plot import MODEL_STYLES, finish, path_axes, timing_histog
 from sim.lockstep.results import RunResult
 
 
-def plot_scenario(results: list[RunResult], path: Path) -> None:
-    """One PNG: desired and actual paths, position error vs time, virtual model vs time."""
+def plot_scenario(results: list[RunResult], path: Path, pivots: Sequence = ()) -> None:
+    """One PNG: desired and actual paths, position error vs time, virtual model vs time;
+    a path's pivots (daemon/core/path/segments.py Pivot) marked on the map and shaded in
+    time."""
     fig, axes = plt.subplots(1, 3, figsize=(16, 5))
     ax_path, ax_err, ax_model = axes
     first = results[0].trace.array()
@@ -31,6 +34,10 @@ def plot_scenario(results: list[RunResult], path: Path) -> None:
                 ax_model.plot(t, a[:, ci[f"model_{name}"]], style, lw=1.2, label=f"{name} used")
                 ax_model.plot(t, a[:, ci[f"true_{name}"]], style, lw=0.6, ls=":",
                               label=f"{name} true")
+    for k, p in enumerate(pivots):
+        ax_path.plot(p.x_m, p.y_m, "kx", ms=8, label="pivot" if k == 0 else None)
+        for ax in (ax_err, ax_model):
+            ax.axvspan(p.start_s, p.end_s, color="0.85", lw=0)
     path_axes(ax_path, f"{results[0].scenario}: paths")
     ax_err.set(title="position error |p_o − p_od|", xlabel="t [s]", ylabel="error [m]")
     ax_model.set(title="virtual model (proposed): x_ō, y_ō, T̄", xlabel="t [s]",

@@ -32,7 +32,7 @@ def with_sensor_setup(scenarios: list, name: str) -> list:
 
 
 def _evaluate(args: argparse.Namespace) -> int:
-    from sim.commands.evaluate import DEFAULT_CONTROLLERS, evaluate, table
+    from sim.commands.evaluate import DEFAULT_CONTROLLERS, evaluate, mission_table, table
     from sim.scenario.files import load_scenario, load_soils, shipped_scenarios
 
     config = load_config(args.config)
@@ -45,6 +45,9 @@ def _evaluate(args: argparse.Namespace) -> int:
     results = evaluate(scenarios, controllers, config, args.out, show_progress=not args.quiet,
                        state=args.state, estimator=args.estimator)
     print(table(results))
+    missions = mission_table(results)
+    if missions:
+        print(missions)
     print(f"wrote {args.out / 'metrics.json'} and {len(scenarios)} plot(s) in {args.out}")
     return 0
 

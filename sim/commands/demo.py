@@ -26,6 +26,7 @@ from typing import Any
 import can
 
 from daemon.config.schema import CrawlerdConfig
+from daemon.core.path import PathTrajectory
 from daemon.reload.sighup import Reloader
 from daemon.runtime.floor import measure_floor
 from daemon.runtime.loop import CycleRecord
@@ -59,6 +60,9 @@ class TruthRecorder:
         self.steps += 1
         if self.steps % SAMPLE_EVERY == 0:
             self.samples.append(self.vehicle.truth())
+
+
+MISSION_SLACK_S = 10.0  # a mission's demo: cut off at 2 × its plan + this, in wall time
 
 
 def score(records: list[CycleRecord], truth: list[VehicleTruth], until_s: float
@@ -188,9 +192,14 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
         daemon.wait_for_sensors()
         span = scenario.trajectory.end_s - scenario.trajectory.start_s
         duration = min(duration_s or span, span)
-        timer = threading.Timer(duration, daemon.stop_requested.set)
+        # a mission runs until the daemon ends it at rest on the last waypoint, though
+        # degraded stretches (the trajectory's clock runs slower) make it take longer;
+        # a fault it does not recover from is cut off at twice the plan and 10 s
+        to_the_end = duration_s is None and isinstance(scenario.trajectory, PathTrajectory)
+        wall = 2.0 * span + MISSION_SLACK_S if to_the_end else duration
+        timer = threading.Timer(wall, daemon.stop_requested.set)
         timer.start()
-        until = time.monotonic() + duration  # scored up to the stop, not through the ramp
+        until = time.monotonic() + wall  # scored up to the stop, not through the ramp
 
         def on_cycle(record: CycleRecord) -> None:
             if daemon.stats.cycles % SAMPLE_EVERY == 0:
@@ -212,6 +221,11 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
                "failure": daemon.failure, "telemetry": str(telemetry_path)}
     summary.update(floor.beside(summary["period_jitter_p99_us"],
                                 summary["deadline_misses"] / max(1, summary["cycles"]), "loop"))
+    if isinstance(scenario.trajectory, PathTrajectory) and vehicle.recorder.samples:
+        end, last = scenario.trajectory.at(scenario.trajectory.end_s), vehicle.recorder.samples[-1]
+        # a mission ends at rest on its last waypoint: where the true vehicle came to rest
+        summary["stop_position_error_m"] = math.hypot(last.pose.x_m - end.x_m,
+                                                      last.pose.y_m - end.y_m)
     if monitor is not None:
         summary.update(monitor.summary(config.can.bitrate))
     out_dir.mkdir(parents=True, exist_ok=True)

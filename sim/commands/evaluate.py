@@ -41,7 +41,8 @@ def evaluate(scenarios: list[Scenario], controllers: list[str], config: Crawlerd
                 result = run(scenario, name, config, progress, state, estimator)
                 bar.update(round(scenario.duration_s) - round(done[0]))
                 per_scenario.append(result)
-            plot_scenario(per_scenario, out / f"{scenario.name}.png")
+            plot_scenario(per_scenario, out / f"{scenario.name}.png",
+                          getattr(scenario.trajectory, "pivots", ()))
             results.extend(per_scenario)
     records = [r.metrics() for r in results]
     (out / "metrics.json").write_text(json.dumps(records, indent=2) + "\n")
@@ -65,6 +66,30 @@ def table(results: list[RunResult]) -> str:
         if r.estimation:
             line += _estimate_columns(r.estimation)
         lines.append(line)
+    return "\n".join(lines)
+
+
+def mission_table(results: list[RunResult]) -> str:
+    """The path runs' mission metrics (sim/lockstep/mission_score.py), one line per run."""
+    runs = [r for r in results if r.mission]
+    if not runs:
+        return ""
+    w = max(16, *(len(r.scenario) + 2 for r in runs))
+    head = (f"{'mission':<{w}}{'controller':<14}{'xtrack cm':>10}{'stop cm':>9}{'over °':>8}"
+            f"{'drift cm':>9}{'done s':>8}{'speed':>7}")
+    lines = [head, "-" * len(head)]
+
+    def cell(value: float | None, scale: float, width: int) -> str:
+        return f"{'-':>{width}}" if value is None else f"{value * scale:>{width}.2f}"
+
+    for r in runs:
+        m = r.mission
+        lines.append(f"{r.scenario:<{w}}{r.controller:<14}"
+                     f"{cell(m['cross_track_rms_m'], 100, 10)}"
+                     f"{cell(m['stop_position_error_m'], 100, 9)}"
+                     f"{cell(m['pivot_heading_overshoot_deg'], 1, 8)}"
+                     f"{cell(m['pivot_centre_drift_m'], 100, 9)}"
+                     f"{cell(m['time_to_complete_s'], 1, 8)}{cell(m['path_speed_ratio'], 1, 7)}")
     return "\n".join(lines)
 
 

@@ -243,4 +243,4 @@ def run_estimated(scenario: Scenario, controller_name: str, config: CrawlerdConf
         plant.step(dt, setpoint)
     wall = time.perf_counter() - started
     return score.result(scenario.name, controller_name, scenario.duration_s / wall, trace,
-                        plant, scores.record(estimator_name, estimator))
+                        plant, scores.record(estimator_name, estimator), traj)

@@ -11,9 +11,11 @@ import numpy as np
 
 from daemon.config.schema import CrawlerdConfig
 from daemon.core.kinematics import VirtualModel
+from daemon.core.path import PathTrajectory
 from daemon.core.trajectory import DesiredState
 from daemon.service import assembly
 from drivers.ports.samples import CrawlerSetpoint, Pose
+from sim.lockstep.mission_score import mission_metrics
 from sim.plant.params import VehicleParams
 from sim.plant.soil import Soil
 from sim.plant.vehicle import TrackedVehicle
@@ -48,13 +50,14 @@ class RunResult:
     newton_unconverged_steps: int
     newton_worst_residual: float
     estimation: dict[str, float | str] | None = None
+    mission: dict[str, float | None] | None = None  # a path's metrics (mission_score.py)
 
-    def metrics(self) -> dict[str, float | str]:
+    def metrics(self) -> dict[str, float | str | None]:
         record = {k: getattr(self, k) for k in (
             "scenario", "controller", "rms_position_error_m", "max_position_error_m",
             "rms_heading_error_rad", "final_position_error_m", "realtime_factor",
             "newton_unconverged_steps", "newton_worst_residual")}
-        return record | (self.estimation or {})
+        return record | (self.mission or {}) | (self.estimation or {})
 
 
 class TrackingScore:
@@ -75,11 +78,19 @@ class TrackingScore:
         return e
 
     def result(self, scenario: str, controller: str, realtime_factor: float, trace: Trace,
-               plant: TrackedVehicle, estimation: dict | None = None) -> RunResult:
-        """The run's figures; the plant's Newton counters say whether its steps converged."""
+               plant: TrackedVehicle, estimation: dict | None = None,
+               trajectory=None) -> RunResult:
+        """The run's figures; the plant's Newton counters say whether its steps converged;
+        on a path (`trajectory` a PathTrajectory) its mission metrics."""
+        mission = None
+        if isinstance(trajectory, PathTrajectory):
+            a = trace.array()
+            c = trace.columns
+            mission = mission_metrics(trajectory, a[:, 0], a[:, c.index("x")],
+                                      a[:, c.index("y")], a[:, c.index("theta")])
         return RunResult(scenario, controller, math.sqrt(self.sum_e2 / self.n), self.max_e,
                          math.sqrt(self.sum_h2 / self.n), self.last_e, realtime_factor, trace,
-                         plant.unconverged_steps, plant.worst_residual, estimation)
+                         plant.unconverged_steps, plant.worst_residual, estimation, mission)
 
 
 @lru_cache(maxsize=16)

@@ -54,4 +54,4 @@ def run_truth(scenario: Scenario, controller_name: str, config: CrawlerdConfig,
         plant.step(dt, setpoint)
     wall = time.perf_counter() - started
     return score.result(scenario.name, controller_name, scenario.duration_s / wall, trace,
-                        plant)
+                        plant, trajectory=traj)
