@@ -20,20 +20,21 @@ COMMAND_GROUP = "crawlerd.commands"  # entry points: callables that add a subpar
 
 
 def _run(args: argparse.Namespace) -> int:
+    from daemon.config.paths import resolve_config_path
     from daemon.config.schema import load_config
     from daemon.config.trajectory_file import load_trajectory
     from daemon.reload.sighup import Reloader
-    from daemon.service.daemon import Daemon, StartError, resolve_scenario_path
+    from daemon.service.daemon import Daemon, StartError
     from daemon.service.notify import SdNotify
     from daemon.service.systemd import serve
-    from daemon.telemetry.writer import open_telemetry, resolve_path
+    from daemon.telemetry.writer import open_telemetry
 
     setup_logging()
     config = load_config(args.config)
-    trajectory = load_trajectory(resolve_scenario_path(config, args.config))
+    trajectory = load_trajectory(resolve_config_path(config.trajectory.scenario, args.config))
     t = config.telemetry
-    telemetry = open_telemetry(t, resolve_path(t.path, args.config) if t.path else None,
-                               resolve_path(t.can_log, args.config) if t.can_log else None,
+    telemetry = open_telemetry(t, resolve_config_path(t.path, args.config) if t.path else None,
+                               resolve_config_path(t.can_log, args.config) if t.can_log else None,
                                config.can.bus_kwargs())
     daemon = Daemon(config, trajectory, telemetry=telemetry, config_dir=args.config.parent)
     notify = SdNotify()  # a no-op unless systemd set $NOTIFY_SOCKET
@@ -54,14 +55,14 @@ def _run(args: argparse.Namespace) -> int:
 def _check_config(args: argparse.Namespace) -> int:
     import yaml
 
+    from daemon.config.paths import resolve_config_path
     from daemon.config.schema import DynamicsGains, load_config
     from daemon.config.trajectory_file import load_trajectory
     from daemon.reload.rules import live_keys
-    from daemon.service.daemon import resolve_scenario_path
     from daemon.service.figures import derived_figures
 
     config = load_config(args.config)
-    trajectory = load_trajectory(resolve_scenario_path(config, args.config))
+    trajectory = load_trajectory(resolve_config_path(config.trajectory.scenario, args.config))
     gains = config.controller.gains
     if isinstance(gains, DynamicsGains):
         speed = gains.nominal_speed_mps

@@ -10,6 +10,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from daemon.telemetry.plot import MODEL_STYLES, finish, path_axes, timing_histogram, write_png
+from drivers.ports.geometry import position_error_m
 from sim.lockstep.results import RunResult
 
 
@@ -66,7 +67,7 @@ def plot_demo(daemon, truth, records, path: Path) -> None:
         if traj.start_s <= t <= traj.end_s:
             d = traj.at(t)
             err_t.append(t)
-            err.append(float(np.hypot(d.x_m - s.pose.x_m, d.y_m - s.pose.y_m)))
+            err.append(position_error_m(d.x_m, d.y_m, s.pose.x_m, s.pose.y_m))
     ax_err.plot(err_t, err, lw=1.2)
     ax_err.set(title="position error of the true vehicle", xlabel="t [s]", ylabel="[m]")
     jitter = daemon.stats.jitter

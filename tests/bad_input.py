@@ -29,6 +29,17 @@ from daemon.runtime.stats import LoopStats
 from drivers.canopen import cia402
 from drivers.canopen.cia402 import DriveUnits
 from drivers.canopen.drives import CanopenTrackDrives, HeartbeatSettings
+from drivers.canopen.protocol import (
+    COB_EMCY,
+    COB_HEARTBEAT,
+    COB_NMT,
+    COB_RPDO1,
+    COB_SDO_RX,
+    COB_SDO_TX,
+    COB_SYNC,
+    COB_TPDO1,
+    COB_TPDO2,
+)
 from drivers.mavlink.decode import AttitudeSample, DecoderConfig, MavlinkDecoder
 from drivers.mavlink.wire import mavlink
 from drivers.ports.samples import CrawlerSetpoint, GnssFix, ImuSample, Pose, TrackSample
@@ -38,13 +49,12 @@ from tests.manual_clock import ManualClock
 
 LEFT, RIGHT, DAEMON = 1, 2, 0x7F
 NODES = (LEFT, RIGHT)
-COB_TPDO1, COB_TPDO2, COB_EMCY, COB_HEARTBEAT, COB_SDO_TX = 0x180, 0x280, 0x080, 0x700, 0x580
 OUR_BASES = (COB_TPDO1, COB_TPDO2, COB_EMCY, COB_HEARTBEAT, COB_SDO_TX)
 OUR_IDS = tuple(base + node for base in OUR_BASES for node in NODES)
 # What the emulated drives listen to (NMT, SYNC, RPDO1, SDO requests, the daemon's
 # heartbeat): the closed loop keeps its garbage off these, it fuzzes the daemon, not the sim.
-EMULATOR_IDS = frozenset({0x000, 0x080, 0x700 + DAEMON,
-                          *(base + n for base in (0x200, 0x600) for n in NODES)})
+EMULATOR_IDS = frozenset({COB_NMT, COB_SYNC, COB_HEARTBEAT + DAEMON,
+                          *(base + n for base in (COB_RPDO1, COB_SDO_RX) for n in NODES)})
 SW_OPERATION_ENABLED = 0x0027
 
 CONFIG = load_config()
@@ -176,7 +186,7 @@ class WireCheck:
     last: dict[int, float] = field(default_factory=lambda: dict.fromkeys(NODES, 0.0))
 
     def check(self, msg: can.Message) -> None:
-        node = msg.arbitration_id - 0x200
+        node = msg.arbitration_id - COB_RPDO1
         if node not in NODES or msg.is_extended_id:
             return
         self.frames += 1
@@ -318,7 +328,7 @@ def make_loop_rig(config: CrawlerdConfig = CONFIG) -> LoopRig:
     estimator = VirtualModelFilter(c.estimator.filter.resolve(),
                                    ModelLimits(c.vehicle.tread_m, c.vehicle.track_length_m),
                                    c.estimator.imu.resolve(), c.loop.period_s, clock(),
-                                   Pose(start.x_m, start.y_m, start.theta_rad))
+                                   Pose(x_m=start.x_m, y_m=start.y_m, theta_rad=start.theta_rad))
     controller = build_controller(c.controller.kind, c.controller.gains.resolve(),
                                   c.vehicle.tread_m, trajectory,
                                   c.controller.pure_pursuit.resolve(),

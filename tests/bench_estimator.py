@@ -31,9 +31,9 @@ from sim.scenario.files import load_scenario, shipped_scenarios
 def turning_setpoints(t: float) -> CrawlerSetpoint:
     """Straight, then turns of changing sign and radius: every measurement path runs."""
     if t < 2.0:
-        return CrawlerSetpoint(0.4, 0.4)
+        return CrawlerSetpoint(left_mps=0.4, right_mps=0.4)
     turn = 0.08 * math.sin(0.4 * (t - 2.0))
-    return CrawlerSetpoint(0.4 + turn, 0.4 - turn)
+    return CrawlerSetpoint(left_mps=0.4 - turn, right_mps=0.4 + turn)
 
 
 def estimator_step_cost(config: CrawlerdConfig | None = None, repeats: int = 3) -> dict:
@@ -45,7 +45,7 @@ def estimator_step_cost(config: CrawlerdConfig | None = None, repeats: int = 3) 
     costs = []
     clock = time.perf_counter_ns
     for _ in range(repeats):
-        est = make_estimator("filter", scenario, config, 0.0, Pose(0.0, 0.0, 0.0))
+        est = make_estimator("filter", scenario, config, 0.0, Pose(x_m=0.0, y_m=0.0, theta_rad=0.0))
         gc.collect()
         for f in stream:
             start = clock()

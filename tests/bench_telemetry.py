@@ -35,9 +35,11 @@ def make_record(t: float) -> CycleRecord:
     """A tracking cycle's record, built as the loop builds one (new objects each cycle)."""
     return CycleRecord(
         t, DesiredState(t, 0.5 * t, 0.1, 0.2, 0.5, 0.05, 0.0, 0.0),
-        Estimate(t, Pose(0.5 * t, 0.11, 0.21), BodyVelocity(0.5, 0.01, 0.05),
+        Estimate(t, Pose(x_m=0.5 * t, y_m=0.11, theta_rad=0.21),
+                 BodyVelocity(vx_mps=0.5, vy_mps=0.01, omega_radps=0.05),
                  VirtualModel(0.01, -0.02, 0.45)),
-        CrawlerSetpoint(0.52, 0.48), TrackSample(t, 0.47, 0.51), "tracking")
+        CrawlerSetpoint(left_mps=0.48, right_mps=0.52),
+        TrackSample(t_s=t, left_speed_mps=0.47, right_speed_mps=0.51), "tracking")
 
 
 def run_loop(seconds: float, log: TelemetryLog | None) -> tuple[Histogram, LoopStats]:

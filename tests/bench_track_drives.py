@@ -20,6 +20,7 @@ import can
 from daemon.config.schema import DrivesSection
 from drivers.canopen import cia402
 from drivers.canopen.drives import CanopenTrackDrives
+from drivers.canopen.protocol import COB_TPDO1, cob_id
 from drivers.ports.samples import CrawlerSetpoint
 
 UNITS = cia402.DriveUnits(4096, 20, 0.1)
@@ -68,7 +69,7 @@ def _driver_run(cycles: int) -> tuple[float, float]:
     drives = CanopenTrackDrives(daemon_bus, 1, 2, UNITS, MIRRORED, time.monotonic,
                                 heartbeat=d.heartbeat.resolve(), ramps=d.ramps.resolve(),
                                 sdo_timeout_s=d.sdo_timeout_s, step_timeout_s=d.step_timeout_s)
-    feedback = [can.Message(arbitration_id=0x180 + node, is_extended_id=False,
+    feedback = [can.Message(arbitration_id=cob_id(COB_TPDO1, node), is_extended_id=False,
                             data=cia402.TPDO1.pack(52152, 1_000_000)) for node in (1, 2)]
     setpoint = CrawlerSetpoint(right_mps=0.4, left_mps=-0.3)
     tx_s = rx_s = 0.0

@@ -118,7 +118,7 @@ class UkfEstimator:
     @property
     def pose(self) -> Pose:
         x = self.ukf.x
-        return Pose(float(x[X]), float(x[Y]), float(x[TH]))
+        return Pose(x_m=float(x[X]), y_m=float(x[Y]), theta_rad=float(x[TH]))
 
 
 def _score(run_step, frames: list[SensorFrame], pose) -> dict:

@@ -40,8 +40,8 @@ from daemon.runtime.loop import CycleRecord
 from daemon.safety.detectors import Fault
 from daemon.safety.states import State
 from daemon.service.daemon import Daemon
+from drivers.canopen.protocol import COB_HEARTBEAT, COB_TPDO1, COB_TPDO2, EMCY_OVERCURRENT
 from sim.commands.demo import demo_config, start_vehicle
-from sim.hardware.drive_emulator import EMCY_OVERCURRENT
 from sim.hardware.fault_bus import FaultBus
 from sim.hardware.simulated import VehicleTruth
 from sim.scenario.files import load_scenario
@@ -187,14 +187,14 @@ def cases(config: CrawlerdConfig) -> tuple[list[Case], list[Case]]:
     s = config.safety
     slack_ms = 15.0  # two cycles, the simulator's step and the GIL hand-over (switch interval)
     recoverable = [
-        Case("drive_tpdo_stop", _block("left", (0x180, 0x280), True),
-             _block("left", (0x180, 0x280), False), frozenset({Fault.DRIVE_FEEDBACK_LOST}),
+        Case("drive_tpdo_stop", _block("left", (COB_TPDO1, COB_TPDO2), True),
+             _block("left", (COB_TPDO1, COB_TPDO2), False), frozenset({Fault.DRIVE_FEEDBACK_LOST}),
              s.feedback_timeout_s * 1e3 + slack_ms),
         Case("drive_feedback_frozen", lambda r: r.vehicle.freeze_feedback("right"),
              lambda r: r.vehicle.freeze_feedback("right", False),
              frozenset({Fault.DRIVE_FEEDBACK_FROZEN}), s.feedback_frozen_s * 1e3 + slack_ms),
-        Case("drive_heartbeat_stop", _block("right", (0x700,), True),
-             _block("right", (0x700,), False), frozenset({Fault.DRIVE_HEARTBEAT_LOST}),
+        Case("drive_heartbeat_stop", _block("right", (COB_HEARTBEAT,), True),
+             _block("right", (COB_HEARTBEAT,), False), frozenset({Fault.DRIVE_HEARTBEAT_LOST}),
              s.drive_heartbeat_timeout_s * 1e3 + slack_ms),
         Case("drive_fault_emcy", lambda r: r.vehicle.inject_drive_fault("left", EMCY_OVERCURRENT),
              _nothing, frozenset({Fault.DRIVE_FAULT}), slack_ms, hold_s=0.2),

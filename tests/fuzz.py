@@ -172,7 +172,7 @@ def fuzz_can(n: int, rng: random.Random, fig: Figures, bus_every: int) -> None:
 def _send_and_check(drives: CanopenTrackDrives, sender: can.BusABC, wire: bi.WireCheck,
                     rng: random.Random, fig: Figures, expected: dict) -> None:
     """A setpoint of any value; a non-finite one is a counted rejection of its drive."""
-    setpoint = CrawlerSetpoint(wild_float(rng, 5.0), wild_float(rng, 5.0))
+    setpoint = CrawlerSetpoint(right_mps=wild_float(rng, 5.0), left_mps=wild_float(rng, 5.0))
     for node, value in ((bi.RIGHT, setpoint.right_mps), (bi.LEFT, setpoint.left_mps)):
         expected[node]["rejected"] += not math.isfinite(value)
     try:
@@ -357,9 +357,12 @@ def loop_frames(rng: random.Random, limit: float) -> list[can.Message]:
 def made_up_sample(rng: random.Random, now: float) -> ImuSample | GnssFix:
     t = now + wild_float(rng, 1.0)
     if rng.random() < 0.5:
-        return ImuSample(t, wild_float(rng, 1.0), wild_float(rng), wild_float(rng))
-    return GnssFix(t, *(wild_float(rng, 50.0) for _ in range(4)), abs(wild_float(rng, 3.0)),
-                   abs(wild_float(rng, 1.0)))
+        return ImuSample(t_s=t, gyro_z_radps=wild_float(rng, 1.0), accel_x_mps2=wild_float(rng),
+                         accel_y_mps2=wild_float(rng))
+    east, north, vel_east, vel_north = (wild_float(rng, 50.0) for _ in range(4))
+    return GnssFix(t_s=t, east_m=east, north_m=north, vel_east_mps=vel_east,
+                   vel_north_mps=vel_north, sigma_m=abs(wild_float(rng, 3.0)),
+                   sigma_vel_mps=abs(wild_float(rng, 1.0)))
 
 
 def fuzz_loop(cycles: int, rng: random.Random, fig: Figures, pool: list[bytes]) -> None:
@@ -393,8 +396,10 @@ def fuzz_loop(cycles: int, rng: random.Random, fig: Figures, pool: list[bytes]) 
             fig.loop_samples += len(rig.sensors.queued)
             track = None
             if rng.random() < 0.02:  # what no decoder sends, in place of the drives' sample
-                track = TrackSample(now + wild_float(rng, 1.0),
-                                    *(wild_float(rng, 3.0) for _ in range(4)))
+                t_s = now + wild_float(rng, 1.0)
+                left, right, left_m, right_m = (wild_float(rng, 3.0) for _ in range(4))
+                track = TrackSample(t_s=t_s, left_speed_mps=left, right_speed_mps=right,
+                                    left_position_m=left_m, right_position_m=right_m)
             r = rng.random()
             dt = bi.PERIOD_S if r < 0.98 else 0.0 if r < 0.99 else rng.uniform(0.01, 2.0)
             try:

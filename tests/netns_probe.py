@@ -58,7 +58,7 @@ def drive(bus: can.BusABC, seconds: float, speed_mps: float, mavlink: str) -> di
         while (now := time.monotonic()) < end:
             sample = drives.poll() or sample
             drives.heartbeat(now)
-            drives.send(CrawlerSetpoint(speed_mps, speed_mps))
+            drives.send(CrawlerSetpoint(left_mps=speed_mps, right_mps=speed_mps))
             drives.sync()
             for s in sensors.poll():
                 kind = ("imu" if isinstance(s, ImuSample)

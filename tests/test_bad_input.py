@@ -12,6 +12,7 @@ BAD_INPUT_EXAMPLES scales the number of examples for a longer local search.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import random
@@ -54,6 +55,11 @@ def budget(examples: int) -> settings:
 any_float = st.floats(allow_nan=True, allow_infinity=True)
 huge_or_special = st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e308, 1e-308, 0.0])
 wild = st.one_of(any_float, huge_or_special, st.floats(-10.0, 10.0))
+
+
+def wild_sample(cls: type) -> st.SearchStrategy:
+    """A port sample with every field, defaults included, drawn from `wild`."""
+    return st.builds(cls, **{f.name: wild for f in dataclasses.fields(cls)})
 float32 = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=32),
                     st.sampled_from(bi.FLOAT_EXTREMES))
 
@@ -130,7 +136,8 @@ def test_any_frame_off_the_bus_is_counted_once_and_never_raises(drives_on_a_bus,
         was, now = getattr(before, side), getattr(after, side)
         assert now.rejected - was.rejected == verdicts.count("rejected")
         assert now.frames_rx - was.frames_rx == verdicts.count("accepted")
-    drives.send(CrawlerSetpoint(*setpoint))
+    left, right = setpoint
+    drives.send(CrawlerSetpoint(left_mps=left, right_mps=right))
     wire = bi.WireCheck(units, step=math.inf)
     wire.drain(sender)
     assert wire.frames == 2 and wire.outside == []
@@ -154,10 +161,10 @@ def cycle_input(draw):
         frames.append(bi.frame(bi.COB_TPDO1 + node, velocity.to_bytes(4, "little", signed=True)
                                + position.to_bytes(4, "little", signed=True)))
     samples = draw(st.lists(st.one_of(
-        st.builds(ImuSample, wild, wild, wild, wild),
-        st.builds(GnssFix, wild, wild, wild, wild, wild, wild, wild)), max_size=2))
+        wild_sample(ImuSample),
+        wild_sample(GnssFix)), max_size=2))
     dt = draw(st.sampled_from([bi.PERIOD_S] * 8 + [0.0, 0.05, 3.0]))
-    track = draw(st.none() | st.none() | st.builds(TrackSample, wild, wild, wild, wild, wild))
+    track = draw(st.none() | st.none() | wild_sample(TrackSample))
     return frames, samples, dt, track
 
 
@@ -303,15 +310,15 @@ def make_filter(t0: float = 0.0) -> VirtualModelFilter:
     return VirtualModelFilter(c.estimator.filter.resolve(),
                               ModelLimits(c.vehicle.tread_m, c.vehicle.track_length_m),
                               c.estimator.imu.resolve(), c.loop.period_s, t0,
-                              Pose(0.0, 0.0, 0.0))
+                              Pose(x_m=0.0, y_m=0.0, theta_rad=0.0))
 
 
 @budget(300)
 @given(inputs=st.lists(st.tuples(
     st.one_of(st.floats(0.0, 0.01), st.sampled_from([0.0, 5.0, 3600.0, 1e9])),
-    st.builds(TrackSample, wild, wild, wild, wild, wild),
-    st.none() | st.builds(ImuSample, wild, wild, wild, wild),
-    st.none() | st.builds(GnssFix, wild, wild, wild, wild, wild, wild, wild)),
+    wild_sample(TrackSample),
+    st.none() | wild_sample(ImuSample),
+    st.none() | wild_sample(GnssFix)),
     min_size=1, max_size=40))
 def test_estimator_steps_through_nonfinite_huge_and_out_of_order_samples(inputs):
     """NaN, ±Inf and 1e308 in every sample field, times of validity anywhere: step() returns
@@ -483,17 +490,22 @@ def test_config_that_is_not_utf8_is_refused(tmp_path):
         load_config(path)
 
 
-GOOD_TRACK = TrackSample(0.0, 0.1, 0.1, 0.0, 0.0)
+GOOD_TRACK = TrackSample(t_s=0.0, left_speed_mps=0.1, right_speed_mps=0.1, left_position_m=0.0,
+                         right_position_m=0.0)
 
 
 @pytest.mark.parametrize(("track", "imu", "fix"), [
     # belt travel of 6e307 m: an infinite heading, and math.cos raised
-    (TrackSample(0.0, 0.0, 0.0, 0.0, 6e307), None, None),
+    (TrackSample(t_s=0.0, left_speed_mps=0.0, right_speed_mps=0.0, left_position_m=0.0,
+                 right_position_m=6e307), None, None),
     # a NaN or far-future time of validity broke the history lookup (int() of NaN, inf)
-    (GOOD_TRACK, None, GnssFix(math.nan, 0.0, 0.0, 0.0, 0.0, 1.0)),
-    (GOOD_TRACK, None, GnssFix(1.8e305, 0.0, 0.0, 0.0, 0.0, 1.0)),
+    (GOOD_TRACK, None, GnssFix(t_s=math.nan, east_m=0.0, north_m=0.0, vel_east_mps=0.0,
+                               vel_north_mps=0.0, sigma_m=1.0)),
+    (GOOD_TRACK, None, GnssFix(t_s=1.8e305, east_m=0.0, north_m=0.0, vel_east_mps=0.0,
+                               vel_north_mps=0.0, sigma_m=1.0)),
     # an IMU sample before any usable track sample indexed an empty history
-    (TrackSample(0.0, math.nan, 0.0), ImuSample(0.0, 0.0, 0.0, 0.0), None),
+    (TrackSample(t_s=0.0, left_speed_mps=math.nan, right_speed_mps=0.0),
+     ImuSample(t_s=0.0, gyro_z_radps=0.0, accel_x_mps2=0.0, accel_y_mps2=0.0), None),
 ])
 def test_samples_that_crashed_the_estimator_are_refused_and_counted(track, imu, fix):
     est = make_filter()
@@ -501,7 +513,9 @@ def test_samples_that_crashed_the_estimator_are_refused_and_counted(track, imu, 
     estimate = est.step(0.001, track, imu, fix)
     assert math.isfinite(estimate.pose.theta_rad) and math.isfinite(estimate.pose.x_m)
     assert est.inputs_rejected + est.gnss_stale >= 1
-    good = est.step(0.002, TrackSample(0.002, 0.1, 0.1, 0.0002, 0.0002), None, None)
+    track = TrackSample(t_s=0.002, left_speed_mps=0.1, right_speed_mps=0.1,
+                        left_position_m=0.0002, right_position_m=0.0002)
+    good = est.step(0.002, track, None, None)
     assert math.isfinite(good.pose.x_m)
 
 

@@ -22,14 +22,11 @@ from hypothesis import strategies as st
 
 from drivers.canopen.cia402 import DriveUnits, State
 from drivers.canopen.drives import CanopenTrackDrives, HeartbeatSettings, ProfileRamps
+from drivers.canopen.protocol import EMCY_HEARTBEAT_LOST, EMCY_OVERCURRENT
 from drivers.ports.drives import DriveConfigError, DriveEnableError
 from drivers.ports.samples import CrawlerSetpoint, TrackSample
-from sim.hardware.drive_emulator import (
-    EMCY_HEARTBEAT_LOST,
-    EMCY_OVERCURRENT,
-    DriveEmulator,
-    EmulatorPump,
-)
+from sim.hardware.drive_emulator import DriveEmulator, EmulatorPump
+from tests.loop_cycle import drive_cycle
 from tests.manual_clock import ManualClock
 
 LEFT, RIGHT, DAEMON = 1, 2, 0x7F
@@ -43,7 +40,7 @@ RAMPS = ProfileRamps(accel_mps2=20.0, decel_mps2=20.0, quick_stop_decel_mps2=5.0
 STEP_TIMEOUT_S = 0.3
 SDO_TIMEOUT_S = 0.5  # generous: the test machine's two cores are shared
 CYCLE_S = 0.001
-STOP = CrawlerSetpoint(0.0, 0.0)
+STOP = CrawlerSetpoint(left_mps=0.0, right_mps=0.0)
 
 
 @dataclass
@@ -69,14 +66,8 @@ class Rig:
 
     def step(self, setpoint: CrawlerSetpoint = STOP, *,
              heartbeat: bool = True) -> TrackSample | None:
-        """One loop cycle: poll → send → sync (→ heartbeat), then the drives run."""
-        self.clock.now_s = round(self.clock.now_s + CYCLE_S, 9)
-        now = self.clock()
-        sample = self.drives.poll()
-        if heartbeat:
-            self.drives.heartbeat(now)
-        self.drives.send(setpoint)
-        self.drives.sync()
+        """One loop cycle, then the drives run."""
+        now, sample = drive_cycle(self.drives, self.clock, CYCLE_S, setpoint, heartbeat=heartbeat)
         for emulator in self.emulators():
             emulator.process(now)
         return sample
@@ -213,7 +204,7 @@ def test_drive_refusing_to_enable_is_named_and_never_gets_a_target(rig):
     assert "node 2" in str(caught.value) and "switched on" in str(caught.value)
     assert STEP_TIMEOUT_S <= elapsed < 2.0
     for _ in range(20):  # the loop carries on sending: nothing may move
-        rig.step(CrawlerSetpoint(0.5, 0.5))
+        rig.step(CrawlerSetpoint(left_mps=0.5, right_mps=0.5))
     assert rig.right.peak_target_counts == 0
     assert rig.left.peak_target_counts == 0
     assert rig.left.state is State.SWITCH_ON_DISABLED  # the good drive was disabled again
@@ -265,7 +256,7 @@ def test_statusword_frames_respect_the_inhibit_time(running):
     sent = []
     for cycle in range(300):  # a new target every 6 ms; the ramp needs 5: b10 toggles
         speed = 0.2 if cycle // 6 % 2 else 0.3
-        rig.step(CrawlerSetpoint(speed, speed))
+        rig.step(CrawlerSetpoint(left_mps=speed, right_mps=speed))
         sent += [rig.clock() for m in rig.watched() if m.arbitration_id == 0x280 + LEFT]
     gaps = [b - a for a, b in itertools.pairwise(sent)]
     assert len(sent) >= 20  # changes still reported, as fast as allowed
@@ -310,7 +301,7 @@ def test_bring_up_keeps_the_heartbeat_going_while_it_blocks_on_sdo(running):
 
 def test_silent_daemon_makes_the_drives_quick_stop_within_the_consumer_time(running):
     rig = running
-    cruise = CrawlerSetpoint(0.5, 0.5)
+    cruise = CrawlerSetpoint(left_mps=0.5, right_mps=0.5)
     for _ in range(50):
         rig.step(cruise)
     assert rig.left.target_speed_mps == pytest.approx(0.5, abs=QUANTUM_M)
@@ -358,7 +349,7 @@ def test_fault_is_surfaced_and_bring_up_clears_it(running):
     rig = running
     rig.left.inject_fault(EMCY_OVERCURRENT)
     for _ in range(5):
-        rig.step(CrawlerSetpoint(0.5, 0.5))
+        rig.step(CrawlerSetpoint(left_mps=0.5, right_mps=0.5))
     left = rig.drives.status().left
     assert left.fault and left.state == "fault"
     assert left.last_emcy_code == EMCY_OVERCURRENT
@@ -375,13 +366,13 @@ def test_fault_is_surfaced_and_bring_up_clears_it(running):
 def test_quick_stop_and_disable_commands(running):
     rig = running
     for _ in range(50):
-        rig.step(CrawlerSetpoint(0.5, 0.5))
+        rig.step(CrawlerSetpoint(left_mps=0.5, right_mps=0.5))
     rig.drives.quick_stop()
     for _ in range(150):
-        rig.step(CrawlerSetpoint(0.5, 0.5))
+        rig.step(CrawlerSetpoint(left_mps=0.5, right_mps=0.5))
     assert rig.left.state is State.QUICK_STOP_ACTIVE and rig.left.target_speed_mps == 0.0
     rig.drives.disable()
-    rig.step(CrawlerSetpoint(0.5, 0.5))
+    rig.step(CrawlerSetpoint(left_mps=0.5, right_mps=0.5))
     assert rig.left.state is rig.right.state is State.SWITCH_ON_DISABLED
     rig.step()  # the daemon reads the new statusword (TPDO2) at the next poll
     assert rig.drives.status().left.state == "switch on disabled"
@@ -396,7 +387,7 @@ def silence(rig: Rig) -> None:
 def test_a_clean_stop_leaves_the_drives_at_rest_without_a_heartbeat_fault(running):
     rig = running
     for _ in range(50):
-        rig.step(CrawlerSetpoint(0.5, 0.5))
+        rig.step(CrawlerSetpoint(left_mps=0.5, right_mps=0.5))
     for _ in range(100):
         rig.step()
     rig.drives.disable()

@@ -69,7 +69,7 @@ def test_controlword_constants_match_the_protocol():
 
 def test_rpdo1_bytes_on_the_wire():
     # controlword 0x000F, target -52152 counts/s = 0xFFFF3448, little-endian.
-    assert cia402.encode_rpdo1(0x000F, -52152) == bytes.fromhex("0f004834ffff")
+    assert cia402.RPDO1.pack(0x000F, -52152) == bytes.fromhex("0f004834ffff")
 
 
 def test_mappings_agree_with_the_payload_structs():

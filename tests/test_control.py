@@ -25,7 +25,7 @@ def unicycle_run(model: VirtualModel, start: Pose, duration_s: float, dt: float 
     for k in range(int(duration_s / dt)):
         t = k * dt
         d = traj.at(t)
-        sp = ctl.command(t, d, Pose(x, y, th), model)
+        sp = ctl.command(t, d, Pose(x_m=x, y_m=y, theta_rad=th), model)
         v_virtual = (sp.right_mps + sp.left_mps) / 2
         w = (sp.right_mps - sp.left_mps) / model.tread_m
         # velocity of O from the virtual centre's: v_ox = V_ō + ω y_ō, v_oy = −ω x_ō
@@ -39,7 +39,7 @@ def unicycle_run(model: VirtualModel, start: Pose, duration_s: float, dt: float 
 
 @pytest.mark.parametrize("model", [VirtualModel.ideal(T), VirtualModel(-0.04, 0.01, 0.52)])
 def test_kanayama_converges_from_an_offset_start(model):
-    errors = unicycle_run(model, Pose(-0.3, 0.4, 0.5), 40.0)
+    errors = unicycle_run(model, Pose(x_m=-0.3, y_m=0.4, theta_rad=0.5), 40.0)
     assert errors[0] > 0.4
     # the residual is the law's neglect of dα/dt in the feed-forward (eqs. 10, 15)
     assert max(errors[-500:]) < 0.015
@@ -78,7 +78,7 @@ def test_zero_error_on_the_virtual_desired_posture():
     assert v_d == pytest.approx(0.5 - 0.01 * 0.4)
     # place O so that p_ō = p_ōd at heading θ_od + α
     cx, cy = virtual_centre(0.0, 0.0, theta, model)
-    pose = Pose(xd - cx, yd - cy, theta)
+    pose = Pose(x_m=xd - cx, y_m=yd - cy, theta_rad=theta)
     sp, e = VirtualRobotLaw(PAPER).command(pose, model, d)
     assert (e.x_e, e.y_e, e.theta_e) == pytest.approx((0, 0, 0), abs=1e-12)
     assert e.v_ref == pytest.approx(v_d)
@@ -87,19 +87,19 @@ def test_zero_error_on_the_virtual_desired_posture():
 
 def test_limiter_keeps_curvature_and_rate():
     lim = SetpointLimiter(SetpointLimits(max_speed_mps=1.0, max_accel_mps2=2.0), 0.001)
-    lim.reset(CrawlerSetpoint(1.0, 0.5))
-    out = lim.apply(CrawlerSetpoint(4.0, 2.0))
+    lim.reset(CrawlerSetpoint(left_mps=0.5, right_mps=1.0))
+    out = lim.apply(CrawlerSetpoint(left_mps=2.0, right_mps=4.0))
     assert out.right_mps == pytest.approx(1.0)
     assert out.left_mps == pytest.approx(0.5)
-    out = lim.apply(CrawlerSetpoint(-1.0, -1.0))
+    out = lim.apply(CrawlerSetpoint(left_mps=-1.0, right_mps=-1.0))
     assert out.right_mps == pytest.approx(1.0 - 0.002)
 
 
 @pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
 def test_limiter_replaces_non_finite_commands_and_counts_them(bad):
     lim = SetpointLimiter(SetpointLimits(1.0, 2.0), 0.001)
-    lim.reset(CrawlerSetpoint(0.5, 0.5))
-    out = lim.apply(CrawlerSetpoint(bad, 0.3))
+    lim.reset(CrawlerSetpoint(left_mps=0.5, right_mps=0.5))
+    out = lim.apply(CrawlerSetpoint(left_mps=0.3, right_mps=bad))
     assert math.isfinite(out.right_mps) and math.isfinite(out.left_mps)
     assert out.right_mps == pytest.approx(0.498)  # ramping towards a stop
     assert lim.rejected == 1

@@ -106,7 +106,8 @@ def test_run_exits_69_when_no_drive_answers(tmp_path, capsys):
 
 
 def _fix(x_m: float, y_m: float) -> GnssFix:
-    return GnssFix(0.0, x_m, y_m, 0.0, 0.0, sigma_m=0.02)
+    return GnssFix(t_s=0.0, east_m=x_m, north_m=y_m, vel_east_mps=0.0, vel_north_mps=0.0,
+                   sigma_m=0.02)
 
 
 def test_a_vehicle_found_partway_along_the_path_resumes_there_and_one_off_it_does_not_start():

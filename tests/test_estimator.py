@@ -83,7 +83,9 @@ def test_virtual_model_converges_within_5_s_of_turning(seed: int) -> None:
     turn_at = 2.0
 
     def setpoints(t: float) -> CrawlerSetpoint:
-        return CrawlerSetpoint(0.4, 0.2) if t >= turn_at else CrawlerSetpoint(0.3, 0.3)
+        if t >= turn_at:
+            return CrawlerSetpoint(left_mps=0.2, right_mps=0.4)
+        return CrawlerSetpoint(left_mps=0.3, right_mps=0.3)
 
     truth = record_truth(SCENARIO, setpoints, turn_at + 5.0)
     errors, initial = [], []
@@ -214,7 +216,7 @@ def test_outputs_stay_finite_and_inside_the_practical_limits(turning_truth) -> N
 
 
 def test_the_estimator_starts_where_it_is_told() -> None:
-    est = make_estimator("filter", SCENARIO, CONFIG, 0.0, Pose(1.0, 2.0, 0.5))
+    est = make_estimator("filter", SCENARIO, CONFIG, 0.0, Pose(x_m=1.0, y_m=2.0, theta_rad=0.5))
     assert (est.x[0], est.x[1], est.x[2]) == (1.0, 2.0, 0.5)
     assert est.model.tread_m == pytest.approx(SCENARIO.vehicle.tread_m)
 

@@ -10,7 +10,6 @@ from hypothesis import strategies as st
 
 from drivers.mavlink.geodesy import (
     WGS84_A_M,
-    WGS84_B_M,
     WGS84_E2,
     LocalTangentPlane,
     ecef_to_geodetic,
@@ -25,7 +24,6 @@ def test_ecef_of_equator_and_pole_are_the_ellipsoid_axes():
     x, y, z = geodetic_to_ecef(90.0, 0.0, 0.0)
     assert math.hypot(x, y) < 1e-6
     assert z == pytest.approx(6356752.314245, abs=1e-6)  # published WGS-84 b
-    assert z == pytest.approx(WGS84_B_M, abs=1e-6)
 
 
 def test_ecef_of_equator_at_90_east_with_altitude():

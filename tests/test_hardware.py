@@ -34,6 +34,7 @@ from sim.hardware.simulated import MAX_CATCH_UP_S, EncoderGeometry, SimulatedVeh
 from sim.plant.vehicle import TrackedVehicle
 from sim.scenario.files import load_scenario
 from sim.scenario.sensors import SensorSuite, load_sensor_presets
+from tests.loop_cycle import drive_cycle
 from tests.manual_clock import ManualClock
 
 LEFT, RIGHT, DAEMON = 1, 2, 0x7F
@@ -89,13 +90,7 @@ class Rig:
     def cycle(self, setpoint: CrawlerSetpoint, *, heartbeat: bool = True
               ) -> TrackSample | None:
         """One daemon loop cycle, then the vehicle's step at the same instant."""
-        self.clock.now_s = round(self.clock.now_s + CYCLE_S, 9)
-        now = self.clock()
-        sample = self.drives.poll()
-        if heartbeat:
-            self.drives.heartbeat(now)
-        self.drives.send(setpoint)
-        self.drives.sync()
+        now, sample = drive_cycle(self.drives, self.clock, CYCLE_S, setpoint, heartbeat=heartbeat)
         self.vehicle.step(now)
         self.read_mavlink()
         return sample
@@ -149,7 +144,7 @@ def rig():
 @pytest.fixture
 def running(rig):
     rig.bring_up()
-    rig.run(CrawlerSetpoint(0.0, 0.0), 0.01)
+    rig.run(CrawlerSetpoint(left_mps=0.0, right_mps=0.0), 0.01)
     return rig
 
 
@@ -167,7 +162,7 @@ def test_bring_up_enables_both_emulated_drives_while_the_vehicle_runs_in_real_ti
 def test_constant_setpoint_drives_the_vehicle_and_belt_feedback_returns(running):
     rig = running
     start = rig.vehicle.truth()
-    sample = rig.run(CrawlerSetpoint(0.4, 0.4), 1.5)
+    sample = rig.run(CrawlerSetpoint(left_mps=0.4, right_mps=0.4), 1.5)
     truth = rig.vehicle.truth()
     assert truth.pose.x_m - start.pose.x_m > 0.4  # 1.5 s at up to 0.4 m/s, after the ramp
     assert abs(truth.pose.y_m) < 0.02 and abs(truth.pose.theta_rad) < 0.02
@@ -176,9 +171,9 @@ def test_constant_setpoint_drives_the_vehicle_and_belt_feedback_returns(running)
     # The TPDO1 of this cycle's SYNC: the belts one cycle ago, quantised to counts.
     assert sample.right_speed_mps == pytest.approx(truth.right_speed_mps, abs=0.005)
     assert sample.left_speed_mps == pytest.approx(truth.left_speed_mps, abs=0.005)
-    right_m, left_m = rig.vehicle.plant.track_positions
-    assert sample.right_position_m == pytest.approx(right_m, abs=0.4 * CYCLE_S + QUANTUM_M)
-    assert sample.left_position_m == pytest.approx(left_m, abs=0.4 * CYCLE_S + QUANTUM_M)
+    travel = rig.vehicle.plant.track_positions
+    assert sample.right_position_m == pytest.approx(travel.right, abs=0.4 * CYCLE_S + QUANTUM_M)
+    assert sample.left_position_m == pytest.approx(travel.left, abs=0.4 * CYCLE_S + QUANTUM_M)
 
 
 def test_turn_command_turns_the_vehicle_with_slip(running):
@@ -191,7 +186,7 @@ def test_turn_command_turns_the_vehicle_with_slip(running):
 
 def test_silent_daemon_stops_the_simulated_tracks(running):
     rig = running
-    cruise = CrawlerSetpoint(0.5, 0.5)
+    cruise = CrawlerSetpoint(left_mps=0.5, right_mps=0.5)
     rig.run(cruise, 0.5)
     assert rig.vehicle.truth().body.vx_mps > 0.4
     # The last heartbeat went out within one producer period before this; the loop goes on
@@ -213,20 +208,20 @@ def test_refused_enable_fails_bring_up_and_nothing_moves(rig):
     with pytest.raises(DriveEnableError) as caught:
         rig.bring_up()
     assert caught.value.node == RIGHT
-    rig.run(CrawlerSetpoint(0.5, 0.5), 0.2)
+    rig.run(CrawlerSetpoint(left_mps=0.5, right_mps=0.5), 0.2)
     assert abs(rig.vehicle.truth().body.vx_mps) < 1e-9
 
 
 def test_frozen_feedback_and_injected_fault(running):
     rig = running
-    rig.run(CrawlerSetpoint(0.3, 0.3), 0.5)
+    rig.run(CrawlerSetpoint(left_mps=0.3, right_mps=0.3), 0.5)
     rig.vehicle.freeze_feedback("left")
-    frozen = rig.run(CrawlerSetpoint(0.3, 0.3), 0.05)
-    later = rig.run(CrawlerSetpoint(0.3, 0.3), 0.2)
+    frozen = rig.run(CrawlerSetpoint(left_mps=0.3, right_mps=0.3), 0.05)
+    later = rig.run(CrawlerSetpoint(left_mps=0.3, right_mps=0.3), 0.2)
     assert later.left_position_m == frozen.left_position_m  # stuck encoder
     assert later.right_position_m > frozen.right_position_m + 0.05
     rig.vehicle.inject_drive_fault("right")
-    rig.run(CrawlerSetpoint(0.3, 0.3), 0.3)
+    rig.run(CrawlerSetpoint(left_mps=0.3, right_mps=0.3), 0.3)
     status = rig.drives.status()
     assert status.right.fault and status.right.state == "fault"
     # the quick-stop ramp (0x605E = 2), then the power stage is off: the faulted track rolls
@@ -275,7 +270,7 @@ def test_imu_and_gnss_from_the_sensor_models_arrive_through_mavlink():
             assert error < 6 * setup.gnss.sigma_m + 0.01  # the fix at its time of validity
         rig.vehicle.set_gnss_output(False)
         before = len(rig.gnss)
-        rig.run(CrawlerSetpoint(0.5, 0.3), 1.0)
+        rig.run(CrawlerSetpoint(left_mps=0.3, right_mps=0.5), 1.0)
         rig.read_mavlink(wait_s=0.05)
         assert len(rig.gnss) == before
     finally:

@@ -6,7 +6,6 @@ emulation). Skipped, with the fix, when neither host vcan nor a provisioned VM i
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import can
@@ -14,6 +13,7 @@ import pytest
 
 from tests.hil import run_in_vm
 from tests.hil.can_pingpong import PING_ID, PONG_ID, payload
+from tests.hil.require import require_vcan_somewhere, require_vm
 
 pytestmark = pytest.mark.hil
 REPO = Path(__file__).resolve().parents[1]
@@ -21,21 +21,9 @@ PYTHON = str(REPO / ".venv" / "bin" / "python")
 FRAMES = 200
 
 
-def _require_vm() -> None:
-    try:
-        run_in_vm.find_kernel()
-        run_in_vm.find_vng()
-    except run_in_vm.HilSetupError as exc:
-        if os.environ.get("CI"):
-            pytest.fail(f"CI must run the HIL tests: {exc}")
-        pytest.skip(reason=f"no vcan here and no HIL VM provisioned (make hil-setup): {exc}")
-
-
 @pytest.fixture(scope="module")
 def vcan_somewhere() -> None:
-    """vcan0 on the host, or a provisioned VM to get it in."""
-    if not run_in_vm.host_has_vcan():
-        _require_vm()
+    require_vcan_somewhere()
 
 
 def test_two_processes_exchange_frames_and_the_candump_log_replays(
@@ -64,7 +52,7 @@ def test_command_status_and_streams_come_back(vcan_somewhere: None, tmp_path: Pa
 
 
 def test_a_stalled_boot_is_killed_and_reported(tmp_path: Path) -> None:
-    _require_vm()
+    require_vm()
     result = run_in_vm.run(["true"], tmp_path, boot_timeout_s=1.0, mode="vm", cwd=REPO)
     assert result.status == run_in_vm.STATUS_BOOT_STALLED
     assert result.boot_s is None

@@ -16,7 +16,6 @@ Marked hil.
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 from pathlib import Path
 
@@ -27,6 +26,7 @@ import yaml
 from daemon.config.schema import load_config
 from tests.hil import run_in_vm
 from tests.hil.hil_scenario import CLOCKS_AGREE_MS
+from tests.hil.require import require_vcan_somewhere
 from tests.netns import MULTICAST_GROUP, NetnsUnavailable, in_netns, private_netns
 
 pytestmark = pytest.mark.hil
@@ -71,17 +71,7 @@ def last_json(path: Path) -> dict:
 
 @pytest.fixture(scope="module")
 def vcan_somewhere() -> None:
-    """vcan0 on the host, or a provisioned VM to get it in."""
-    if run_in_vm.host_has_vcan():
-        return
-    try:
-        run_in_vm.find_kernel()
-        run_in_vm.find_vng()
-    except run_in_vm.HilSetupError as exc:
-        if os.environ.get("CI"):
-            pytest.fail(f"CI must run the HIL tests: {exc}")
-        pytest.skip(reason=f"no vcan on this host and no HIL VM provisioned "
-                           f"(make hil-setup): {exc}")
+    require_vcan_somewhere()
 
 
 def test_hil_run_on_vcan0_tracks_stops_cleanly_and_stops_on_its_own_after_kill_9(

@@ -31,7 +31,7 @@ from daemon.reload.rules import (
 from daemon.reload.sighup import Reloader
 from daemon.runtime.loop import CycleRecord
 from daemon.service.daemon import Daemon
-from drivers.ports.samples import Pose
+from drivers.ports.samples import CrawlerSetpoint, Pose
 from sim.commands.demo import demo_config, start_vehicle
 from sim.scenario.files import load_scenario
 
@@ -159,7 +159,7 @@ def test_a_filter_retune_keeps_its_state_and_changes_its_noise():
     config = load_config(DEFAULT)
     settings, imu = config.estimator.filter.resolve(), config.estimator.imu.resolve()
     ekf = VirtualModelFilter(settings, ModelLimits(0.34, 0.55), imu, 0.001, 0.0,
-                             Pose(1.0, 2.0, 0.3))
+                             Pose(x_m=1.0, y_m=2.0, theta_rad=0.3))
     x, P = list(ekf.x), ekf.P.copy()
     noisier = imu.__class__(imu.rate_hz, 4 * imu.gyro_noise_density_radps_per_rthz,
                             imu.gyro_bias_sigma_radps, imu.gyro_bias_walk_radps_per_rts)
@@ -172,7 +172,7 @@ def test_a_filter_retune_keeps_its_state_and_changes_its_noise():
 def test_a_limiter_retune_keeps_the_last_setpoint_and_takes_the_new_step():
     config = load_config(DEFAULT)
     limiter = SetpointLimiter(config.limits.resolve(), 0.001)
-    limiter.apply(limiter.last.__class__(1.0, 1.0))
+    limiter.apply(CrawlerSetpoint(left_mps=1.0, right_mps=1.0))
     last = limiter.last
     limiter.retune(config.limits.model_copy(update={"max_accel_mps2": 10.0}).resolve())
     assert limiter.last == last and limiter.step_mps == pytest.approx(0.01)
@@ -202,7 +202,8 @@ def test_a_reload_reaches_the_running_controller_through_retune(tmp_path, kind):
             rig.cycle()
         trajectory = rig.loop.trajectory
         desired = trajectory.at(trajectory.start_s + 2.0)
-        pose = Pose(desired.x_m - 0.05, desired.y_m + 0.03, desired.theta_rad + 0.02)
+        pose = Pose(x_m=desired.x_m - 0.05, y_m=desired.y_m + 0.03,
+                    theta_rad=desired.theta_rad + 0.02)
         model = VirtualModel(0.02, -0.01, 0.36)
 
         def command(controller):
@@ -240,11 +241,13 @@ def test_a_reload_reaches_either_estimator_through_retune(tmp_path):
     tuning = plan.tuning["estimator"]
     limits = ModelLimits(0.34, 0.55)
     ekf = VirtualModelFilter(old.estimator.filter.resolve(), limits,
-                             old.estimator.imu.resolve(), 0.001, 0.0, Pose(0.0, 0.0, 0.0))
+                             old.estimator.imu.resolve(), 0.001, 0.0,
+                             Pose(x_m=0.0, y_m=0.0, theta_rad=0.0))
     ekf.retune(tuning)
     assert ekf._gate2 == pytest.approx(chi2_2_ppf(0.99))
     direct = DirectStateEstimator(DirectModelEstimator(limits, 10.0, 0.001, 0.01, 0.02),
-                                  old.estimator.direct.resolve(), 0.001, Pose(0.0, 0.0, 0.0))
+                                  old.estimator.direct.resolve(), 0.001,
+                                  Pose(x_m=0.0, y_m=0.0, theta_rad=0.0))
     direct.retune(tuning)
     assert direct.gains == new.estimator.direct.resolve()
 

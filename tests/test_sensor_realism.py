@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+from sim.plant.vehicle import TrackPair
 from sim.scenario.sensors import (
     EncoderSpec,
     Gnss,
@@ -105,7 +106,7 @@ def test_an_encoder_on_a_stone_counts_travel_the_ground_did_not_see():
     encoders = TrackEncoders(spec, 0.001, np.random.default_rng(4))
     last = None
     for k in range(30_000):  # 30 s at 0.5 m/s on both tracks: 15 m each
-        last = encoders.sample(k * 0.001, (0.0005 * k, 0.0005 * k))
+        last = encoders.sample(k * 0.001, TrackPair(left=0.0005 * k, right=0.0005 * k))
     true_m = 0.0005 * 29_999
     extra = last.right_position_m - true_m + last.left_position_m - true_m
     assert encoders.stones == pytest.approx(2 * 1.0 * 15, abs=12)

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from sim.plant.vehicle import TrackPair
 from sim.scenario.sensors import (
     EncoderSpec,
     Gnss,
@@ -37,8 +38,8 @@ def test_encoders_count_whole_steps_and_derive_speed_from_counts() -> None:
     spec = EncoderSpec(counts_per_rev=1000, gear_ratio=10.0, sprocket_radius_m=0.05)
     res = spec.resolution_m
     enc = TrackEncoders(spec, 0.001)
-    enc.sample(0.0, (0.0, 0.0))
-    s = enc.sample(0.001, (0.4e-3, 0.3e-3))
+    enc.sample(0.0, TrackPair(left=0.0, right=0.0))
+    s = enc.sample(0.001, TrackPair(left=0.3e-3, right=0.4e-3))
     for pos, true in ((s.right_position_m, 0.4e-3), (s.left_position_m, 0.3e-3)):
         assert abs(pos / res - round(pos / res)) < 1e-6
         assert true - res < pos <= true
@@ -50,7 +51,7 @@ def test_encoder_travel_does_not_drift_with_quantisation() -> None:
     true = 0.0
     for k in range(5000):
         true += 0.4e-3 + 1e-6 * math.sin(k)
-        s = enc.sample(k * 0.001, (true, true))
+        s = enc.sample(k * 0.001, TrackPair(left=true, right=true))
     assert abs(s.right_position_m - true) < EncoderSpec().resolution_m
 
 

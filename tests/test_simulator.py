@@ -23,7 +23,7 @@ def steady_turn(soil, speed=0.4, omega=0.4, seconds=6.0, dt=0.001):
     plant = TrackedVehicle(PAPER, soil)
     half = T * omega / 2
     for _ in range(int(seconds / dt)):
-        plant.step(dt, CrawlerSetpoint(speed + half, speed - half))
+        plant.step(dt, CrawlerSetpoint(left_mps=speed - half, right_mps=speed + half))
     return plant
 
 
@@ -31,14 +31,15 @@ def steady_turn(soil, speed=0.4, omega=0.4, seconds=6.0, dt=0.001):
 def test_turning_on_dry_clay_slips_as_the_reference_says(speed, omega):
     plant = steady_turn(SOILS["dry_clay"], speed, omega)
     model = plant.true_virtual_model()
-    x_icr, y_left, y_right = model.track_icrs()
+    # the skid-steer literature's track ICRs (DESIGN.md §1): y_ō ± T̄/2, x_ICR = x_ō
+    y_left, y_right = model.y_m + model.tread_m / 2, model.y_m - model.tread_m / 2
     # track ICRs outside the tracks: effective tread 1.5–1.6 T (reference: ±0.25…0.28 m)
     assert 0.24 < y_left < 0.29
     assert -0.29 < y_right < -0.24
     # yaw rate about 0.63 of the ideal model's
     assert 0.55 < plant.body_velocity.omega_radps / omega < 0.72
     # the centre of rotation a few cm behind the centre
-    assert -0.06 < x_icr < 0.0
+    assert -0.06 < model.x_m < 0.0
 
 
 def test_icr_moves_back_as_the_shear_modulus_grows():
@@ -51,7 +52,7 @@ def test_icr_moves_back_as_the_shear_modulus_grows():
 def test_straight_driving_barely_slips_and_does_not_turn():
     plant = TrackedVehicle(PAPER, SOILS["dry_clay"])
     for _ in range(3000):
-        plant.step(0.001, CrawlerSetpoint(0.5, 0.5))
+        plant.step(0.001, CrawlerSetpoint(left_mps=0.5, right_mps=0.5))
     body = plant.body_velocity
     assert body.vx_mps == pytest.approx(0.5, abs=0.01)
     assert abs(body.vy_mps) < 1e-9 and abs(body.omega_radps) < 1e-9
@@ -60,7 +61,7 @@ def test_straight_driving_barely_slips_and_does_not_turn():
 def test_at_rest_with_zero_command_nothing_moves():
     plant = TrackedVehicle(PAPER, SOILS["dry_clay"])
     for _ in range(1000):
-        plant.step(0.001, CrawlerSetpoint(0.0, 0.0))
+        plant.step(0.001, CrawlerSetpoint(left_mps=0.0, right_mps=0.0))
     assert np.all(plant.state[:tm.AY + 1] == 0.0)
 
 
@@ -79,7 +80,7 @@ def manoeuvre(plant, dt):
     speeds = []
     for seconds, (right, left) in phases:
         for _ in range(round(seconds / dt)):
-            plant.step(dt, CrawlerSetpoint(right, left))
+            plant.step(dt, CrawlerSetpoint(left_mps=left, right_mps=right))
             speeds.append(plant.state[tm.U:tm.VL].copy())
     return np.asarray(speeds)
 
@@ -140,10 +141,10 @@ def test_a_belt_whose_drive_is_off_coasts():
         for _ in range(200):
             plant.step(0.001, CrawlerSetpoint(right_mps=0.0, left_mps=0.0))
     assert abs(driven.body_velocity.vx_mps) < 0.05  # braked at up to 300 N a track
-    right, left = coasting.track_speeds
+    speeds = coasting.track_speeds
     assert coasting.body_velocity.vx_mps > 0.3
-    assert right == pytest.approx(coasting.body_velocity.vx_mps, abs=0.02)
-    assert left == pytest.approx(right, abs=1e-9)
+    assert speeds.right == pytest.approx(coasting.body_velocity.vx_mps, abs=0.02)
+    assert speeds.left == pytest.approx(speeds.right, abs=1e-9)
     assert coasting.unconverged_steps == 0
 
 

@@ -39,7 +39,8 @@ def healthy(t: float, position: int = 0) -> DriveHealth:
 def obs(t: float, **changes) -> Observation:
     base = Observation(
         t_s=t, left=healthy(t, round(t * 1e5)), right=healthy(t, round(t * 1e5)),
-        bus=BusHealth(0, 0, None, t), setpoint=CrawlerSetpoint(0.4, 0.4), last_fix_s=t,
+        bus=BusHealth(0, 0, None, t), setpoint=CrawlerSetpoint(left_mps=0.4, right_mps=0.4),
+        last_fix_s=t,
         last_imu_s=t, imu=None, gnss_accepted=0, gnss_rejected=0, gnss_rejected_offset_m=3.0,
         mavlink_heartbeat_s=t,
         position_sigma_m=0.02, tracking_error_m=0.01, deadline_misses=0)
@@ -83,7 +84,8 @@ def test_frozen_feedback_is_caught_only_while_the_track_is_commanded_to_move():
     for k in range(1, n + 5):  # standing still: an unchanged position is right
         t = 1.0 + k * PERIOD
         still = replace(healthy(t), position=1234)
-        assert not d.check(obs(t, right=still, left=still, setpoint=CrawlerSetpoint(0, 0)), True)
+        stop = CrawlerSetpoint(left_mps=0, right_mps=0)
+        assert not d.check(obs(t, right=still, left=still, setpoint=stop), True)
 
 
 def test_a_drive_fault_or_emergency_is_detected_in_the_cycle_that_received_it():
@@ -100,7 +102,8 @@ def test_a_drive_that_left_operation_enabled_is_a_fault_only_while_engaged():
     d = FaultDetectors(S, 0.0)
     off = replace(healthy(1.0, 5), enabled=False)
     assert faults(d.check(obs(1.0, left=off), True)) == {Fault.DRIVE_DISABLED}
-    assert d.check(obs(1.001, left=off, setpoint=CrawlerSetpoint(0, 0)), False) == []
+    assert d.check(obs(1.001, left=off, setpoint=CrawlerSetpoint(left_mps=0, right_mps=0)),
+                   False) == []
 
 
 def test_heartbeat_gnss_imu_and_mavlink_timeouts():
@@ -145,7 +148,9 @@ def test_a_stuck_gyro_is_detected_while_the_accelerometer_lives():
     for k in range(S.imu_frozen_samples + 2):
         t = 1.0 + k * 0.005
         ax, ay = rng.normal(0.0, 0.05, 2)
-        found = d.check(obs(t, imu=ImuSample(t, 0.3, float(ax), float(ay))), True)
+        imu = ImuSample(t_s=t, gyro_z_radps=0.3, accel_x_mps2=float(ax),
+                        accel_y_mps2=float(ay))
+        found = d.check(obs(t, imu=imu), True)
         hits.append(Fault.IMU_FROZEN in faults(found))
         messages += [f.detail for f in found if f.fault is Fault.IMU_FROZEN]
     assert hits.index(True) == S.imu_frozen_samples
@@ -160,7 +165,8 @@ def test_a_live_gyro_quantised_to_scaled_imu_is_not_stuck():
     for k in range(20_000):  # 100 s at 200 Hz
         t = 1.0 + k * 0.005
         gyro = round(rng.normal(0.0, 3.4e-3) * 1e3) / 1e3
-        found = d.check(obs(t, imu=ImuSample(t, gyro, 0.01 * k, 0.0)), True)
+        imu = ImuSample(t_s=t, gyro_z_radps=gyro, accel_x_mps2=0.01 * k, accel_y_mps2=0.0)
+        found = d.check(obs(t, imu=imu), True)
         assert Fault.IMU_FROZEN not in faults(found), k
 
 
@@ -170,7 +176,8 @@ def test_a_frozen_imu_repeats_its_sample():
     for k in range(S.imu_frozen_samples + 2):
         t = 1.0 + k * 0.005
         hits.append(Fault.IMU_FROZEN in faults(
-            d.check(obs(t, imu=ImuSample(t, 0.01, 0.2, -0.1)), True)))
+            d.check(obs(t, imu=ImuSample(t_s=t, gyro_z_radps=0.01, accel_x_mps2=0.2,
+                                         accel_y_mps2=-0.1)), True)))
     assert hits.index(True) == S.imu_frozen_samples
 
 
@@ -332,7 +339,7 @@ def test_the_event_list_is_bounded():
 
 def test_ramp_down_keeps_the_curvature_and_reaches_zero_at_the_configured_deceleration():
     step = S.stop_decel_mps2 * PERIOD
-    sp = CrawlerSetpoint(0.8, 0.4)
+    sp = CrawlerSetpoint(left_mps=0.4, right_mps=0.8)
     n = 0
     while sp.right_mps or sp.left_mps:
         nxt = ramp_down(sp, step)
@@ -343,7 +350,8 @@ def test_ramp_down_keeps_the_curvature_and_reaches_zero_at_the_configured_decele
 
 
 def test_estimate_fields_used_by_the_monitor_exist():
-    e = Estimate(0.0, Pose(0, 0, 0), BodyVelocity(0, 0, 0), VirtualModel(0, 0, 0.3),
+    e = Estimate(0.0, Pose(x_m=0, y_m=0, theta_rad=0),
+                 BodyVelocity(vx_mps=0, vy_mps=0, omega_radps=0), VirtualModel(0, 0, 0.3),
                  np.eye(3) * 1e-4)
     assert position_sigma(e.pose_covariance) == pytest.approx(math.sqrt(2e-4))
 

@@ -40,10 +40,11 @@ def record(i: int) -> CycleRecord:
     t = 100.0 + i * 1e-3
     x = 0.5 * i * 1e-3
     desired = DesiredState(i * 1e-3, x + 0.01, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0)
-    estimate = Estimate(t, Pose(x, 0.002, 0.01), BodyVelocity(0.5, 0.0, 0.0),
+    estimate = Estimate(t, Pose(x_m=x, y_m=0.002, theta_rad=0.01),
+                        BodyVelocity(vx_mps=0.5, vy_mps=0.0, omega_radps=0.0),
                         VirtualModel(0.01, -0.02, 0.4))
-    return CycleRecord(t, desired, estimate, CrawlerSetpoint(0.51, 0.49),
-                       TrackSample(t, 0.49, 0.5), "tracking")
+    return CycleRecord(t, desired, estimate, CrawlerSetpoint(left_mps=0.49, right_mps=0.51),
+                       TrackSample(t_s=t, left_speed_mps=0.49, right_speed_mps=0.5), "tracking")
 
 
 def rows_of(path):
@@ -57,7 +58,8 @@ def fill(log: TelemetryLog, n: int, first: int = 1) -> None:
 
 
 def test_a_row_has_every_column_with_its_unit_and_empty_fields_for_what_the_cycle_lacked():
-    line = format_row(CycleRecord(5.0, None, None, CrawlerSetpoint(0.0, 0.0), None, "stopping"),
+    line = format_row(CycleRecord(5.0, None, None, CrawlerSetpoint(left_mps=0.0, right_mps=0.0),
+                                  None, "stopping"),
                       7, 12e-6, 300e-6, 1, 1000.0)
     fields = dict(zip(COLUMNS, line.rstrip("\n").split(","), strict=True))
     assert fields["unix_time_s"] == "1005.000000" and fields["cycle"] == "7"
@@ -71,9 +73,10 @@ def test_a_row_has_every_column_with_its_unit_and_empty_fields_for_what_the_cycl
 def test_errors_are_in_the_vehicle_frame():
     # heading +90°, desired 1 m ahead of it (at +y): all along-track error, no lateral
     r = CycleRecord(0.0, DesiredState(0.0, 0.0, 1.0, math.pi / 2 + 0.1, 0.5, 0, 0, 0),
-                    Estimate(0.0, Pose(0.0, 0.0, math.pi / 2), BodyVelocity(0, 0, 0),
+                    Estimate(0.0, Pose(x_m=0.0, y_m=0.0, theta_rad=math.pi / 2),
+                             BodyVelocity(vx_mps=0, vy_mps=0, omega_radps=0),
                              VirtualModel(0, 0, 0.34)),
-                    CrawlerSetpoint(0, 0), None)
+                    CrawlerSetpoint(left_mps=0, right_mps=0), None)
     fields = dict(zip(COLUMNS, format_row(r, 1, 0, 0, 0, 0).split(","), strict=True))
     assert float(fields["error_x_m"]) == pytest.approx(1.0)
     assert float(fields["error_y_m"]) == pytest.approx(0.0, abs=1e-6)

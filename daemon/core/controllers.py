@@ -20,7 +20,6 @@ cut through a pivot's corner).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -29,6 +28,7 @@ from daemon.core.law import Gains, RestSettings, TrackingErrors, VirtualRobotLaw
 from daemon.core.path import PathTrajectory
 from daemon.core.rover_pivot import RoverPivotController, RoverPivotSettings
 from daemon.core.trajectory import DesiredState, SplineTrajectory
+from drivers.ports.geometry import to_body, wrap_angle
 from drivers.ports.samples import CrawlerSetpoint, Pose
 
 CONTROLLER_NAMES = ("proposed", "conventional", "fixed-icr", "pure-pursuit", "rover-pivot")
@@ -136,14 +136,11 @@ class PurePursuitController:
                         s.max_lookahead_m)
         t_carrot = min(t + lookahead / now.speed_mps, self.trajectory.segment_span(t)[1])
         carrot = self.trajectory.at(t_carrot)
-        c, sn = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-        dx, dy = carrot.x_m - pose.x_m, carrot.y_m - pose.y_m
-        x_l, y_l = c * dx + sn * dy, -sn * dx + c * dy
+        x_l, y_l = to_body(carrot.x_m - pose.x_m, carrot.y_m - pose.y_m, pose.theta_rad)
         curvature = 2.0 * y_l / max(x_l * x_l + y_l * y_l, 1e-6)
-        x_e = c * (now.x_m - pose.x_m) + sn * (now.y_m - pose.y_m)
+        x_e, y_e = to_body(now.x_m - pose.x_m, now.y_m - pose.y_m, pose.theta_rad)
         speed = now.speed_mps + s.along_track_gain_per_s * x_e
-        y_e = -sn * (now.x_m - pose.x_m) + c * (now.y_m - pose.y_m)
-        theta_e = math.remainder(now.theta_rad - pose.theta_rad, math.tau)
+        theta_e = wrap_angle(now.theta_rad - pose.theta_rad)
         self.errors = TrackingErrors(x_e, y_e, theta_e, speed, speed * curvature)
         return crawler_speeds(speed, speed * curvature, self.fixed_model)
 

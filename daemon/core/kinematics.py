@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from drivers.ports.geometry import to_ground
 from drivers.ports.samples import BodyVelocity, CrawlerSetpoint
 
 
@@ -25,11 +26,6 @@ class VirtualModel:
     def ideal(tread_m: float) -> VirtualModel:
         """The no-slip model: centre at O, tread T (the conventional controller's)."""
         return VirtualModel(0.0, 0.0, tread_m)
-
-    def track_icrs(self) -> tuple[float, float, float]:
-        """Equivalent track ICRs (x_ICR, y_ICR,left, y_ICR,right) of the skid-steer literature."""
-        half = self.tread_m / 2.0
-        return self.x_m, self.y_m + half, self.y_m - half
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,14 +48,8 @@ class ModelLimits:
         return VirtualModel(model.x_m * scale, model.y_m * scale, tread)
 
 
-def ideal_body_velocity(right_mps: float, left_mps: float, tread_m: float) -> BodyVelocity:
-    """Ideal wheeled robot: V = (v_r + v_l)/2, ω = (v_r − v_l)/T (1/T, not the source's 1/(2T))."""
-    return BodyVelocity((right_mps + left_mps) / 2.0, 0.0, (right_mps - left_mps) / tread_m)
-
-
-def virtual_model_from_motion(
-    body: BodyVelocity, right_mps: float, left_mps: float
-) -> VirtualModel:
+def virtual_model_from_motion(body: BodyVelocity, *, left_mps: float, right_mps: float
+                              ) -> VirtualModel:
     """Eq. 6: the virtual model that reproduces a measured body motion with these track speeds.
 
     Singular at ω = 0; callers go through `VirtualModelObserver`, which never divides by a
@@ -73,14 +63,13 @@ def virtual_model_from_motion(
 def crawler_speeds(v_ref: float, omega_ref: float, model: VirtualModel) -> CrawlerSetpoint:
     """Inverse of eq. 5: v_r = V + T̄ω/2, v_l = V − T̄ω/2."""
     half = model.tread_m * omega_ref / 2.0
-    return CrawlerSetpoint(v_ref + half, v_ref - half)
+    return CrawlerSetpoint(left_mps=v_ref - half, right_mps=v_ref + half)
 
 
 def virtual_centre(x_m: float, y_m: float, theta: float,
                    model: VirtualModel) -> tuple[float, float]:
     """Eq. 13: p_ō = p_o + R(θ) [x_ō, y_ō]ᵀ."""
-    c, s = math.cos(theta), math.sin(theta)
-    return x_m + c * model.x_m - s * model.y_m, y_m + s * model.x_m + c * model.y_m
+    return to_ground(model.x_m, model.y_m, theta, origin_east_m=x_m, origin_north_m=y_m)
 
 
 class VirtualModelObserver:
@@ -98,12 +87,12 @@ class VirtualModelObserver:
         self.min_omega_radps = min_omega_radps
         self.min_curvature_per_m = min_curvature_per_m
 
-    def update(self, body: BodyVelocity, right_mps: float, left_mps: float) -> VirtualModel:
+    def update(self, body: BodyVelocity, *, left_mps: float, right_mps: float) -> VirtualModel:
         """Return the current model, recomputed from eq. 6 when the motion is a turn."""
         w = abs(body.omega_radps)
         mean = abs(right_mps + left_mps) / 2.0
         if w >= self.min_omega_radps and w >= self.min_curvature_per_m * mean:
-            raw = virtual_model_from_motion(body, right_mps, left_mps)
+            raw = virtual_model_from_motion(body, left_mps=left_mps, right_mps=right_mps)
             if math.isfinite(raw.x_m) and math.isfinite(raw.y_m) and math.isfinite(raw.tread_m):
                 self.model = self.limits.apply(raw)
         return self.model

@@ -39,6 +39,7 @@ from dataclasses import dataclass
 
 from daemon.core.kinematics import VirtualModel, crawler_speeds, virtual_centre
 from daemon.core.trajectory import DesiredState
+from drivers.ports.geometry import to_body, wrap_angle
 from drivers.ports.samples import CrawlerSetpoint, Pose
 
 
@@ -130,11 +131,8 @@ class VirtualRobotLaw:
             model = at_rest(model)
         xd, yd, theta_d, v_d = virtual_desired(model, desired)
         xo, yo = virtual_centre(pose.x_m, pose.y_m, pose.theta_rad, model)
-        c, s = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-        dx, dy = xd - xo, yd - yo
-        x_e = c * dx + s * dy
-        y_e = -s * dx + c * dy
-        theta_e = math.remainder(theta_d - pose.theta_rad, math.tau)
+        x_e, y_e = to_body(xd - xo, yd - yo, pose.theta_rad)
+        theta_e = wrap_angle(theta_d - pose.theta_rad)
         v_ref = v_d * math.cos(theta_e) + g.kx * x_e
         if desired.speed_mps > 0.0:
             omega_ref = desired.omega_radps + v_d * (g.ky * y_e + g.ktheta * math.sin(theta_e))

@@ -26,7 +26,7 @@ class SetpointLimiter:
         self.limits = limits
         self.period_s = period_s
         self.step_mps = limits.max_accel_mps2 * period_s
-        self.last = CrawlerSetpoint(0.0, 0.0)
+        self.last = CrawlerSetpoint(left_mps=0.0, right_mps=0.0)
         self.rejected = 0
 
     def retune(self, limits: SetpointLimits) -> None:
@@ -35,22 +35,22 @@ class SetpointLimiter:
         self.step_mps = limits.max_accel_mps2 * self.period_s
 
     def apply(self, command: CrawlerSetpoint) -> CrawlerSetpoint:
-        right, left = command.right_mps, command.left_mps
-        if not (math.isfinite(right) and math.isfinite(left)):
+        left, right = command.left_mps, command.right_mps
+        if not (math.isfinite(left) and math.isfinite(right)):
             self.rejected += 1
-            right = left = 0.0
+            left = right = 0.0
         vmax = self.limits.max_speed_mps
-        peak = max(abs(right), abs(left))
+        peak = max(abs(left), abs(right))
         if peak > vmax:
-            right *= vmax / peak
             left *= vmax / peak
+            right *= vmax / peak
         step = self.step_mps
         last = self.last
-        right = min(max(right, last.right_mps - step), last.right_mps + step)
         left = min(max(left, last.left_mps - step), last.left_mps + step)
-        self.last = CrawlerSetpoint(right, left)
+        right = min(max(right, last.right_mps - step), last.right_mps + step)
+        self.last = CrawlerSetpoint(left_mps=left, right_mps=right)
         return self.last
 
     def reset(self, setpoint: CrawlerSetpoint | None = None) -> None:
         """Start rate limiting from a known setpoint (e.g. the measured track speeds)."""
-        self.last = setpoint or CrawlerSetpoint(0.0, 0.0)
+        self.last = setpoint or CrawlerSetpoint(left_mps=0.0, right_mps=0.0)

@@ -23,7 +23,8 @@ class DirectModelEstimator:
             limits, initial or VirtualModel.ideal(limits.tread_m), min_omega_radps,
             min_curvature_per_m)
 
-    def update(self, body: BodyVelocity, right_mps: float, left_mps: float) -> VirtualModel:
+    def update(self, body: BodyVelocity, *, left_mps: float, right_mps: float) -> VirtualModel:
         vx, vy, w, vr, vl = self.filter.update(
             (body.vx_mps, body.vy_mps, body.omega_radps, right_mps, left_mps))
-        return self.observer.update(BodyVelocity(vx, vy, w), vr, vl)
+        return self.observer.update(BodyVelocity(vx_mps=vx, vy_mps=vy, omega_radps=w),
+                                    left_mps=vl, right_mps=vr)

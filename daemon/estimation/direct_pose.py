@@ -17,6 +17,7 @@ from collections import deque
 from daemon.estimation.direct_model import DirectModelEstimator
 from daemon.estimation.interface import Estimate
 from daemon.estimation.tuning import ComplementaryGains, EstimatorTuning
+from drivers.ports.geometry import to_body, to_ground, wrap_angle
 from drivers.ports.samples import BodyVelocity, GnssFix, ImuSample, Pose, TrackSample
 
 
@@ -58,14 +59,16 @@ class DirectStateEstimator:
         vy = -w_model * m.x_m
         dt = self.period_s
         th = self.theta + 0.5 * w * dt
-        c, s = math.cos(th), math.sin(th)
-        self.x += (c * vx - s * vy) * dt
-        self.y += (s * vx + c * vy) * dt
+        ve, vn = to_ground(vx, vy, th)
+        self.x += ve * dt
+        self.y += vn * dt
         self.theta += w * dt
         self.history.append((t, self.x, self.y, self.theta))
         bx, by = self.body_xy
-        self.model = self.direct.update(BodyVelocity(bx, by, w), vr, vl)
-        return Estimate(t, Pose(self.x, self.y, self.theta), BodyVelocity(vx, vy, w), self.model)
+        self.model = self.direct.update(BodyVelocity(vx_mps=bx, vy_mps=by, omega_radps=w),
+                                        left_mps=vl, right_mps=vr)
+        return Estimate(t, Pose(x_m=self.x, y_m=self.y, theta_rad=self.theta),
+                        BodyVelocity(vx_mps=vx, vy_mps=vy, omega_radps=w), self.model)
 
     def _fix(self, fix: GnssFix) -> None:
         past = next((h for h in reversed(self.history) if h[0] <= fix.t_s + 1e-9), None)
@@ -78,13 +81,12 @@ class DirectStateEstimator:
         _, px, py, th = past
         self.x += g.position_gain * (fix.east_m - px)
         self.y += g.position_gain * (fix.north_m - py)
-        c, s = math.cos(th), math.sin(th)
         ve, vn = fix.vel_east_mps, fix.vel_north_mps
-        bx, by = c * ve + s * vn, -s * ve + c * vn
-        self.body_xy = (bx, by)
+        self.body_xy = to_body(ve, vn, th)
+        bx = self.body_xy[0]
         if math.hypot(ve, vn) >= g.min_course_speed_mps:
             m = self.model
             slip = math.atan2(-self.omega * m.x_m, max(bx, 1e-3))
-            err = math.remainder(math.atan2(vn, ve) - (th + slip), math.tau)
+            err = wrap_angle(math.atan2(vn, ve) - (th + slip))
             self.theta += g.heading_gain * err
             self.bias -= g.gyro_bias_gain * err

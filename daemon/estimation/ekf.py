@@ -100,7 +100,7 @@ class VirtualModelFilter:
         self._acc = [0.0] * 13
         self._steps = 0
         self._t_flush = t0
-        self._track: tuple[float, float] | None = None
+        self._track: tuple[float, float] | None = None  # (left, right) belt travel
         self._imu_ref: tuple[float, float, int] | None = None  # (t_s, Σ Δ, count) at the last
         self._imu_last: tuple[float, float, float] | None = None  # ... and its values
         self._imu_next: ImuSample | None = None  # came this cycle: P flushed in the next,
@@ -133,7 +133,7 @@ class VirtualModelFilter:
         self.gyro_inflations = 0
         self.gyro_repeats = 0
         self.inputs_rejected = 0
-        self._speeds_now = (0.0, 0.0)
+        self._speeds_now = (0.0, 0.0)  # (left, right) belt speeds
 
     def retune(self, tuning: EstimatorTuning) -> None:
         """A live reload: new noise, gates and variance caps from the next cycle on, state
@@ -168,7 +168,7 @@ class VirtualModelFilter:
         came (no travel, the last speeds)."""
         if _usable_track(track):
             self._predict(track)
-            self._speeds_now = (track.right_speed_mps, track.left_speed_mps)
+            self._speeds_now = (track.left_speed_mps, track.right_speed_mps)
         else:
             self.inputs_rejected += 1
         if imu is not None and not _usable_imu(imu):
@@ -178,7 +178,7 @@ class VirtualModelFilter:
             self.inputs_rejected += 1
             fix = None
         x = self.x
-        vr, vl = self._speeds_now
+        vl, vr = self._speeds_now
         cr = self._corr
         self._rows.append((t, x[X], x[Y], x[TH], 0.5 * (vr + vl), vr - vl, cr[0], cr[1], cr[2]))
         self._steps += 1
@@ -196,9 +196,10 @@ class VirtualModelFilter:
         elif fuse is None and flush is None and imu is None:
             self._housekeep(t)
         mean, diff = 0.5 * (vr + vl), vr - vl
-        body = BodyVelocity(x[K] * mean + x[B] * diff, x[C] * diff, x[A] * diff)
-        return Estimate(t, Pose(x[X], x[Y], x[TH]), body, self.model, self.P[:3, :3],
-                        self._model_cov)
+        body = BodyVelocity(vx_mps=x[K] * mean + x[B] * diff, vy_mps=x[C] * diff,
+                            omega_radps=x[A] * diff)
+        pose = Pose(x_m=x[X], y_m=x[Y], theta_rad=x[TH])
+        return Estimate(t, pose, body, self.model, self.P[:3, :3], self._model_cov)
 
     def _fuse_or_wait(self, t: float, gyro_done: bool) -> None:
         """A fix waits for a cycle without a gyro update (the two corrections' costs do not
@@ -223,9 +224,9 @@ class VirtualModelFilter:
             self._flush(t)
 
     def _predict(self, track: TrackSample) -> None:
-        sr, sl = track.right_position_m, track.left_position_m
+        sl, sr = track.left_position_m, track.right_position_m
         last = self._track
-        self._track = (sr, sl)
+        self._track = (sl, sr)
         speeds = self._speeds
         if not speeds:
             speeds.append((track.t_s, 0.0, 0))
@@ -235,7 +236,7 @@ class VirtualModelFilter:
                            count + 1))
         if last is None:
             return
-        dr, dl = sr - last[0], sl - last[1]
+        dl, dr = sl - last[0], sr - last[1]
         dv = 0.5 * (dr + dl)
         dd = dr - dl
         x = self.x

@@ -28,7 +28,7 @@ from drivers.ports.drives import TrackDrives
 from drivers.ports.samples import CrawlerSetpoint, GnssFix, ImuSample, TrackSample
 from drivers.ports.sensors import SensorSource
 
-ZERO = CrawlerSetpoint(0.0, 0.0)
+ZERO = CrawlerSetpoint(left_mps=0.0, right_mps=0.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -153,7 +153,8 @@ class ControlLoop:
         command = self.controller.command(desired.t_s, desired, estimate.pose, estimate.model)
         if state is State.DEGRADED and self.safety is not None:
             k = self.safety.settings.degraded_speed_ratio
-            command = CrawlerSetpoint(command.right_mps * k, command.left_mps * k)
+            command = CrawlerSetpoint(left_mps=command.left_mps * k,
+                                      right_mps=command.right_mps * k)
         return command
 
     def _on_transition(self, before: State, after: State) -> None:

@@ -22,17 +22,18 @@ from daemon.safety.detectors import (
 )
 from daemon.safety.states import ENGAGED, State, Supervisor
 from drivers.ports.drives import TrackDrives
+from drivers.ports.geometry import position_error_m
 from drivers.ports.samples import CrawlerSetpoint, ImuSample
 
 
 def ramp_down(last: CrawlerSetpoint, step_mps: float) -> CrawlerSetpoint:
     """One period of the controlled stop: both tracks scaled by one factor so the faster
     one loses `step_mps` (the commanded curvature holds while the vehicle slows)."""
-    peak = max(abs(last.right_mps), abs(last.left_mps))
+    peak = max(abs(last.left_mps), abs(last.right_mps))
     if peak <= step_mps:
-        return CrawlerSetpoint(0.0, 0.0)
+        return CrawlerSetpoint(left_mps=0.0, right_mps=0.0)
     k = (peak - step_mps) / peak
-    return CrawlerSetpoint(last.right_mps * k, last.left_mps * k)
+    return CrawlerSetpoint(left_mps=last.left_mps * k, right_mps=last.right_mps * k)
 
 
 def tracking_error_m(desired: DesiredState | None, estimate: Estimate | None) -> float | None:
@@ -40,7 +41,7 @@ def tracking_error_m(desired: DesiredState | None, estimate: Estimate | None) ->
     if desired is None or estimate is None:
         return None
     p = estimate.pose
-    return math.hypot(desired.x_m - p.x_m, desired.y_m - p.y_m)
+    return position_error_m(desired.x_m, desired.y_m, p.x_m, p.y_m)
 
 
 class SafetyMonitor:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import gc
 import logging
-import math
 import signal
 import threading
 import time
@@ -35,26 +34,19 @@ from daemon.safety.states import State
 from daemon.service import assembly
 from daemon.telemetry.writer import TelemetryLog
 from drivers.can.bus import open_can_bus
+from drivers.mavlink.decode import REJECTION_KEYS
 from drivers.ports.drives import DriveError
+from drivers.ports.geometry import position_error_m
 from drivers.ports.samples import CrawlerSetpoint, GnssFix, ImuSample, Pose
 
 log = logging.getLogger("crawlerd")
 
-MAVLINK_REJECTIONS = ("bad_data", "unknown_msg", "truncated", "oversize", "garbage_dropped",
-                      "decode_error", "io_error", "nonfinite", "out_of_range", "absurd_velocity",
-                      "time_missing", "time_backwards", "time_repeated", "time_jump", "stale")
 AT_START_M = 0.1  # a first fix this close to the trajectory's start (or 3 σ) starts there
 RELEASE_TIMEOUT_S = 1.0  # after the stop: how long the drives may take to report at rest
 
 
 class StartError(RuntimeError):
     """The daemon could not start tracking; the vehicle has not moved."""
-
-
-def resolve_scenario_path(config: CrawlerdConfig, config_path: Path) -> Path:
-    """trajectory.scenario, relative to the config file's folder."""
-    path = Path(config.trajectory.scenario)
-    return path if path.is_absolute() else config_path.parent / path
 
 
 class Daemon:
@@ -163,9 +155,9 @@ class Daemon:
         by more than safety.max_tracking_error_m does not start (StartError)."""
         traj = self.trajectory
         d = traj.at(traj.start_s)
-        off = math.hypot(fix.east_m - d.x_m, fix.north_m - d.y_m)
+        off = position_error_m(d.x_m, d.y_m, fix.east_m, fix.north_m)
         if off <= max(AT_START_M, 3.0 * fix.sigma_m):
-            return traj.start_s, Pose(d.x_m, d.y_m, d.theta_rad)
+            return traj.start_s, Pose(x_m=d.x_m, y_m=d.y_m, theta_rad=d.theta_rad)
         t, dist = traj.nearest(fix.east_m, fix.north_m)
         bound = self.config.safety.max_tracking_error_m
         if dist > bound:
@@ -175,12 +167,12 @@ class Daemon:
         d = traj.at(t)
         log.warning("the vehicle is %.2f m from the trajectory's start, %.2f m from its path at "
                     "t = %.2f s: resuming there", off, dist, t)
-        return t, Pose(fix.east_m, fix.north_m, d.theta_rad)
+        return t, Pose(x_m=fix.east_m, y_m=fix.north_m, theta_rad=d.theta_rad)
 
     def start_pose(self) -> Pose:
         """The trajectory's start pose (a run that skipped wait_for_sensors: tests)."""
         d = self.trajectory.at(self.trajectory.start_s)
-        return Pose(d.x_m, d.y_m, d.theta_rad)
+        return Pose(x_m=d.x_m, y_m=d.y_m, theta_rad=d.theta_rad)
 
     def run(self, on_cycle: Callable[[CycleRecord], None] | None = None) -> LoopStats:
         """Track until stopped or the trajectory ends, then ramp to zero and disable.
@@ -305,7 +297,7 @@ class Daemon:
         would not take, GNSS fixes its gate rejected, and controller outputs the limiter
         replaced by a stop (non-finite)."""
         mavlink = self.sensors.stats
-        out = {f"mavlink_{k}": mavlink.get(k, 0) for k in MAVLINK_REJECTIONS}
+        out = {f"mavlink_{k}": mavlink.get(k, 0) for k in REJECTION_KEYS}
         if self.loop is not None:
             estimator = self.loop.estimator
             out["estimator_inputs_rejected"] = getattr(estimator, "inputs_rejected", 0)

@@ -21,7 +21,6 @@ when the log opens (a previous run's, e.g. before a watchdog restart) is rotated
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from pathlib import Path
@@ -31,6 +30,7 @@ from daemon.config.yamlconf import ConfigError
 from daemon.runtime.loop import CycleRecord
 from daemon.telemetry.can_log import CanLog
 from daemon.telemetry.rotation import shift_parts
+from drivers.ports.geometry import position_error_m, to_body, wrap_angle
 
 log = logging.getLogger("crawlerd.telemetry")
 
@@ -64,10 +64,8 @@ def body_frame_errors(xd: float, yd: float, thd: float, x: float, y: float,
                       th: float) -> tuple[float, float, float, float]:
     """(e_x, e_y, e_θ, |e|): p_od − p̂ in the vehicle frame Σ_R (along, lateral), heading
     error wrapped to (−π, π], and the distance |p_od − p̂| (Figure 6's position error)."""
-    dx, dy = xd - x, yd - y
-    c, s = math.cos(th), math.sin(th)
-    return (c * dx + s * dy, -s * dx + c * dy, math.remainder(thd - th, math.tau),
-            math.hypot(dx, dy))
+    e_x, e_y = to_body(xd - x, yd - y, th)
+    return e_x, e_y, wrap_angle(thd - th), position_error_m(xd, yd, x, y)
 
 
 def format_row(record: CycleRecord, cycle: int, lateness_s: float, compute_s: float,
@@ -232,12 +230,6 @@ class TelemetryLog:
         return {"telemetry_rows": self.rows_written,
                 "telemetry_dropped": self.dropped + self.rows_lost,
                 "telemetry_write_errors": self.write_errors}
-
-
-def resolve_path(path: str, config_path: Path) -> Path:
-    """A telemetry path of the config, relative to the config file's folder."""
-    p = Path(path)
-    return p if p.is_absolute() else config_path.parent / p
 
 
 def open_telemetry(section: TelemetrySection, path: Path | None, can_log: Path | None = None,

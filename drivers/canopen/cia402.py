@@ -1,9 +1,9 @@
 """CiA 402 (profile velocity mode) as pure functions: states, commands, PDO payloads, units.
 
 No I/O here: the CAN adapter (drivers/canopen/drives.py) and the drive emulator
-(sim/hardware/drive_emulator.py) both build on it. Decoders return None for a payload they reject,
-so
-the caller can count it; nothing in here raises on data that came off the bus.
+(sim/hardware/drive_emulator.py) both build on it, and on the identifiers of
+drivers/canopen/protocol.py. Decoders return None for a payload they reject, so the caller
+can count it; nothing in here raises on data that came off the bus.
 """
 
 from __future__ import annotations
@@ -12,6 +12,8 @@ import math
 import struct
 from dataclasses import dataclass, field
 from enum import IntEnum, StrEnum
+
+from drivers.canopen.protocol import Od
 
 
 class State(StrEnum):
@@ -105,14 +107,10 @@ def mapping_entry(index: int, subindex: int, bits: int) -> int:
     return index << 16 | subindex << 8 | bits
 
 
-RPDO1_MAPPING = (mapping_entry(0x6040, 0, 16), mapping_entry(0x60FF, 0, 32))
-TPDO1_MAPPING = (mapping_entry(0x606C, 0, 32), mapping_entry(0x6064, 0, 32))
-TPDO2_MAPPING = (mapping_entry(0x6041, 0, 16),)
-
-
-def encode_rpdo1(controlword: int, target_counts: int) -> bytes:
-    """RPDO1 payload; the caller has limited the target to the configured speed range."""
-    return RPDO1.pack(controlword, target_counts)
+RPDO1_MAPPING = (mapping_entry(Od.CONTROLWORD, 0, 16), mapping_entry(Od.TARGET_VELOCITY, 0, 32))
+TPDO1_MAPPING = (mapping_entry(Od.VELOCITY_ACTUAL, 0, 32),
+                 mapping_entry(Od.POSITION_ACTUAL, 0, 32))
+TPDO2_MAPPING = (mapping_entry(Od.STATUSWORD, 0, 16),)
 
 
 def decode_tpdo1(data: bytes | bytearray, velocity_limit_counts: float) -> tuple[int, int] | None:

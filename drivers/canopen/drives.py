@@ -30,6 +30,26 @@ from canopen.sdo import SdoAbortedError, SdoCommunicationError
 
 from drivers.canopen import cia402
 from drivers.canopen.cia402 import State, Verdict
+from drivers.canopen.protocol import (
+    ABORT_QUICK_STOP,
+    CIA402_PROFILE,
+    COB_EMCY,
+    COB_HEARTBEAT,
+    COB_ID_INVALID,
+    COB_RPDO1,
+    COB_SDO_TX,
+    COB_SYNC,
+    COB_TPDO1,
+    COB_TPDO2,
+    NMT_PRE_OPERATIONAL,
+    NMT_START,
+    NMT_STATE_OPERATIONAL,
+    NODE_ID_MASK,
+    TRANSMISSION_EVENT,
+    TRANSMISSION_SYNC_EVERY,
+    Od,
+    cob_id,
+)
 from drivers.ports.drives import (
     BusHealth,
     DriveConfigError,
@@ -40,24 +60,6 @@ from drivers.ports.drives import (
     TrackDrivesStatus,
 )
 from drivers.ports.samples import CrawlerSetpoint, TrackSample
-
-COB_SYNC = 0x080
-COB_EMCY = 0x080
-COB_TPDO1 = 0x180
-COB_RPDO1 = 0x200
-COB_TPDO2 = 0x280
-COB_SDO_TX = 0x580
-COB_HEARTBEAT = 0x700
-COB_ID_INVALID = 0x80000000  # PDO COB-ID bit 31: PDO disabled
-
-NMT_START = 0x01
-NMT_PRE_OPERATIONAL = 0x80
-NMT_STATE_OPERATIONAL = 0x05
-
-ABORT_QUICK_STOP = 3  # 0x6007: quick stop on heartbeat or RPDO loss
-TRANSMISSION_SYNC_EVERY = 1  # PDO transmission type: every SYNC
-TRANSMISSION_EVENT = 255  # PDO transmission type: on change / event timer
-CIA402_PROFILE = 402  # low 16 bits of 0x1000 device type
 
 _WALK_RESEND_S = 0.01  # resend the walk's controlword if no state change came back
 log = logging.getLogger("crawlerd.drives")
@@ -147,19 +149,19 @@ def _i32(v: int) -> bytes:
     return struct.pack("<l", v)
 
 
-def _pdo_writes(comm: int, mapping: int, cob_id: int, transmission: int,
+def _pdo_writes(comm: int, mapping: int, cob: int, transmission: int,
                 entries: tuple[int, ...], *, inhibit_s: float | None = None,
                 event_timer_s: float | None = None) -> list[tuple[int, int, bytes]]:
     """CiA 301 PDO (re)mapping order: disable, set type and timing, clear map, map, count,
     enable. Inhibit time is in 100 µs units, event timer in ms."""
-    writes = [(comm, 1, _u32(COB_ID_INVALID | cob_id)), (comm, 2, _u8(transmission))]
+    writes = [(comm, 1, _u32(COB_ID_INVALID | cob)), (comm, 2, _u8(transmission))]
     if inhibit_s is not None:
         writes.append((comm, 3, _u16(round(inhibit_s * 10_000))))
     if event_timer_s is not None:
         writes.append((comm, 5, _u16(round(event_timer_s * 1000))))
     writes.append((mapping, 0, _u8(0)))
     writes += [(mapping, sub, _u32(entry)) for sub, entry in enumerate(entries, start=1)]
-    writes += [(mapping, 0, _u8(len(entries))), (comm, 1, _u32(cob_id))]
+    writes += [(mapping, 0, _u8(len(entries))), (comm, 1, _u32(cob))]
     return writes
 
 
@@ -175,22 +177,22 @@ def configuration_writes(node_id: int, units: cia402.DriveUnits, ramps: ProfileR
     """
     consumer = heartbeat.daemon_node_id << 16 | round(heartbeat.consumer_timeout_s * 1000)
     return [
-        (0x6040, 0, _u16(cia402.CW_DISABLE_VOLTAGE)),
-        (0x60FF, 0, _i32(0)),
-        (0x6060, 0, _i8(cia402.MODE_PROFILE_VELOCITY)),
-        (0x6083, 0, _u32(cia402.accel_to_counts(ramps.accel_mps2, units))),
-        (0x6084, 0, _u32(cia402.accel_to_counts(ramps.decel_mps2, units))),
-        (0x6085, 0, _u32(cia402.accel_to_counts(ramps.quick_stop_decel_mps2, units))),
-        *_pdo_writes(0x1400, 0x1600, COB_RPDO1 + node_id, TRANSMISSION_EVENT,
-                     cia402.RPDO1_MAPPING),
-        *_pdo_writes(0x1800, 0x1A00, COB_TPDO1 + node_id, TRANSMISSION_SYNC_EVERY,
-                     cia402.TPDO1_MAPPING),
-        *_pdo_writes(0x1801, 0x1A01, COB_TPDO2 + node_id, TRANSMISSION_EVENT,
-                     cia402.TPDO2_MAPPING, inhibit_s=status_inhibit_s,
+        (Od.CONTROLWORD, 0, _u16(cia402.CW_DISABLE_VOLTAGE)),
+        (Od.TARGET_VELOCITY, 0, _i32(0)),
+        (Od.MODES, 0, _i8(cia402.MODE_PROFILE_VELOCITY)),
+        (Od.PROFILE_ACCEL, 0, _u32(cia402.accel_to_counts(ramps.accel_mps2, units))),
+        (Od.PROFILE_DECEL, 0, _u32(cia402.accel_to_counts(ramps.decel_mps2, units))),
+        (Od.QUICK_STOP_DECEL, 0, _u32(cia402.accel_to_counts(ramps.quick_stop_decel_mps2, units))),
+        *_pdo_writes(Od.RPDO1_COMM, Od.RPDO1_MAPPING, cob_id(COB_RPDO1, node_id),
+                     TRANSMISSION_EVENT, cia402.RPDO1_MAPPING),
+        *_pdo_writes(Od.TPDO1_COMM, Od.TPDO1_MAPPING, cob_id(COB_TPDO1, node_id),
+                     TRANSMISSION_SYNC_EVERY, cia402.TPDO1_MAPPING),
+        *_pdo_writes(Od.TPDO2_COMM, Od.TPDO2_MAPPING, cob_id(COB_TPDO2, node_id),
+                     TRANSMISSION_EVENT, cia402.TPDO2_MAPPING, inhibit_s=status_inhibit_s,
                      event_timer_s=status_period_s),
-        (0x1016, 1, _u32(consumer)),
-        (0x1017, 0, _u16(round(heartbeat.drive_period_s * 1000))),
-        (0x6007, 0, _i16(ABORT_QUICK_STOP)),
+        (Od.CONSUMER_HEARTBEAT, 1, _u32(consumer)),
+        (Od.PRODUCER_HEARTBEAT, 0, _u16(round(heartbeat.drive_period_s * 1000))),
+        (Od.ABORT_CONNECTION, 0, _i16(ABORT_QUICK_STOP)),
     ]
 
 
@@ -242,7 +244,7 @@ class _Drive:
         self.clock = clock
         self.state_changed = state_changed
         self.limit_mps = units.max_speed_mps
-        self.rpdo = can.Message(arbitration_id=COB_RPDO1 + node.id, is_extended_id=False,
+        self.rpdo = can.Message(arbitration_id=cob_id(COB_RPDO1, node.id), is_extended_id=False,
                                 data=bytearray(cia402.RPDO1.size))
         self.controlword = cia402.CW_DISABLE_VOLTAGE  # gate: targets stay 0 until enabled
         self.statusword: int | None = None
@@ -269,7 +271,7 @@ class _Drive:
         if (self.controlword != cia402.CW_ENABLE_OPERATION
                 or self.state is not State.OPERATION_ENABLED):
             speed = 0.0
-        self._send(self.controlword, round(speed * self.units.counts_per_m))
+        self._send(self.controlword, cia402.speed_to_counts(speed, self.units))
 
     def write_controlword(self, controlword: int) -> None:
         """Send RPDO1 with `controlword` and a zero target."""
@@ -293,7 +295,7 @@ class _Drive:
             self.position_counts += self._travel(cia402.delta_i32(raw, self.raw_position),
                                                  velocity, now)
         self.raw_position = raw
-        self.speed_mps = velocity / self.units.counts_per_m
+        self.speed_mps = cia402.counts_to_m(velocity, self.units)
         self.fresh = True
         self.last_feedback_s = now
         self.rx += 1
@@ -412,7 +414,7 @@ class CanopenTrackDrives(TrackDrives):
         self._routes = self._build_routes()
         self._sync_msg = can.Message(arbitration_id=COB_SYNC, is_extended_id=False, data=b"")
         self._heartbeat_msg = can.Message(
-            arbitration_id=COB_HEARTBEAT + self._hb.daemon_node_id, is_extended_id=False,
+            arbitration_id=cob_id(COB_HEARTBEAT, self._hb.daemon_node_id), is_extended_id=False,
             data=bytes([NMT_STATE_OPERATIONAL]))
         self._sync_t: float | None = None
         self._next_heartbeat_s = -math.inf
@@ -429,10 +431,10 @@ class CanopenTrackDrives(TrackDrives):
         routes: dict[int, Callable[[can.Message], None]] = {}
         for drive in self._drives:
             nid = drive.node_id
-            routes[COB_TPDO1 + nid] = drive.on_tpdo1
-            routes[COB_TPDO2 + nid] = drive.on_tpdo2
+            routes[cob_id(COB_TPDO1, nid)] = drive.on_tpdo1
+            routes[cob_id(COB_TPDO2, nid)] = drive.on_tpdo2
             for base in _CANOPEN_DLC:
-                routes[base + nid] = self._canopen_route(drive, base)
+                routes[cob_id(base, nid)] = self._canopen_route(drive, base)
         return routes
 
     def _canopen_route(self, drive: _Drive, base: int) -> Callable[[can.Message], None]:
@@ -470,8 +472,8 @@ class CanopenTrackDrives(TrackDrives):
             return
         route(msg)
 
-    def _owner(self, cob_id: int) -> _Drive:
-        return self._left if cob_id & 0x7F == self._left.node_id else self._right
+    def _owner(self, cob: int) -> _Drive:
+        return self._left if cob & NODE_ID_MASK == self._left.node_id else self._right
 
     # ---- the loop's calls ---------------------------------------------------------------
 
@@ -491,8 +493,8 @@ class CanopenTrackDrives(TrackDrives):
             t_s=t_s,
             left_speed_mps=left.speed_mps,
             right_speed_mps=right.speed_mps,
-            left_position_m=left.position_counts / left.units.counts_per_m,
-            right_position_m=right.position_counts / right.units.counts_per_m,
+            left_position_m=cia402.counts_to_m(left.position_counts, left.units),
+            right_position_m=cia402.counts_to_m(right.position_counts, right.units),
         )
 
     def send(self, setpoint: CrawlerSetpoint) -> None:
@@ -598,7 +600,7 @@ class CanopenTrackDrives(TrackDrives):
         if drive.state in _NOT_AT_REST:
             return "not at rest, consumer heartbeat left armed"
         try:
-            drive.node.sdo.download(0x1016, 1, _u32(0))
+            drive.node.sdo.download(Od.CONSUMER_HEARTBEAT, 1, _u32(0))
         except (SdoAbortedError, SdoCommunicationError) as exc:
             return f"write 0x1016:1 refused ({exc}), consumer heartbeat left armed"
         return None
@@ -614,7 +616,7 @@ class CanopenTrackDrives(TrackDrives):
         for index, subindex, data in writes:
             self._sdo(drive, deadline, f"write 0x{index:04X}:{subindex}",
                       drive.node.sdo.download, index, subindex, data)
-        mode = self._upload(drive, 0x6061, 0, "<b", deadline)
+        mode = self._upload(drive, Od.MODES_DISPLAY, 0, "<b", deadline)
         if mode != cia402.MODE_PROFILE_VELOCITY:
             raise DriveConfigError(drive.node_id, str(drive.state),
                                    f"mode display 0x6061 = {mode}, wanted profile velocity")
@@ -627,7 +629,7 @@ class CanopenTrackDrives(TrackDrives):
         while True:
             drive.node.nmt.send_command(NMT_PRE_OPERATIONAL)
             try:
-                return self._upload(drive, 0x1000, 0, "<L", deadline)
+                return self._upload(drive, Od.DEVICE_TYPE, 0, "<L", deadline)
             except DriveConfigError as exc:
                 retry_ends = time.monotonic() + drive.node.sdo.RESPONSE_TIMEOUT
                 if not isinstance(exc.__cause__, SdoCommunicationError) or retry_ends > deadline:
@@ -668,7 +670,7 @@ class CanopenTrackDrives(TrackDrives):
         walk must end by `deadline`.
         """
         for drive in self._drives:
-            drive.statusword = self._upload(drive, 0x6041, 0, "<H", deadline)
+            drive.statusword = self._upload(drive, Od.STATUSWORD, 0, "<H", deadline)
             drive.state = cia402.decode_statusword(drive.statusword)
         now = time.monotonic()
         seen = {d.node_id: (d.state, now) for d in self._drives}

@@ -27,6 +27,7 @@ from typing import Any, Literal
 from drivers.mavlink.geodesy import LocalTangentPlane
 from drivers.mavlink.sender_clock import Rejected, SenderClock
 from drivers.mavlink.wire import mavlink
+from drivers.ports.geometry import wrap_angle
 from drivers.ports.samples import GnssFix, ImuSample
 
 STANDARD_GRAVITY_MPS2 = 9.80665
@@ -43,17 +44,27 @@ _HIGHRES_ZGYRO = mavlink.HIGHRES_IMU_UPDATED_ZGYRO
 _PARSER_RESET_LENGTH = mavlink.HEADER_LEN_V1 + 2
 _FRAME_V2_OVERHEAD = mavlink.HEADER_LEN_V2 + 2  # header and CRC around the payload
 
+REJECTION_KEYS = (
+    # framing: bytes or messages that did not decode
+    "bad_data", "unknown_msg", "truncated", "oversize", "garbage_dropped", "decode_error",
+    "io_error",
+    # content: a decoded message whose values cannot be true
+    "nonfinite", "out_of_range", "absurd_velocity",
+    # time: a sample whose time of validity cannot be trusted
+    "time_missing", "time_backwards", "time_repeated", "time_jump", "stale",
+)
+"""The counters of what the decoder refused from the link (the daemon reports each)."""
+
 STAT_KEYS = (
+    *REJECTION_KEYS,
     # framing
-    "datagrams", "bytes", "messages", "bad_data", "unknown_msg", "truncated", "oversize",
-    "garbage_dropped", "decode_error", "io_error", "seq_lost",
+    "datagrams", "bytes", "messages", "seq_lost",
     # routing
     "ignored", "other_system",
-    # content
-    "no_fix", "no_position", "nonfinite", "out_of_range", "absurd_velocity",
-    "imu_not_updated", "imu_incomplete", "sigma_defaulted",
+    # content: not refused, but not a sample either (or a sample with a default)
+    "no_fix", "no_position", "imu_not_updated", "imu_incomplete", "sigma_defaulted",
     # time
-    "time_missing", "time_backwards", "time_repeated", "time_jump", "stale", "clock_resync",
+    "clock_resync",
     # output
     "gnss", "imu", "attitude", "heartbeat",
 )
@@ -137,10 +148,6 @@ def _lat_lon_deg(lat_e7: int, lon_e7: int) -> tuple[float, float]:
     if abs(lat_e7) > 900_000_000 or abs(lon_e7) > 1_800_000_000:
         raise Rejected("out_of_range")
     return lat_e7 * 1e-7, lon_e7 * 1e-7
-
-
-def _wrap_pi(angle: float) -> float:
-    return math.atan2(math.sin(angle), math.cos(angle))
 
 
 class MavlinkDecoder:
@@ -383,7 +390,8 @@ class MavlinkDecoder:
             self.frame = LocalTangentPlane.at(lat, lon, alt_m)
         east, north, _ = self.frame.to_enu(lat, lon, alt_m)
         self.stats["gnss"] += 1
-        return GnssFix(t_s, east, north, vel_e, vel_n, sigma_m, sigma_vel_mps)
+        return GnssFix(t_s=t_s, east_m=east, north_m=north, vel_east_mps=vel_e,
+                       vel_north_mps=vel_n, sigma_m=sigma_m, sigma_vel_mps=sigma_vel_mps)
 
     def _highres_imu(self, msg: Any, arrival_s: float) -> ImuSample:
         """HIGHRES_IMU, SI floats; fields not flagged in fields_updated keep their last value."""
@@ -433,7 +441,7 @@ class MavlinkDecoder:
         if gyro_z is None or accel_x is None or accel_y is None:
             raise Rejected("imu_incomplete")
         self.stats["imu"] += 1
-        return ImuSample(t_s, gyro_z, accel_x, accel_y)
+        return ImuSample(t_s=t_s, gyro_z_radps=gyro_z, accel_x_mps2=accel_x, accel_y_mps2=accel_y)
 
     def _attitude(self, msg: Any, arrival_s: float) -> AttitudeSample:
         cfg = self.config
@@ -445,5 +453,5 @@ class MavlinkDecoder:
                  for r in (msg.rollspeed, msg.pitchspeed, msg.yawspeed)]
         t_s = self._local_time(msg, msg.time_boot_ms * 1000, arrival_s)
         self.stats["attitude"] += 1
-        return AttitudeSample(t_s, roll, -pitch, _wrap_pi(math.pi / 2 - yaw),
+        return AttitudeSample(t_s, roll, -pitch, wrap_angle(math.pi / 2 - yaw),
                               rates[0], -rates[1], -rates[2])

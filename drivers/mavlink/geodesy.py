@@ -18,8 +18,6 @@ WGS84_F = 1.0 / 298.257223563
 """Flattening."""
 WGS84_E2 = WGS84_F * (2.0 - WGS84_F)
 """First eccentricity squared."""
-WGS84_B_M = WGS84_A_M * (1.0 - WGS84_F)
-"""Semi-minor axis (m)."""
 
 _LAT_TOLERANCE_RAD = 1e-14
 

@@ -2,6 +2,8 @@
 
 Drivers turn frames and messages into these, in SI units, with the time of validity on the
 process's one monotonic clock (seconds). The core never sees a frame or a message.
+Keyword-only, and left before right wherever a pair of tracks appears: two floats of the
+same unit in a row are too easy to swap unseen.
 """
 
 from __future__ import annotations
@@ -9,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class Pose:
     """Planar pose of the vehicle centre in the ground frame Σ_U (x east, y north, θ CCW)."""
 
@@ -18,7 +20,7 @@ class Pose:
     theta_rad: float
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class BodyVelocity:
     """Body-frame velocity of the vehicle centre O: (v_ox, v_oy, ω) in Σ_R."""
 
@@ -27,7 +29,7 @@ class BodyVelocity:
     omega_radps: float
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class TrackSample:
     """Belt (peripheral) speeds and travelled belt distance of both tracks, from the encoders."""
 
@@ -38,7 +40,7 @@ class TrackSample:
     right_position_m: float = 0.0
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class ImuSample:
     """Body-frame IMU reading: yaw rate and planar specific force."""
 
@@ -48,7 +50,7 @@ class ImuSample:
     accel_y_mps2: float
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class GnssFix:
     """A GNSS fix in the local ENU frame, stamped with its time of validity (not arrival)."""
 
@@ -61,9 +63,9 @@ class GnssFix:
     sigma_vel_mps: float = 0.1
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class CrawlerSetpoint:
-    """Belt speed setpoints for the right and left tracks."""
+    """Belt speed setpoints for the left and right tracks."""
 
-    right_mps: float
     left_mps: float
+    right_mps: float

@@ -25,14 +25,16 @@ from typing import Any
 
 import can
 
+from daemon.config.paths import resolve_config_path
 from daemon.config.schema import CrawlerdConfig
 from daemon.core.path import PathTrajectory
 from daemon.reload.sighup import Reloader
 from daemon.runtime.floor import measure_floor
 from daemon.runtime.loop import CycleRecord
 from daemon.runtime.scheduling import GIL_SWITCH_S, realtime
-from daemon.service.daemon import Daemon, resolve_scenario_path
+from daemon.service.daemon import Daemon
 from daemon.telemetry.writer import open_telemetry
+from drivers.ports.geometry import position_error_m
 from sim.commands.sim_process import make_vehicle
 from sim.hardware.autopilot import MavlinkEmitter
 from sim.hardware.bus_monitor import BusMonitor
@@ -83,7 +85,7 @@ def score(records: list[CycleRecord], truth: list[VehicleTruth], until_s: float
         w = (r.t_s - a.t_s) / (b.t_s - a.t_s) if b.t_s > a.t_s else 1.0
         x = a.pose.x_m + w * (b.pose.x_m - a.pose.x_m)
         y = a.pose.y_m + w * (b.pose.y_m - a.pose.y_m)
-        errors.append(math.hypot(d.x_m - x, d.y_m - y))
+        errors.append(position_error_m(d.x_m, d.y_m, x, y))
     if not errors:
         return {"rms_position_error_m": math.nan, "max_position_error_m": math.nan}
     return {"rms_position_error_m": math.sqrt(sum(e * e for e in errors) / len(errors)),
@@ -166,7 +168,7 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
     `monitor_bus`: a listening node measures bus load and feedback-to-setpoint latency on
     the wire (it costs the process a thread, so it is for benchmarks).
     """
-    scenario = load_scenario(resolve_scenario_path(config, config_path))
+    scenario = load_scenario(resolve_config_path(config.trajectory.scenario, config_path))
     started, config = config, demo_config(config)
     monitor = notifier = None
     if monitor_bus:

@@ -21,6 +21,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
+from daemon.config.paths import resolve_config_path
 from daemon.config.schema import CanSection
 from daemon.config.yamlconf import ConfigError, Strict, parse_yaml, validate
 
@@ -72,4 +73,4 @@ def load_sim_config(path: Path) -> SimSection:
     section = validate(_File, {"sim": data.get("sim") or {}}, str(path), lines).sim
     if section.scenario is None:
         return section
-    return section.model_copy(update={"scenario": path.parent / section.scenario})
+    return section.model_copy(update={"scenario": resolve_config_path(section.scenario, path)})

@@ -17,6 +17,7 @@ from typing import Any, Literal
 from drivers.mavlink.decode import STANDARD_GRAVITY_MPS2, ImuMessage
 from drivers.mavlink.geodesy import LocalTangentPlane
 from drivers.mavlink.wire import mavlink, mavutil
+from drivers.ports.geometry import wrap_angle
 
 Autopilot = Literal["ardupilot", "px4"]
 
@@ -71,10 +72,6 @@ class MavlinkEmitter:
     def mav(self) -> Any:
         """pymavlink's MAVLink object: ``emitter.mav.<message>_send(...)`` sends any message."""
         return self._conn.mav
-
-    def send_bytes(self, data: bytes) -> None:
-        """Write raw bytes on the link (fault injection: garbage, truncated frames)."""
-        self._conn.write(data)
 
     def close(self) -> None:
         self._conn.close()
@@ -169,6 +166,6 @@ class MavlinkEmitter:
                       roll_rate: float = 0.0, pitch_rate: float = 0.0,
                       yaw_rate: float = 0.0) -> None:
         """ATTITUDE from ENU / FLU angles (yaw CCW from east, pitch + nose down) and rates."""
-        yaw_ned = math.atan2(math.cos(yaw_rad), math.sin(yaw_rad))  # π/2 − yaw, wrapped
+        yaw_ned = wrap_angle(math.pi / 2 - yaw_rad)
         self.mav.attitude_send(self._time_boot_ms(t_s), roll_rad, -pitch_rad, yaw_ned,
                                roll_rate, -pitch_rate, -yaw_rate)

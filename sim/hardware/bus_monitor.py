@@ -7,9 +7,7 @@ import can
 
 from daemon.runtime.stats import Histogram
 from drivers.can.load import frame_bits
-
-COB_TPDO1 = 0x180
-COB_RPDO1 = 0x200
+from drivers.canopen.protocol import COB_RPDO1, COB_TPDO1, cob_id
 
 
 class BusMonitor(can.Listener):
@@ -17,8 +15,8 @@ class BusMonitor(can.Listener):
     send time as their timestamp (python-can virtual and SocketCAN both do)."""
 
     def __init__(self, node_ids: tuple[int, int]) -> None:
-        self.tpdo1 = {COB_TPDO1 + n for n in node_ids}
-        self.rpdo1 = {COB_RPDO1 + n for n in node_ids}
+        self.tpdo1 = {cob_id(COB_TPDO1, n) for n in node_ids}
+        self.rpdo1 = {cob_id(COB_RPDO1, n) for n in node_ids}
         self.bits = 0
         self.frames = 0
         self.first_s: float | None = None

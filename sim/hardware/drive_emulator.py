@@ -40,15 +40,24 @@ from canopen.sdo import SdoAbortedError
 from drivers.canopen import cia402
 from drivers.canopen.cia402 import State
 from drivers.canopen.drives import is_due, next_due
-
-COB_SYNC = 0x080
-COB_HEARTBEAT = 0x700
-COB_ID_INVALID = 0x80000000
-
-EMCY_HEARTBEAT_LOST = 0x8130  # CiA 301: life guard / heartbeat error
-EMCY_OVERCURRENT = 0x2310
-ERROR_REGISTER_GENERIC = 0x01
-ERROR_REGISTER_COMMUNICATION = 0x10
+from drivers.canopen.protocol import (
+    CIA402_PROFILE,
+    COB_HEARTBEAT,
+    COB_ID_INVALID,
+    COB_NMT,
+    COB_RPDO1,
+    COB_SDO_RX,
+    COB_SYNC,
+    COB_TPDO1,
+    COB_TPDO2,
+    EMCY_HEARTBEAT_LOST,
+    EMCY_OVERCURRENT,
+    ERROR_REGISTER_COMMUNICATION,
+    ERROR_REGISTER_GENERIC,
+    PDO_MAPPING_OFFSET,
+    Od,
+    cob_id,
+)
 
 SDO_ABORT_VALUE_RANGE = 0x06090030
 SDO_ABORT_CANNOT_MAP = 0x06040041
@@ -70,11 +79,12 @@ _SW_TARGET_REACHED = 0x0400
 
 FAULT_REACTION_COAST, FAULT_REACTION_SLOW_DOWN, FAULT_REACTION_QUICK_STOP = 0, 1, 2
 DISABLE_OPERATION_COAST, DISABLE_OPERATION_SLOW_DOWN = 0, 1
-_OPTION_CODE_MAX = {0x605C: DISABLE_OPERATION_SLOW_DOWN, 0x605E: FAULT_REACTION_QUICK_STOP}
+_OPTION_CODE_MAX = {Od.DISABLE_OPERATION_OPTION: DISABLE_OPERATION_SLOW_DOWN,
+                    Od.FAULT_REACTION_OPTION: FAULT_REACTION_QUICK_STOP}
 
-_RPDO_COMM = (0x1400,)
-_TPDO_COMM = (0x1800, 0x1801)
+_TPDO_COMM = (Od.TPDO1_COMM, Od.TPDO2_COMM)
 _MAX_FRAMES_PER_PROCESS = 256
+_DEVICE_TYPE = 0x0002_0000 | CIA402_PROFILE  # velocity drive (0x1000 bits 23..16: 2)
 
 
 def next_state(state: State, controlword: int, previous: int, *, may_enable: bool) -> State:
@@ -125,10 +135,10 @@ def _record(name: str, index: int, members: Iterable[cod.ODVariable]) -> cod.ODR
     return record
 
 
-def _pdo_comm(name: str, index: int, cob_id: int) -> cod.ODRecord:
+def _pdo_comm(name: str, index: int, cob: int) -> cod.ODRecord:
     return _record(name, index, (
         _var("highest sub-index", index, 0, cod.UNSIGNED8, 5, "ro"),
-        _var("COB-ID", index, 1, cod.UNSIGNED32, COB_ID_INVALID | cob_id),
+        _var("COB-ID", index, 1, cod.UNSIGNED32, COB_ID_INVALID | cob),
         _var("transmission type", index, 2, cod.UNSIGNED8, 255),
         _var("inhibit time", index, 3, cod.UNSIGNED16, 0),
         _var("event timer", index, 5, cod.UNSIGNED16, 0),
@@ -144,35 +154,39 @@ def build_object_dictionary(node_id: int) -> cod.ObjectDictionary:
     """What the daemon configures and reads, with defaults of a drive fresh from power-on:
     all PDOs disabled and unmapped, heartbeat off, mode unset."""
     dictionary = cod.ObjectDictionary()
-    consumer = cod.ODArray("consumer heartbeat time", 0x1016)
-    consumer.add_member(_var("number of entries", 0x1016, 0, cod.UNSIGNED8, 1, "ro"))
-    consumer.add_member(_var("consumer 1", 0x1016, 1, cod.UNSIGNED32, 0))
+    consumer = cod.ODArray("consumer heartbeat time", Od.CONSUMER_HEARTBEAT)
+    consumer.add_member(_var("number of entries", Od.CONSUMER_HEARTBEAT, 0, cod.UNSIGNED8, 1,
+                             "ro"))
+    consumer.add_member(_var("consumer 1", Od.CONSUMER_HEARTBEAT, 1, cod.UNSIGNED32, 0))
     for obj in (
-        _var("device type", 0x1000, 0, cod.UNSIGNED32, 0x00020192, "ro"),
-        _var("error register", 0x1001, 0, cod.UNSIGNED8, 0, "ro"),
+        _var("device type", Od.DEVICE_TYPE, 0, cod.UNSIGNED32, _DEVICE_TYPE, "ro"),
+        _var("error register", Od.ERROR_REGISTER, 0, cod.UNSIGNED8, 0, "ro"),
         consumer,
-        _var("producer heartbeat time", 0x1017, 0, cod.UNSIGNED16, 0),
-        _pdo_comm("RPDO1 communication", 0x1400, 0x200 + node_id),
-        _pdo_map("RPDO1 mapping", 0x1600),
-        _pdo_comm("TPDO1 communication", 0x1800, 0x180 + node_id),
-        _pdo_comm("TPDO2 communication", 0x1801, 0x280 + node_id),
-        _pdo_map("TPDO1 mapping", 0x1A00),
-        _pdo_map("TPDO2 mapping", 0x1A01),
-        _var("abort connection option", 0x6007, 0, cod.INTEGER16, 1),
-        _var("error code", 0x603F, 0, cod.UNSIGNED16, 0, "ro", mappable=True),
-        _var("controlword", 0x6040, 0, cod.UNSIGNED16, 0, mappable=True),
-        _var("statusword", 0x6041, 0, cod.UNSIGNED16, 0, "ro", mappable=True),
-        _var("modes of operation", 0x6060, 0, cod.INTEGER8, 0, mappable=True),
-        _var("modes of operation display", 0x6061, 0, cod.INTEGER8, 0, "ro", mappable=True),
-        _var("position actual value", 0x6064, 0, cod.INTEGER32, 0, "ro", mappable=True),
-        _var("velocity actual value", 0x606C, 0, cod.INTEGER32, 0, "ro", mappable=True),
-        _var("profile acceleration", 0x6083, 0, cod.UNSIGNED32, 1_000_000),
-        _var("profile deceleration", 0x6084, 0, cod.UNSIGNED32, 1_000_000),
-        _var("quick stop deceleration", 0x6085, 0, cod.UNSIGNED32, 2_000_000),
-        _var("target velocity", 0x60FF, 0, cod.INTEGER32, 0, mappable=True),
-        _var("disable operation option code", 0x605C, 0, cod.INTEGER16,
+        _var("producer heartbeat time", Od.PRODUCER_HEARTBEAT, 0, cod.UNSIGNED16, 0),
+        _pdo_comm("RPDO1 communication", Od.RPDO1_COMM, cob_id(COB_RPDO1, node_id)),
+        _pdo_map("RPDO1 mapping", Od.RPDO1_MAPPING),
+        _pdo_comm("TPDO1 communication", Od.TPDO1_COMM, cob_id(COB_TPDO1, node_id)),
+        _pdo_comm("TPDO2 communication", Od.TPDO2_COMM, cob_id(COB_TPDO2, node_id)),
+        _pdo_map("TPDO1 mapping", Od.TPDO1_MAPPING),
+        _pdo_map("TPDO2 mapping", Od.TPDO2_MAPPING),
+        _var("abort connection option", Od.ABORT_CONNECTION, 0, cod.INTEGER16, 1),
+        _var("error code", Od.ERROR_CODE, 0, cod.UNSIGNED16, 0, "ro", mappable=True),
+        _var("controlword", Od.CONTROLWORD, 0, cod.UNSIGNED16, 0, mappable=True),
+        _var("statusword", Od.STATUSWORD, 0, cod.UNSIGNED16, 0, "ro", mappable=True),
+        _var("modes of operation", Od.MODES, 0, cod.INTEGER8, 0, mappable=True),
+        _var("modes of operation display", Od.MODES_DISPLAY, 0, cod.INTEGER8, 0, "ro",
+             mappable=True),
+        _var("position actual value", Od.POSITION_ACTUAL, 0, cod.INTEGER32, 0, "ro",
+             mappable=True),
+        _var("velocity actual value", Od.VELOCITY_ACTUAL, 0, cod.INTEGER32, 0, "ro",
+             mappable=True),
+        _var("profile acceleration", Od.PROFILE_ACCEL, 0, cod.UNSIGNED32, 1_000_000),
+        _var("profile deceleration", Od.PROFILE_DECEL, 0, cod.UNSIGNED32, 1_000_000),
+        _var("quick stop deceleration", Od.QUICK_STOP_DECEL, 0, cod.UNSIGNED32, 2_000_000),
+        _var("target velocity", Od.TARGET_VELOCITY, 0, cod.INTEGER32, 0, mappable=True),
+        _var("disable operation option code", Od.DISABLE_OPERATION_OPTION, 0, cod.INTEGER16,
              DISABLE_OPERATION_SLOW_DOWN),
-        _var("fault reaction option code", 0x605E, 0, cod.INTEGER16,
+        _var("fault reaction option code", Od.FAULT_REACTION_OPTION, 0, cod.INTEGER16,
              FAULT_REACTION_QUICK_STOP),
     ):
         dictionary.add_object(obj)
@@ -260,7 +274,7 @@ class DriveEmulator:
         self._node = self._network.create_node(node_id, build_object_dictionary(node_id))
         self._node.add_read_callback(self._on_read)
         self._node.add_write_callback(self._on_write)
-        self._sdo_rx = 0x600 + node_id
+        self._sdo_rx = cob_id(COB_SDO_RX, node_id)
         self._controlword = 0
         self._demand_counts = 0.0
         self._reported = (0, 0)
@@ -352,12 +366,12 @@ class DriveEmulator:
                 self._on_sync()
             elif cob == self._consumer_cob:
                 self._consumer_seen_s = self._received_s()
-            elif cob in (0, self._sdo_rx):
+            elif cob in (COB_NMT, self._sdo_rx):
                 before = self.nmt_state
                 self._network.notify(cob, msg.data, msg.timestamp)
                 if self.nmt_state != before:
                     self._on_nmt_change()
-            elif self.nmt_state == "OPERATIONAL" and cob == self._pdo(0x1400).cob_id:
+            elif self.nmt_state == "OPERATIONAL" and cob == self._pdo(Od.RPDO1_COMM).cob_id:
                 self._on_rpdo(msg.data)
         except struct.error:  # canopen's NMT/SDO decoders on a short frame
             self.rejected += 1
@@ -369,7 +383,7 @@ class DriveEmulator:
         return now if self._now_s is None else max(now, self._now_s)
 
     def _on_rpdo(self, data: bytearray) -> None:
-        pdo = self._pdo(0x1400)
+        pdo = self._pdo(Od.RPDO1_COMM)
         if len(data) != pdo.size:
             self.rejected += 1
             return
@@ -441,12 +455,12 @@ class DriveEmulator:
     def _live_objects(self) -> dict[int, Callable[[], int]]:
         """Objects the drive computes rather than stores, read by SDO and TPDOs alike."""
         return {
-            0x6041: lambda: self.statusword,
-            0x606C: lambda: self._reported[0],
-            0x6064: lambda: self._reported[1],
-            0x6061: lambda: self._stored(0x6060, 0, "<b"),
-            0x603F: lambda: self._error_code,
-            0x1001: lambda: ERROR_REGISTER_GENERIC if self._error_code else 0,
+            Od.STATUSWORD: lambda: self.statusword,
+            Od.VELOCITY_ACTUAL: lambda: self._reported[0],
+            Od.POSITION_ACTUAL: lambda: self._reported[1],
+            Od.MODES_DISPLAY: lambda: self._stored(Od.MODES, 0, "<b"),
+            Od.ERROR_CODE: lambda: self._error_code,
+            Od.ERROR_REGISTER: lambda: ERROR_REGISTER_GENERIC if self._error_code else 0,
         }
 
     def _on_read(self, index: int, subindex: int, od: cod.ODVariable) -> int | None:
@@ -458,7 +472,7 @@ class DriveEmulator:
         if 0x1400 <= index <= 0x1BFF:
             self._check_pdo_write(index, subindex, data)
             self._pdos.clear()
-        elif index == 0x1016 and subindex == 1:
+        elif index == Od.CONSUMER_HEARTBEAT and subindex == 1:
             value = struct.unpack("<L", data)[0]
             producer, time_ms = value >> 16 & 0xFF, value & 0xFFFF
             self._consumer_cob = COB_HEARTBEAT + producer if producer and time_ms else None
@@ -467,11 +481,11 @@ class DriveEmulator:
         elif index in _OPTION_CODE_MAX:
             if not 0 <= struct.unpack("<h", data)[0] <= _OPTION_CODE_MAX[index]:
                 raise SdoAbortedError(SDO_ABORT_VALUE_RANGE)
-        elif index == 0x6060 and struct.unpack("<b", data)[0] != cia402.MODE_PROFILE_VELOCITY:
+        elif index == Od.MODES and struct.unpack("<b", data)[0] != cia402.MODE_PROFILE_VELOCITY:
             raise SdoAbortedError(SDO_ABORT_VALUE_RANGE)
-        elif index == 0x6040:
+        elif index == Od.CONTROLWORD:
             self._apply_controlword(struct.unpack("<H", data)[0])
-        elif index == 0x60FF:
+        elif index == Od.TARGET_VELOCITY:
             self.target_velocity_counts = struct.unpack("<l", data)[0]
             self.peak_target_counts = max(self.peak_target_counts,
                                           abs(self.target_velocity_counts))
@@ -483,7 +497,7 @@ class DriveEmulator:
             raise SdoAbortedError(SDO_ABORT_DEVICE_STATE)
         if not 0x1600 <= index <= 0x17FF and not 0x1A00 <= index <= 0x1BFF:
             return
-        comm = index - 0x200
+        comm = index - PDO_MAPPING_OFFSET
         if not self._stored(comm, 1, "<L") & COB_ID_INVALID:
             raise SdoAbortedError(SDO_ABORT_DEVICE_STATE)
         value = struct.unpack("<L" if subindex else "<B", data)[0]
@@ -510,13 +524,13 @@ class DriveEmulator:
         """The PDO at `comm` (0x14xx / 0x18xx) as currently configured, cached until a write."""
         pdo = self._pdos.get(comm)
         if pdo is None:
-            cob_id = self._stored(comm, 1, "<L")
-            mapping = comm + 0x200
+            stored_cob = self._stored(comm, 1, "<L")
+            mapping = comm + PDO_MAPPING_OFFSET
             entries = []
             for sub in range(1, self._stored(mapping, 0, "<B") + 1):
                 entry = self._stored(mapping, sub, "<L")
                 entries.append((entry >> 16, entry >> 8 & 0xFF, (entry & 0xFF) // 8))
-            pdo = _Pdo(cob_id=None if cob_id & COB_ID_INVALID else cob_id & 0x7FF,
+            pdo = _Pdo(cob_id=None if stored_cob & COB_ID_INVALID else stored_cob & 0x7FF,
                        transmission=self._stored(comm, 2, "<B"),
                        inhibit_s=self._stored(comm, 3, "<H") / 10_000.0,
                        event_timer_s=self._stored(comm, 5, "<H") / 1000.0,
@@ -557,7 +571,7 @@ class DriveEmulator:
         self.heartbeat_timeouts += 1
         self._node.emcy.send(EMCY_HEARTBEAT_LOST,
                              ERROR_REGISTER_GENERIC | ERROR_REGISTER_COMMUNICATION)
-        option = self._stored(0x6007, 0, "<h")
+        option = self._stored(Od.ABORT_CONNECTION, 0, "<h")
         if option == 1:
             self._enter_fault(EMCY_HEARTBEAT_LOST, ERROR_REGISTER_COMMUNICATION)
         elif option in (2, 3):
@@ -574,14 +588,15 @@ class DriveEmulator:
         if state is State.OPERATION_ENABLED:
             goal = float(self.target_velocity_counts)
             speeding_up = abs(goal) > abs(self._demand_counts) and goal * self._demand_counts >= 0
-            rate = self._stored(0x6083 if speeding_up else 0x6084, 0, "<L")
+            rate = self._stored(Od.PROFILE_ACCEL if speeding_up else Od.PROFILE_DECEL, 0, "<L")
         elif state is State.QUICK_STOP_ACTIVE:
-            goal, rate = 0.0, self._stored(0x6085, 0, "<L")
+            goal, rate = 0.0, self._stored(Od.QUICK_STOP_DECEL, 0, "<L")
         elif state is State.FAULT_REACTION_ACTIVE:
-            slow = self._stored(0x605E, 0, "<h") == FAULT_REACTION_SLOW_DOWN
-            goal, rate = 0.0, self._stored(0x6084 if slow else 0x6085, 0, "<L")
+            slow = self._stored(Od.FAULT_REACTION_OPTION, 0, "<h") == FAULT_REACTION_SLOW_DOWN
+            goal, rate = 0.0, self._stored(Od.PROFILE_DECEL if slow else Od.QUICK_STOP_DECEL, 0,
+                                           "<L")
         elif self._slowing_down and state is State.SWITCHED_ON:
-            goal, rate = 0.0, self._stored(0x6084, 0, "<L")
+            goal, rate = 0.0, self._stored(Od.PROFILE_DECEL, 0, "<L")
         else:
             self._demand_counts = 0.0
             return

@@ -26,9 +26,10 @@ from typing import Literal, Protocol
 
 from daemon.core.kinematics import VirtualModel
 from drivers.canopen.cia402 import DriveUnits
+from drivers.canopen.protocol import EMCY_OVERCURRENT
 from drivers.ports.samples import BodyVelocity, CrawlerSetpoint, GnssFix, ImuSample, Pose
 from sim.hardware.autopilot import MavlinkEmitter
-from sim.hardware.drive_emulator import EMCY_OVERCURRENT, DriveEmulator
+from sim.hardware.drive_emulator import DriveEmulator
 from sim.plant.params import VehicleParams
 from sim.plant.soil import Soil
 from sim.plant.vehicle import TrackedVehicle
@@ -82,8 +83,8 @@ class VehicleTruth:
     pose: Pose
     body: BodyVelocity
     model: VirtualModel | None
-    right_speed_mps: float
     left_speed_mps: float
+    right_speed_mps: float
 
 
 @dataclass
@@ -102,7 +103,7 @@ def compile_plant(vehicle: VehicleParams, soil: Soil) -> None:
     """Step a throwaway plant once: numba compiles (or loads) its kernel on first use, up to
     seconds on a cold cache, which must not happen in the first real-time step (the drives
     would miss the daemon's SDO requests meanwhile). Cheap once done in this process."""
-    TrackedVehicle(vehicle, soil).step(MAX_SUBSTEP_S, CrawlerSetpoint(0.0, 0.0))
+    TrackedVehicle(vehicle, soil).step(MAX_SUBSTEP_S, CrawlerSetpoint(left_mps=0.0, right_mps=0.0))
 
 
 class SimulatedVehicle:
@@ -169,8 +170,8 @@ class SimulatedVehicle:
             left, right = self._drives["left"], self._drives["right"]
             eff = self._efficiency
             self.plant.set_power_stages(left.power_stage_on, right.power_stage_on)
-            demand = CrawlerSetpoint(right.target_speed_mps * eff["right"],
-                                     left.target_speed_mps * eff["left"])
+            demand = CrawlerSetpoint(left_mps=left.target_speed_mps * eff["left"],
+                                     right_mps=right.target_speed_mps * eff["right"])
             for k in range(1, n + 1):
                 self.plant.step(h, demand)
                 self._sense(now_s if k == n else start + k * h)
@@ -182,12 +183,11 @@ class SimulatedVehicle:
                 self._emitter.heartbeat(now_s)
 
     def _report(self) -> None:
-        right_v, left_v = self.plant.track_speeds
-        right_s, left_s = self.plant.track_positions
+        speeds, positions = self.plant.track_speeds, self.plant.track_positions
         if "left" not in self._frozen:
-            self._drives["left"].report(left_v, left_s)
+            self._drives["left"].report(speeds.left, positions.left)
         if "right" not in self._frozen:
-            self._drives["right"].report(right_v, right_s)
+            self._drives["right"].report(speeds.right, positions.right)
 
     def _serve(self, t: float) -> None:
         for drive in self._drives.values():
@@ -203,12 +203,13 @@ class SimulatedVehicle:
             imu = self._imu.sample(t, body.omega_radps, *plant.specific_force)
             if imu is not None and self._freeze_imu:
                 held = self._imu_frozen = self._imu_frozen or imu
-                imu = ImuSample(imu.t_s, held.gyro_z_radps, held.accel_x_mps2,
-                                held.accel_y_mps2)
+                imu = ImuSample(t_s=imu.t_s, gyro_z_radps=held.gyro_z_radps,
+                                accel_x_mps2=held.accel_x_mps2, accel_y_mps2=held.accel_y_mps2)
             elif imu is not None and self._freeze_gyro:
                 if self._gyro_held is None:
                     self._gyro_held = imu.gyro_z_radps
-                imu = ImuSample(imu.t_s, self._gyro_held, imu.accel_x_mps2, imu.accel_y_mps2)
+                imu = ImuSample(t_s=imu.t_s, gyro_z_radps=self._gyro_held,
+                                accel_x_mps2=imu.accel_x_mps2, accel_y_mps2=imu.accel_y_mps2)
             if imu is not None and self._imu_on and emitter is not None:
                 emitter.send_imu(imu.t_s, imu.gyro_z_radps, imu.accel_x_mps2, imu.accel_y_mps2)
                 self.counters.imu_sent += 1
@@ -233,9 +234,10 @@ class SimulatedVehicle:
     def truth(self) -> VehicleTruth:
         with self._lock:
             plant = self.plant
-            right, left = plant.track_speeds
-            return VehicleTruth(self._t, plant.pose, plant.body_velocity,
-                                plant.true_virtual_model(), right, left)
+            speeds = plant.track_speeds
+            return VehicleTruth(t_s=self._t, pose=plant.pose, body=plant.body_velocity,
+                                model=plant.true_virtual_model(), left_speed_mps=speeds.left,
+                                right_speed_mps=speeds.right)
 
     # ---- fault hooks ----------------------------------------------------------------------
 

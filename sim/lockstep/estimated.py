@@ -28,6 +28,7 @@ from daemon.core.kinematics import VirtualModel
 from daemon.estimation.interface import StateEstimator
 from daemon.estimation.tuning import ImuNoise
 from daemon.service import assembly
+from drivers.ports.geometry import wrap_angle
 from drivers.ports.samples import (
     BodyVelocity,
     CrawlerSetpoint,
@@ -44,7 +45,7 @@ from sim.lockstep.results import (
     make_controller,
     row,
 )
-from sim.plant.vehicle import TrackedVehicle
+from sim.plant.vehicle import TrackedVehicle, TrackPair
 from sim.scenario.files import Scenario
 from sim.scenario.sensors import SensorSetup, SensorSuite
 
@@ -68,8 +69,8 @@ def initial_guess(p: Pose, config: CrawlerdConfig, rng: np.random.Generator) -> 
     """The start pose as the estimator is told it: the truth plus the prior's error."""
     f = config.estimator.filter
     ex, ey = rng.normal(0.0, f.initial_position_sigma_m, 2)
-    return Pose(p.x_m + ex, p.y_m + ey,
-                p.theta_rad + rng.normal(0.0, f.initial_heading_sigma_rad))
+    return Pose(x_m=p.x_m + ex, y_m=p.y_m + ey, theta_rad=p.theta_rad + rng.normal(0.0,
+                                                                                   f.initial_heading_sigma_rad))
 
 
 class _Scores:
@@ -96,7 +97,7 @@ class _Scores:
         self._model(plant, est)
         if fresh_cov and est.pose_covariance is not None and t - t0 >= self.next_nees:
             self.next_nees += NEES_EVERY_S
-            eth = math.remainder(est.pose.theta_rad - true.theta_rad, math.tau)
+            eth = wrap_angle(est.pose.theta_rad - true.theta_rad)
             e = np.array([ex, ey, eth])
             self.nees.append(float(e @ np.linalg.solve(est.pose_covariance, e)))
         if self.outages or self.open:
@@ -156,7 +157,7 @@ class TruthFrame:
     t_s: float
     pose: Pose
     body: BodyVelocity
-    track_positions: tuple[float, float]
+    track_positions: TrackPair
     specific_force: tuple[float, float]
     model: VirtualModel | None
 

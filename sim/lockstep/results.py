@@ -14,6 +14,7 @@ from daemon.core.kinematics import VirtualModel
 from daemon.core.path import PathTrajectory
 from daemon.core.trajectory import DesiredState
 from daemon.service import assembly
+from drivers.ports.geometry import position_error_m, wrap_angle
 from drivers.ports.samples import CrawlerSetpoint, Pose
 from sim.lockstep.mission_score import mission_metrics
 from sim.plant.params import VehicleParams
@@ -68,8 +69,8 @@ class TrackingScore:
         self.n = 0
 
     def add(self, desired: DesiredState, pose: Pose) -> float:
-        e = math.hypot(desired.x_m - pose.x_m, desired.y_m - pose.y_m)
-        h = math.remainder(desired.theta_rad - pose.theta_rad, math.tau)
+        e = position_error_m(desired.x_m, desired.y_m, pose.x_m, pose.y_m)
+        h = wrap_angle(desired.theta_rad - pose.theta_rad)
         self.sum_e2 += e * e
         self.sum_h2 += h * h
         self.max_e = max(self.max_e, e)
@@ -100,7 +101,7 @@ def identify_fixed_model(soil: Soil, vehicle: VehicleParams, speed_mps: float = 
     `soil`, eq. 6 averaged over its last 2 s."""
     plant = TrackedVehicle(vehicle, soil)
     half = vehicle.tread_m * omega_radps / 2
-    command = CrawlerSetpoint(speed_mps + half, speed_mps - half)
+    command = CrawlerSetpoint(left_mps=speed_mps - half, right_mps=speed_mps + half)
     models = []
     for k in range(6000):
         plant.step(0.001, command)

@@ -44,8 +44,8 @@ def run_truth(scenario: Scenario, controller_name: str, config: CrawlerdConfig,
         e = score.add(desired, pose)
         if k == steps:
             break
-        right, left = plant.track_speeds
-        model = estimator.update(plant.body_velocity, right, left)
+        speeds = plant.track_speeds
+        model = estimator.update(plant.body_velocity, left_mps=speeds.left, right_mps=speeds.right)
         setpoint = limiter.apply(controller.command(t, desired, pose, model))
         if k % RECORD_EVERY == 0:
             trace.rows.append(row(t, desired, pose, e, controller, model, plant, setpoint))

@@ -13,6 +13,15 @@ from sim.plant.params import VehicleParams
 from sim.plant.soil import Soil
 
 
+@dataclass(frozen=True, slots=True, kw_only=True)
+class TrackPair:
+    """One quantity of both tracks, by name: a pair that cannot be unpacked in the wrong
+    order."""
+
+    left: float
+    right: float
+
+
 @dataclass(frozen=True, slots=True)
 class ContactGrid:
     """Elements per track along its length and across its width."""
@@ -87,40 +96,41 @@ class TrackedVehicle:
     @property
     def pose(self) -> Pose:
         s = self.state
-        return Pose(float(s[tm.X]), float(s[tm.Y]), float(s[tm.THETA]))
+        return Pose(x_m=float(s[tm.X]), y_m=float(s[tm.Y]), theta_rad=float(s[tm.THETA]))
 
     @property
     def body_velocity(self) -> BodyVelocity:
         s = self.state
-        return BodyVelocity(float(s[tm.U]), float(s[tm.V]), float(s[tm.W]))
+        return BodyVelocity(vx_mps=float(s[tm.U]), vy_mps=float(s[tm.V]),
+                            omega_radps=float(s[tm.W]))
 
     @property
-    def track_speeds(self) -> tuple[float, float]:
-        """(right, left) belt speeds [m/s]."""
-        return float(self.state[tm.VR]), float(self.state[tm.VL])
+    def track_speeds(self) -> TrackPair:
+        """Belt speeds [m/s]."""
+        return TrackPair(left=float(self.state[tm.VL]), right=float(self.state[tm.VR]))
 
     @property
-    def track_positions(self) -> tuple[float, float]:
-        """(right, left) belt travel [m]."""
-        return float(self.state[tm.SR]), float(self.state[tm.SL])
+    def track_positions(self) -> TrackPair:
+        """Belt travel [m]."""
+        return TrackPair(left=float(self.state[tm.SL]), right=float(self.state[tm.SR]))
 
     @property
     def specific_force(self) -> tuple[float, float]:
         """Body-frame specific force (x, y) [m/s²] an accelerometer at O would read."""
         return float(self.state[tm.AX]), float(self.state[tm.AY])
 
+    @property
+    def contact_evaluations(self) -> int:
+        """How many times the contact forces were evaluated (Newton iterations included)."""
+        return int(self.state[tm.EVALS])
+
     def true_virtual_model(self) -> VirtualModel | None:
         """Eq. 6 on the true motion; None while the vehicle is not turning."""
         body = self.body_velocity
         if abs(body.omega_radps) < 1e-3:
             return None
-        right, left = self.track_speeds
-        return virtual_model_from_motion(body, right, left)
-
-    @property
-    def contact_evaluations(self) -> int:
-        """How many times the contact forces were evaluated (Newton iterations included)."""
-        return int(self.state[tm.EVALS])
+        speeds = self.track_speeds
+        return virtual_model_from_motion(body, left_mps=speeds.left, right_mps=speeds.right)
 
     @property
     def unconverged_steps(self) -> int:

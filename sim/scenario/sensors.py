@@ -37,7 +37,9 @@ from pydantic import Field, model_validator
 
 from daemon.config.paths import config_dir
 from daemon.config.yamlconf import Strict, load
+from drivers.ports.geometry import to_ground
 from drivers.ports.samples import GnssFix, ImuSample, TrackSample
+from sim.plant.vehicle import TrackPair
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
@@ -174,7 +176,7 @@ class TrackEncoders:
         self.resolution_m = spec.resolution_m
         self.period_s = period_s
         self.rng = rng if spec.stone_rate_per_m > 0 and spec.stone_slip_m > 0 else None
-        self.last: tuple[float, float] | None = None
+        self.last: tuple[float, float] | None = None  # (right, left), as below
         self.true_last: tuple[float, float] | None = None
         self.extra = [0.0, 0.0]  # (right, left) travel counted beyond the truth
         self.spinning = [0, 0]  # steps of a stone's spin left, per side
@@ -195,18 +197,21 @@ class TrackEncoders:
                 self.spinning[side] -= 1
                 self.extra[side] += self.spin_sign[side] * spec.stone_slip_m / steps
 
-    def sample(self, t: float, positions: tuple[float, float]) -> TrackSample:
-        """positions: true (right, left) belt travel [m]."""
+    def sample(self, t: float, positions: TrackPair) -> TrackSample:
+        """positions: true belt travel [m]."""
         res = self.resolution_m
+        # (right, left) inside: the order the stone model draws its random numbers in
+        travel = (positions.right, positions.left)
         if self.rng is not None:
-            self._stones(positions)
-            positions = (positions[0] + self.extra[0], positions[1] + self.extra[1])
-        right = math.floor(positions[0] / res) * res
-        left = math.floor(positions[1] / res) * res
+            self._stones(travel)
+            travel = (travel[0] + self.extra[0], travel[1] + self.extra[1])
+        right = math.floor(travel[0] / res) * res
+        left = math.floor(travel[1] / res) * res
         last = self.last or (right, left)
         self.last = (right, left)
-        return TrackSample(t, (left - last[1]) / self.period_s, (right - last[0]) / self.period_s,
-                           left, right)
+        return TrackSample(t_s=t, left_speed_mps=(left - last[1]) / self.period_s,
+                           right_speed_mps=(right - last[0]) / self.period_s,
+                           left_position_m=left, right_position_m=right)
 
 
 class Imu:
@@ -244,9 +249,11 @@ class Imu:
         n = self.normal
         inv = 1.0 / self.count
         bias_a = self.accel_bias
-        out = ImuSample(t, self.scale * s[0] * inv + self.gyro_bias + self.gyro_sigma * n(),
-                        s[1] * inv + bias_a[0] + self.accel_sigma * n(),
-                        s[2] * inv + bias_a[1] + self.accel_sigma * n())
+        out = ImuSample(t_s=t,
+                        gyro_z_radps=self.scale * s[0] * inv + self.gyro_bias
+                        + self.gyro_sigma * n(),
+                        accel_x_mps2=s[1] * inv + bias_a[0] + self.accel_sigma * n(),
+                        accel_y_mps2=s[2] * inv + bias_a[1] + self.accel_sigma * n())
         self.gyro_bias += self.gyro_walk * n()
         if self.step_probability and self.uniform.random() < self.step_probability:
             self.gyro_bias += self.spec.gyro_bias_step_sigma_radps * n()
@@ -302,10 +309,12 @@ class Gnss:
             self.dropped += 1
             return
         n = self.normal
-        c, s = math.cos(theta), math.sin(theta)
+        ve, vn = to_ground(vx, vy, theta)
         sv = spec.sigma_vel_mps
-        fix = GnssFix(t, x + spec.sigma_m * n() + ex, y + spec.sigma_m * n() + ey,
-                      c * vx - s * vy + sv * n(), s * vx + c * vy + sv * n(), sigma, sv)
+        fix = GnssFix(t_s=t, east_m=x + spec.sigma_m * n() + ex,
+                      north_m=y + spec.sigma_m * n() + ey,
+                      vel_east_mps=ve + sv * n(), vel_north_mps=vn + sv * n(),
+                      sigma_m=sigma, sigma_vel_mps=sv)
         self.pending.append((t + spec.latency_s, fix))
 
     def _receiver_error(self, t: float) -> tuple[float, float, float]:

@@ -88,7 +88,6 @@ LOGGER_READY = "Can Logger"
 ENABLED = "operation enabled"
 DISABLED = "switch on disabled"
 QUICK_STOP = "quick stop active"
-EMCY_HEARTBEAT_LOST = bytes((0x30, 0x81))  # 0x8130, little-endian in the EMCY frame
 # The log's timestamps (the kernel's CLOCK_REALTIME) against the drives' clock (the simulator's
 # CLOCK_MONOTONIC): NTP slews them apart by at most 500 ppm, 0.25 ms over a 0.5 s timeout.
 CLOCKS_AGREE_MS = 0.5
@@ -354,28 +353,38 @@ def log_problems(path: Path, config: CrawlerdConfig, min_sync: int, killed: bool
     """Replay the candump log; count the frames the run must have put on the bus."""
     import can
 
+    from drivers.canopen.protocol import (
+        COB_EMCY,
+        COB_HEARTBEAT,
+        COB_RPDO1,
+        COB_SYNC,
+        COB_TPDO1,
+        EMCY_HEARTBEAT_LOST,
+    )
+    heartbeat_lost = EMCY_HEARTBEAT_LOST.to_bytes(2, "little")  # the EMCY frame's first bytes
+
     counts: Counter[int] = Counter()
     emcy_lost: dict[int, float] = {}  # node → its heartbeat-lost EMCY after the last heartbeat
     d = config.drives
     nodes = (d.left_node_id, d.right_node_id)
-    heartbeat = 0x700 + d.heartbeat.daemon_node_id
+    heartbeat = COB_HEARTBEAT + d.heartbeat.daemon_node_id
     last_heartbeat = None
     for msg in can.LogReader(path):
         counts[msg.arbitration_id] += 1
-        node = msg.arbitration_id - 0x80
+        node = msg.arbitration_id - COB_EMCY
         if msg.arbitration_id == heartbeat:
             last_heartbeat = msg.timestamp
         elif (node in nodes and node not in emcy_lost and last_heartbeat is not None
-              and bytes(msg.data[:2]) == EMCY_HEARTBEAT_LOST):
+              and bytes(msg.data[:2]) == heartbeat_lost):
             emcy_lost[node] = msg.timestamp - last_heartbeat
-    wanted = {"sync": 0x080, "heartbeat": heartbeat}
+    wanted = {"sync": COB_SYNC, "heartbeat": heartbeat}
     for side, node in zip(("left", "right"), nodes, strict=True):
-        wanted[f"rpdo_{side}"] = 0x200 + node
-        wanted[f"tpdo1_{side}"] = 0x180 + node
+        wanted[f"rpdo_{side}"] = COB_RPDO1 + node
+        wanted[f"tpdo1_{side}"] = COB_TPDO1 + node
     found = {f"{name}_0x{cob:03X}": counts[cob] for name, cob in wanted.items()}
     problems = [f"no {name} frames in {path}" for name, n in found.items() if n == 0]
-    if counts[0x080] < min_sync:
-        problems.append(f"{counts[0x080]} SYNC frames in the log, the daemon sent {min_sync}")
+    if counts[COB_SYNC] < min_sync:
+        problems.append(f"{counts[COB_SYNC]} SYNC frames in the log, the daemon sent {min_sync}")
     figures = {"log_frames": sum(counts.values()), **found}
     if killed and set(emcy_lost) != set(nodes):
         problems.append(f"heartbeat-lost EMCY (0x8130) from nodes {sorted(emcy_lost)}, "
@@ -408,8 +417,8 @@ def run(args: argparse.Namespace) -> dict:
     summary: dict = {"phases": list(phases)}
     failures: list[str] = []
     try:
+        from daemon.config.paths import resolve_config_path
         from daemon.config.schema import load_config
-        from daemon.service.daemon import resolve_scenario_path
         from sim.scenario.files import load_scenario
 
         config = load_config(setup.config_path)
@@ -417,7 +426,8 @@ def run(args: argparse.Namespace) -> dict:
         children.append(logger)
         logger.wait_for(LOGGER_READY)
         if "track" in phases:
-            trajectory = load_scenario(resolve_scenario_path(config, setup.config_path))
+            trajectory = load_scenario(resolve_config_path(config.trajectory.scenario,
+                                                          setup.config_path))
             figures, problems = run_track(setup, sim, daemon, trajectory.trajectory,
                                           args.max_path_error, args.max_rms)
             summary.update(figures)
