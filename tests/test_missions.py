@@ -12,7 +12,7 @@ from daemon.config.paths import config_dir
 from daemon.config.schema import load_config
 from daemon.config.yamlconf import ConfigError
 from daemon.core.controllers import VirtualRobotController
-from daemon.core.kinematics import VirtualModel, ideal_body_velocity
+from daemon.core.kinematics import VirtualModel
 from daemon.core.law import Gains, RestSettings, VirtualRobotLaw
 from daemon.core.path import Mission, PathTrajectory, Waypoint
 from daemon.core.trajectory import DesiredState
@@ -31,14 +31,15 @@ def test_a_pivot_on_the_ideal_unicycle_ends_on_target_without_overshoot():
     tread = 0.34
     ctl = VirtualRobotController(Gains(1, 1, 0.81), VirtualModel.ideal(tread),
                                  RestSettings(actuator_lag_s=0.0))
-    pose, dt, past = Pose(0.0, 0.0, -0.1), 0.001, 0.0  # starts 5.7° behind the plan
+    pose = Pose(x_m=0.0, y_m=0.0, theta_rad=-0.1)  # starts 5.7° behind the plan
+    dt, past = 0.001, 0.0
     for k in range(round((pivot.end_s + 1.0) / dt)):
         t = k * dt
         sp = ctl.command(t, path.at(min(t, pivot.end_s)), pose, VirtualModel.ideal(tread))
-        body = ideal_body_velocity(sp.right_mps, sp.left_mps, tread)
-        th = pose.theta_rad + body.omega_radps * dt
-        pose = Pose(pose.x_m + body.vx_mps * math.cos(th) * dt,
-                    pose.y_m + body.vx_mps * math.sin(th) * dt, th)
+        v, omega = (sp.right_mps + sp.left_mps) / 2.0, (sp.right_mps - sp.left_mps) / tread  # eq. 5
+        th = pose.theta_rad + omega * dt
+        pose = Pose(x_m=pose.x_m + v * math.cos(th) * dt, y_m=pose.y_m + v * math.sin(th) * dt,
+                    theta_rad=th)
         past = max(past, pose.theta_rad - pivot.target_rad)
         if abs(t - pivot.end_s) < dt / 2:
             assert abs(math.degrees(pose.theta_rad - pivot.target_rad)) < 0.5
@@ -51,7 +52,8 @@ def test_a_pivot_commands_belts_with_the_virtual_tread_and_no_y_offset():
     """Eq. 15r: on target, turning at ω_d, belts at ±T̄ ω_d/2 whatever y_ō is estimated."""
     law = VirtualRobotLaw(Gains(1, 1, 0.81))
     pivot = DesiredState(0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0)
-    setpoint, _ = law.command(Pose(0.0, 0.0, 0.0), VirtualModel(0.0, 0.05, 0.55), pivot)
+    setpoint, _ = law.command(Pose(x_m=0.0, y_m=0.0, theta_rad=0.0),
+                              VirtualModel(0.0, 0.05, 0.55), pivot)
     assert (setpoint.right_mps, setpoint.left_mps) == pytest.approx((0.275, -0.275))
 
 

@@ -146,10 +146,8 @@ class PurePursuitController:
 
     def _at_rest(self, now: DesiredState, pose: Pose) -> CrawlerSetpoint:
         """Eq. 15r with the ideal model: turn to θ_od, hold the along-track position."""
-        c, sn = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-        dx, dy = now.x_m - pose.x_m, now.y_m - pose.y_m
-        x_e, y_e = c * dx + sn * dy, -sn * dx + c * dy
-        theta_e = math.remainder(now.theta_rad - pose.theta_rad, math.tau)
+        x_e, y_e = to_body(now.x_m - pose.x_m, now.y_m - pose.y_m, pose.theta_rad)
+        theta_e = wrap_angle(now.theta_rad - pose.theta_rad)
         speed = self.settings.along_track_gain_per_s * x_e
         omega = self.rest.omega(now, theta_e)
         self.errors = TrackingErrors(x_e, y_e, theta_e, speed, omega)

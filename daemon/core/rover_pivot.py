@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from daemon.core.kinematics import VirtualModel
 from daemon.core.law import TrackingErrors
 from daemon.core.trajectory import DesiredState
+from drivers.ports.geometry import to_body, wrap_angle
 from drivers.ports.samples import CrawlerSetpoint, Pose
 
 
@@ -109,16 +110,14 @@ class RoverPivotController:
         dt, yaw_rate = 0.0, 0.0
         if self.last is not None and t > self.last[0]:
             dt = t - self.last[0]
-            yaw_rate = math.remainder(pose.theta_rad - self.last[1], math.tau) / dt
+            yaw_rate = wrap_angle(pose.theta_rad - self.last[1]) / dt
         self.last = (t, pose.theta_rad)
-        error = math.remainder(self._target_heading(t, desired) - pose.theta_rad, math.tau)
+        error = wrap_angle(self._target_heading(t, desired) - pose.theta_rad)
         if abs(error) > math.radians(s.pivot_angle_deg):
             self.pivoting = True
         elif self.pivoting and abs(error) < math.radians(s.pivot_accuracy_deg):
             self.pivoting = False
-        c, sn = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-        dx, dy = desired.x_m - pose.x_m, desired.y_m - pose.y_m
-        x_e, y_e = c * dx + sn * dy, -sn * dx + c * dy
+        x_e, y_e = to_body(desired.x_m - pose.x_m, desired.y_m - pose.y_m, pose.theta_rad)
         if self.pivoting or desired.speed_mps <= 0.0:
             rate = self._rate_from_heading(error)
             speed = 0.0 if self.pivoting else self.pursuit.along_track_gain_per_s * x_e
@@ -127,7 +126,7 @@ class RoverPivotController:
         steering = self.loop.update(rate, yaw_rate, dt)
         half = steering * s.full_scale_mps
         self.errors = TrackingErrors(x_e, y_e, error, speed, rate)
-        return CrawlerSetpoint(speed + half, speed - half)
+        return CrawlerSetpoint(left_mps=speed - half, right_mps=speed + half)
 
     def _rate_from_heading(self, error: float) -> float:
         """get_turn_rate_from_heading with WP_PIVOT_RATE as its limit."""
@@ -145,9 +144,7 @@ class RoverPivotController:
                         p.max_lookahead_m)
         t_carrot = min(t + lookahead / now.speed_mps, self.trajectory.segment_span(t)[1])
         carrot = self.trajectory.at(t_carrot)
-        c, sn = math.cos(pose.theta_rad), math.sin(pose.theta_rad)
-        dx, dy = carrot.x_m - pose.x_m, carrot.y_m - pose.y_m
-        x_l, y_l = c * dx + sn * dy, -sn * dx + c * dy
+        x_l, y_l = to_body(carrot.x_m - pose.x_m, carrot.y_m - pose.y_m, pose.theta_rad)
         curvature = 2.0 * y_l / max(x_l * x_l + y_l * y_l, 1e-6)
         speed = now.speed_mps + p.along_track_gain_per_s * x_e
         return speed, speed * curvature

@@ -12,6 +12,7 @@ from typing import Any
 
 from daemon.gcs.snapshot import VehicleSnapshot
 from drivers.mavlink.wire import mavlink
+from drivers.ports.geometry import to_ground
 
 CRAWLERD_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255  # 0.1.0, FIRMWARE_VERSION_TYPE_OFFICIAL
 CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
@@ -51,8 +52,7 @@ def world_velocity(snap: VehicleSnapshot) -> tuple[float, float]:
     p = snap.pose
     if p is None:
         return 0.0, 0.0
-    c, s = math.cos(p.theta_rad), math.sin(p.theta_rad)
-    return p.vx_mps * c - p.vy_mps * s, p.vx_mps * s + p.vy_mps * c
+    return to_ground(p.vx_mps, p.vy_mps, p.theta_rad)
 
 
 def _clamp_i16(x: float) -> int:

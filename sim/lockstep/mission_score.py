@@ -22,6 +22,7 @@ import math
 import numpy as np
 
 from daemon.core.path import PathTrajectory
+from drivers.ports.geometry import wrap_angle
 
 COMPLETE_RADIUS_M = 0.05
 COMPLETE_SPEED_MPS = 0.02
@@ -84,7 +85,7 @@ def _overshoot(path: PathTrajectory, pivot, t: np.ndarray, heading: np.ndarray) 
     start = int(np.searchsorted(t, pivot.start_s))
     stop = int(np.searchsorted(t, pivot.end_s + OVERSHOOT_WINDOW_S))
     for k in range(int(np.searchsorted(t, pivot.end_s)), stop):
-        if abs(math.remainder(path.at(t[k]).theta_rad - target, math.tau)) > TARGET_LEFT_RAD:
+        if abs(wrap_angle(path.at(t[k]).theta_rad - target)) > TARGET_LEFT_RAD:
             stop = k
             break
     if stop <= start:

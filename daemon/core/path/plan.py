@@ -13,7 +13,8 @@ from daemon.core.path.corners import fit_blend, sample_blend
 from daemon.core.path.mission import Mission, PathError, PathLimits, Waypoint, check_mission
 from daemon.core.path.pivot import PivotProfile
 from daemon.core.path.profile import grid_times, speed_profile
-from daemon.core.path.segments import Hold, Pivot, Run, Segment, wrap
+from daemon.core.path.segments import Hold, Pivot, Run, Segment
+from drivers.ports.geometry import to_ground, wrap_angle
 
 STRAIGHT_STEP_M = 0.1  # grid step on straight stretches (V² is exact between points)
 BLEND_SAMPLES = 8  # grid intervals per clothoid
@@ -46,8 +47,8 @@ def plan_path(mission: Mission) -> list[Segment]:
     segments: list[Segment] = []
     t, theta = 0.0, float(headings[0])
     start = mission.start_heading_rad
-    if start is not None and abs(wrap(theta - start)) >= MIN_PIVOT_RAD:
-        t = _pivot(segments, t, pts[0], start, wrap(theta - start), mission)
+    if start is not None and abs(wrap_angle(theta - start)) >= MIN_PIVOT_RAD:
+        t = _pivot(segments, t, pts[0], start, wrap_angle(theta - start), mission)
     else:
         theta = start if start is not None else theta
     run_start = 0
@@ -73,7 +74,7 @@ def _classify(mission: Mission, pts: np.ndarray, headings: np.ndarray) -> list[_
     pivot angle)."""
     out = [_Vertex(0, pts[0], 0.0, True)]
     for i in range(1, len(pts) - 1):
-        d = wrap(float(headings[i] - headings[i - 1]))
+        d = wrap_angle(float(headings[i] - headings[i - 1]))
         w = mission.waypoints[i]
         out.append(_Vertex(i, pts[i], d, w.stops or abs(d) > mission.limits.pivot_angle_rad))
     out.append(_Vertex(len(pts) - 1, pts[-1], 0.0, True))
@@ -85,7 +86,7 @@ def _unwrapped(segments: list[Segment], theta: float) -> float:
     if not segments:
         return theta
     last = segments[-1].at(segments[-1].end_s).theta_rad
-    return last + wrap(theta - last)
+    return last + wrap_angle(theta - last)
 
 
 def _pivot(segments: list[Segment], t: float, point: np.ndarray, start_rad: float,
@@ -117,8 +118,9 @@ def _run(segments: list[Segment], t0: float, mission: Mission, pts: np.ndarray,
         cap = min(cruise[i - 1], cruise[i])
         s0 = grid[-1][0] if grid else 0.0
         for s, x, y, th, k in sample_blend(blend, BLEND_SAMPLES)[1:]:
-            grid.append((s0 + s, entry[0] + c * x - sn * y, entry[1] + sn * x + c * y,
-                         heading + th, k, cap))
+            east, north = to_ground(x, y, heading, origin_east_m=entry[0],
+                                    origin_north_m=entry[1])
+            grid.append((s0 + s, east, north, heading + th, k, cap))
         heading += v.deflection_rad
         cursor = (float(pts[i, 0]) + blend.tangent_m * math.cos(heading),
                   float(pts[i, 1]) + blend.tangent_m * math.sin(heading))

@@ -99,6 +99,3 @@ class Pivot:
 
 Segment = Run | Hold | Pivot
 
-
-def wrap(angle: float) -> float:
-    return math.remainder(angle, math.tau)
