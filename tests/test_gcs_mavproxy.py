@@ -20,9 +20,15 @@ from daemon.config.schema import load_config
 from daemon.gcs.modes import RoverMode
 from daemon.gcs.params import ParameterServer
 from tests.gcs_bench import FRAME, LiveVehicle
+from tests.unavailable import unavailable
 
 MAVPROXY = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent))
-pytestmark = pytest.mark.skipif(MAVPROXY is None, reason="MAVProxy not installed (dev extra)")
+
+
+@pytest.fixture(autouse=True)
+def _mavproxy_installed() -> None:
+    if MAVPROXY is None:
+        unavailable("MAVProxy is not installed (the dev extra: make venv)")
 
 
 def wpl(path: Path, points: list[tuple[float, float]]) -> None:

@@ -9,18 +9,17 @@ from __future__ import annotations
 import asyncio
 import math
 
+import mavsdk.asyncio as mavsdk
 import pytest
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
+from mavsdk.asyncio.plugins.param import ParamAsync
+from mavsdk.plugins.mission_raw import MissionItem
 
 from daemon.config.schema import load_config
 from daemon.gcs.modes import RoverMode
 from daemon.gcs.params import ParameterServer
 from tests.gcs_bench import FRAME, LiveVehicle
-
-mavsdk = pytest.importorskip("mavsdk.asyncio")
-from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
-from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync  # noqa: E402
-from mavsdk.asyncio.plugins.param import ParamAsync  # noqa: E402
-from mavsdk.plugins.mission_raw import MissionItem  # noqa: E402
 
 
 def raw_item(seq: int, command: int, east_m: float = 0.0, north_m: float = 0.0,

@@ -12,11 +12,13 @@ from pathlib import Path
 import pytest
 
 from tests.hil import pyimage
+from tests.unavailable import unavailable
 
-pytestmark = pytest.mark.skipif(
-    shutil.which("mkfs.ext4") is None or shutil.which("debugfs") is None,
-    reason="needs e2fsprogs (make hil-setup)",
-)
+
+@pytest.fixture(autouse=True)
+def _e2fsprogs() -> None:
+    if shutil.which("mkfs.ext4") is None or shutil.which("debugfs") is None:
+        unavailable("needs e2fsprogs (make hil-setup installs it)")
 
 
 def image_names(image: Path, directory: str = "/") -> set[str]:

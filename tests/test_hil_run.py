@@ -28,6 +28,7 @@ from tests.hil import run_in_vm
 from tests.hil.hil_scenario import CLOCKS_AGREE_MS
 from tests.hil.require import require_vcan_somewhere
 from tests.netns import MULTICAST_GROUP, NetnsUnavailable, in_netns, private_netns
+from tests.unavailable import unavailable
 
 pytestmark = pytest.mark.hil
 REPO = Path(__file__).resolve().parents[1]
@@ -112,7 +113,7 @@ def test_hil_run_across_processes_on_the_host_in_a_loopback_only_namespace(tmp_p
             done = subprocess.run(in_netns(netns, cmd), cwd=REPO, capture_output=True,
                                   text=True, timeout=TIMEOUT_S)
     except NetnsUnavailable as exc:
-        pytest.skip(reason=f"no private network namespace here: {exc}")
+        unavailable(f"no private network namespace here: {exc}")
     print(done.stdout)
     assert done.returncode == 0, done.stdout + done.stderr
     summary = json.loads(done.stdout.splitlines()[-1])

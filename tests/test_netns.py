@@ -19,6 +19,7 @@ import pytest
 
 from drivers.can.bus import UnconfinedTransportError, ensure_loopback_only, network_interfaces
 from tests.netns import NetnsUnavailable, in_netns, interfaces, private_netns, routes
+from tests.unavailable import unavailable
 
 ROOT = Path(__file__).resolve().parent.parent
 PYTHON = sys.executable
@@ -32,7 +33,7 @@ def netns():
         with private_netns() as name:
             yield name
     except NetnsUnavailable as exc:
-        pytest.skip(reason=f"cannot make a network namespace here: {exc}")
+        unavailable(f"cannot make a network namespace here: {exc}")
 
 
 class Output:

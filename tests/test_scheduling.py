@@ -5,9 +5,8 @@ from __future__ import annotations
 import os
 import threading
 
-import pytest
-
 from daemon.runtime.scheduling import realtime
+from tests.unavailable import unavailable
 
 
 def fifo_allowed() -> bool:
@@ -19,10 +18,11 @@ def fifo_allowed() -> bool:
     return True
 
 
-@pytest.mark.skipif(not fifo_allowed(), reason="SCHED_FIFO not allowed to this user")
 def test_fifo_for_the_calling_thread_only_and_restored_after():
     """The telemetry writer and the sensor threads, started before the loop, stay at normal
     priority; the loop thread gets its policy back when the loop ends."""
+    if not fifo_allowed():
+        unavailable("SCHED_FIFO is not allowed to this user")
     seen: dict[str, int] = {}
     go = threading.Event()
 

@@ -8,7 +8,6 @@ skipped where it cannot run, failed where CI is set.
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -16,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from tests.systemd import run_container
+from tests.unavailable import unavailable
 
 REPO = Path(__file__).resolve().parents[1]
 UNIT = REPO / "systemd" / "crawlerd.service"
@@ -25,9 +25,7 @@ INSTALLED_VENV = "/opt/crawlerd/.venv"
 def _analyze() -> str:
     tool = shutil.which("systemd-analyze")
     if tool is None:
-        if os.environ.get("CI"):
-            pytest.fail("CI must verify the unit: systemd-analyze missing (make systemd-setup)")
-        pytest.skip(reason="systemd-analyze is not installed (Debian package systemd; "
+        unavailable("systemd-analyze is not installed (Debian package systemd; "
                     "make systemd-setup installs it)")
     return tool
 
@@ -58,9 +56,7 @@ def test_under_a_real_systemd_ready_watchdog_restart_and_clean_stop(tmp_path):
     try:
         run_container.require_nspawn()
     except run_container.ContainerUnavailable as exc:
-        if os.environ.get("CI"):
-            pytest.fail(f"CI must run the systemd container test: {exc}")
-        pytest.skip(reason=f"cannot boot a systemd container here: {exc}")
+        unavailable(f"cannot boot a systemd container here: {exc}")
     outcome = run_container.run(tmp_path / "out", timeout_s=120)
     print(run_container.report(outcome, tmp_path / "out"))
     assert outcome.failures == []

@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-import os
-
-import pytest
-
 from tests.hil import run_in_vm
+from tests.unavailable import unavailable
 
 
 def require_vm() -> None:
@@ -15,10 +12,7 @@ def require_vm() -> None:
         run_in_vm.find_kernel()
         run_in_vm.find_vng()
     except run_in_vm.HilSetupError as exc:
-        if os.environ.get("CI"):
-            pytest.fail(f"CI must run the HIL tests: {exc}")
-        pytest.skip(reason=f"no vcan on this host and no HIL VM provisioned "
-                           f"(make hil-setup): {exc}")
+        unavailable(f"no vcan on this host and no HIL VM provisioned (make hil-setup): {exc}")
 
 
 def require_vcan_somewhere() -> None:
