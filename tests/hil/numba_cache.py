@@ -26,7 +26,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 CPU = {"NUMBA_CPU_NAME": "generic"}  # code, and so a cache key, that any x86-64 CPU runs
 CACHE = REPO / ".hil-cache" / "numba" / "cache"
-KERNELS = REPO / "sim" / "terramechanics.py"
+KERNELS = REPO / "sim" / "plant" / "terramechanics.py"
 
 
 def stamp() -> str:
