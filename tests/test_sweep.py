@@ -1,0 +1,180 @@
+"""crawlerd sweep and tune (issue 17): a real Dask LocalCluster of 2 worker processes, the same
+results serially, a worker killed mid-sweep, a resumed sweep, failed runs as rows, spec errors
+naming file, line and key, and a run redone alone by the printed `crawlerd evaluate`.
+
+Scenarios are cut to 0.5 or 1 s of simulated time: the runs take seconds, the cluster's
+start most of the time."""
+
+from __future__ import annotations
+
+import os
+import shlex
+import shutil
+import signal
+import textwrap
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from daemon import cli
+from daemon.config.yamlconf import ConfigError
+from sim.sweep import job
+from sim.sweep.execute import OK, REFUSED, flatten
+from sim.sweep.runner import dask_client
+from sim.sweep.spec import load_spec
+from sim.sweep.tuner import tune
+
+SPEC = """\
+scenarios: [scenarios/lane_change.yaml]
+soils: [dry_clay, loose_sand]
+state: estimated
+seeds: 2
+duration_s: 0.5
+grid:
+  controller.gains.kx: [1.0, 2.0]
+"""
+RUNS = 2 * 2 * 2
+TIMING = ["wall_s", "worker", "realtime_factor"]  # how long and where: not results
+
+
+def spec_file(folder: Path, text: str = SPEC) -> Path:
+    path = folder / "spec.yaml"
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def results(outcome: job.SweepOutcome) -> pd.DataFrame:
+    return outcome.table.drop(columns=TIMING).sort_values("key").reset_index(drop=True)
+
+
+@pytest.fixture(scope="module")
+def client():
+    with dask_client(workers=2, dashboard_address=":0") as c:
+        c.wait_for_workers(2)
+        yield c
+
+
+@pytest.fixture(scope="module")
+def serial_folder(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("serial")
+
+
+@pytest.fixture(scope="module")
+def serial(serial_folder) -> job.SweepOutcome:
+    return job.sweep(load_spec(spec_file(serial_folder)), serial_folder / "out",
+                     show_progress=False)
+
+
+def test_a_sweep_on_two_worker_processes_equals_the_same_sweep_run_serially(
+        client, serial, tmp_path):
+    outcome = job.sweep(load_spec(spec_file(tmp_path)), tmp_path / "out", client,
+                        show_progress=False)
+    assert outcome.stats.ran == RUNS and outcome.stats.lost == 0
+    assert (outcome.table["status"] == OK).all()
+    assert outcome.table["worker"].nunique() == 2
+    pd.testing.assert_frame_equal(results(outcome), results(serial), check_exact=True)
+    table = pd.read_parquet(tmp_path / "out" / "results.parquet")
+    assert len(table) == RUNS
+    assert {"soil", "seed", "param.controller.gains.kx", "kx", "rms_position_error_m",
+            "rms_estimate_position_error_m", "status", "reason"} <= set(table.columns)
+    assert len(outcome.summary) == 2
+    assert (outcome.summary["rms_position_error_m_worst"]
+            >= outcome.summary["rms_position_error_m_p90"]).all()
+
+
+def test_a_worker_killed_mid_sweep_leaves_a_complete_table(client, serial, tmp_path):
+    killed: list[int] = []
+
+    def kill_a_busy_worker(key: str, record: dict) -> None:
+        if killed:
+            return
+        pids = client.run(os.getpid)
+        busy = [w for w, keys in client.processing().items() if keys]
+        killed.append(pids[busy[0]])
+        os.kill(killed[0], signal.SIGKILL)
+
+    outcome = job.sweep(load_spec(spec_file(tmp_path)), tmp_path / "out", client,
+                        show_progress=False, on_stored=kill_a_busy_worker)
+    assert killed and killed[0] not in client.run(os.getpid).values()
+    assert outcome.stats.lost == 0 and outcome.stats.ran == RUNS
+    assert len(outcome.table) == RUNS and outcome.table["key"].is_unique
+    pd.testing.assert_frame_equal(results(outcome), results(serial), check_exact=True)
+
+
+def test_a_resumed_sweep_runs_only_the_missing_runs(serial, serial_folder, tmp_path):
+    out = tmp_path / "out"
+    shutil.copytree(serial_folder / "out" / "runs", out / "runs")
+    spec = load_spec(spec_file(tmp_path))
+    for key in serial.table["key"][:3]:
+        (out / "runs" / f"{key}.json").unlink()
+    again = job.sweep(spec, out, show_progress=False)
+    assert (again.stats.ran, again.stats.skipped) == (3, RUNS - 3)
+    pd.testing.assert_frame_equal(results(again), results(serial), check_exact=True)
+    assert job.sweep(spec, out, show_progress=False).stats.ran == 0
+
+
+def test_a_refused_scenario_is_a_row_with_its_reason(tmp_path):
+    (tmp_path / "stops.yaml").write_text(textwrap.dedent("""\
+        name: stops
+        soil: dry_clay
+        trajectory:
+          waypoints: [[0, 0, 0], [1, 1, 0], [2, 1, 0], [3, 2, 0]]
+        """))
+    path = spec_file(tmp_path, "scenarios: [stops.yaml, scenarios/s_curve.yaml]\n"
+                               "duration_s: 0.5\n")
+    outcome = job.sweep(load_spec(path), tmp_path / "out", show_progress=False)
+    rows = outcome.table.set_index("scenario")
+    assert rows.loc["s_curve", "status"] == OK
+    assert rows.loc["stops", "status"] == REFUSED
+    assert "trajectory.waypoints" in rows.loc["stops", "reason"]
+
+
+@pytest.mark.parametrize(("text", "line", "key"), [
+    ("scenarios: [scenarios/s_curve.yaml]\nsoils: [dry_clay]\nseed: 3\n", 3, "seed"),
+    ("scenarios: [scenarios/s_curve.yaml]\ngrid:\n  controller.gains.kz: [1]\n", 3,
+     "controller.gains.kz"),
+    ("scenarios: [scenarios/s_curve.yaml]\nsoils:\n  - dry_clay\n  - moon_dust\n", 4,
+     "soils[1]"),
+    ("scenarios: [scenarios/s_curve.yaml]\ngrid:\n  controller.gains.ky: [-1.0]\n", 3,
+     "controller.gains.ky"),
+])
+def test_a_spec_error_names_the_file_the_line_and_the_key(tmp_path, text, line, key):
+    path = spec_file(tmp_path, text)
+    with pytest.raises(ConfigError) as err:
+        job.plan(load_spec(path))
+    assert f"{path}:{line}:" in str(err.value) and key in str(err.value)
+
+
+def test_the_printed_evaluate_command_redoes_the_run_exactly(serial, tmp_path, capsys):
+    label, command = next(iter(serial.reproduce.items()))
+    args = shlex.split(command)
+    out = Path(args[args.index("--out") + 1])
+    assert cli.main([*args[1:], "--quiet"]) == 0
+    redone = flatten(pd.read_json(out / "metrics.json").iloc[0].to_dict())
+    row = serial.table.set_index("key").loc[out.parent.name]
+    assert row["configuration"] == label
+    for metric in ("rms_position_error_m", "max_position_error_m",
+                   "rms_estimate_position_error_m", "final_position_error_m"):
+        assert redone[metric] == pytest.approx(row[metric], rel=0, abs=1e-12)
+
+
+def test_tune_reports_tuned_and_baseline_gains_on_held_out_runs(tmp_path):
+    path = spec_file(tmp_path, """\
+        scenarios: [scenarios/s_curve.yaml, scenarios/lane_change.yaml]
+        soils: [dry_clay, loose_sand]
+        duration_s: 0.5
+        tune:
+          trials: 2
+          holdout: {paths: 0.5, soils: 0.5}
+          search:
+            controller.gains.kx: {low: 0.5, high: 4.0, log: true}
+            controller.gains.ky: {low: 0.5, high: 4.0, log: true}
+        """)
+    outcome = tune(load_spec(path), tmp_path / "out", show_progress=False)
+    assert len(outcome.trials) == 2
+    assert set(outcome.held_out["gains"]) == {"tuned", "baseline"}
+    assert set(outcome.held_out["runs"]) == {"training", "held out"}
+    snippet = (tmp_path / "out" / "tuned.yaml").read_text()
+    assert snippet.startswith("controller:\n  gains:\n    kx: ")
+    assert all(p.exists() for p in outcome.files)
