@@ -32,8 +32,8 @@ ROOT = Path(__file__).resolve().parent.parent
 FLOOR_S = 10.0  # the Ticker alone, after each loop run
 
 
-def sixty_second_scenario() -> Scenario:
-    """Two laps of a figure-eight (Gerono lemniscate, a = 2.5 m) in 60 s on dry clay."""
+def figure_eight_waypoints() -> list[list[float]]:
+    """Two laps of a figure-eight (Gerono lemniscate, a = 2.5 m) in 60 s: [t_s, x_m, y_m]."""
     a, rot = 2.5, -math.pi / 4
     c, s = math.cos(rot), math.sin(rot)
     waypoints = []
@@ -42,8 +42,51 @@ def sixty_second_scenario() -> Scenario:
         p = 2 * math.pi * t / 30
         x, y = a * math.sin(p), a * math.sin(p) * math.cos(p)
         waypoints.append([t, c * x - s * y, s * x + c * y])
+    return waypoints
+
+
+def sixty_second_scenario() -> Scenario:
+    """The 60 s figure-eight on dry clay."""
     return Scenario("bench_figure_eight_60s", load_soils()["dry_clay"], VehicleParams(),
-                    SplineTrajectory(waypoints), 60.0, None)
+                    SplineTrajectory(figure_eight_waypoints()), 60.0, None)
+
+
+SWEEP_SOILS = ("dry_clay", "loose_sand", "sandy_loam_15", "clayey_soil_55")
+
+
+def sweep_scaling(folder: Path) -> dict[str, float]:
+    """crawlerd sweep (issue 17): runs per second of one spec (the 60 s figure-eight on 4 soils
+    with 2 controllers: 8 runs) with 2 worker processes over that with 1, one after the other;
+    and the scheduling overhead, 1 - (the runs' own time) / (workers x the sweep's wall time).
+    Each cluster is started and each worker warmed up (imports, numba's cache) beforehand."""
+    from sim.sweep import job
+    from sim.sweep.execute import execute
+    from sim.sweep.keys import code_version
+    from sim.sweep.runner import dask_client, run_tasks
+    from sim.sweep.spec import load_spec
+    from sim.sweep.store import ResultStore
+
+    scenario = folder / "figure_eight_60s.yaml"
+    scenario.write_text(json.dumps({"name": "figure_eight_60s", "soil": "dry_clay",
+                                    "trajectory": {"waypoints": figure_eight_waypoints()}}))
+    spec = folder / "sweep.yaml"
+    spec.write_text(json.dumps({"scenarios": [scenario.name], "soils": list(SWEEP_SOILS),
+                                "controllers": ["proposed", "conventional"]}))
+    keyed, code = job.plan(load_spec(spec)), code_version()
+    short = keyed[0][1].inputs() | {"scenario": keyed[0][1].scenario | {"duration_s": 1.0}}
+    figures: dict[str, float] = {}
+    for workers in (1, 2):
+        with dask_client(workers=workers, dashboard_address=":0") as client:
+            client.wait_for_workers(workers)
+            client.run(execute, short, code)
+            stats = run_tasks(keyed, ResultStore(folder / f"{workers}w"), code, client,
+                              show_progress=False)
+        figures[f"sweep_runs_per_s_{workers}w"] = round(stats.ran / stats.wall_s, 4)
+        figures[f"sweep_overhead_{workers}w_pct"] = round(
+            100 * (1 - stats.run_s / (workers * stats.wall_s)), 2)
+    figures["sweep_scaling_2w"] = round(figures["sweep_runs_per_s_2w"]
+                                        / figures["sweep_runs_per_s_1w"], 3)
+    return figures
 
 
 def sim_realtime_factor(repeats: int = 3) -> dict[str, float]:
@@ -203,6 +246,7 @@ def main() -> None:
         config_path = sixty_second_config(folder)
         results.update(loop_in_process(config_path, folder))
         results.update(loop_cross_process(config_path, folder))
+        results.update(sweep_scaling(folder))
     results.update(reload_under_load())
     results.update(gcs_attached())
     results["bench_wall_s"] = round(time.perf_counter() - started, 1)

@@ -20,7 +20,7 @@ import pytest
 from daemon import cli
 from daemon.config.yamlconf import ConfigError
 from sim.sweep import job
-from sim.sweep.execute import OK, REFUSED, flatten
+from sim.sweep.execute import FAILED, OK, REFUSED, flatten
 from sim.sweep.runner import dask_client
 from sim.sweep.spec import load_spec
 from sim.sweep.tuner import tune
@@ -128,6 +128,19 @@ def test_a_refused_scenario_is_a_row_with_its_reason(tmp_path):
     assert rows.loc["s_curve", "status"] == OK
     assert rows.loc["stops", "status"] == REFUSED
     assert "trajectory.waypoints" in rows.loc["stops", "reason"]
+
+
+def test_a_run_that_raises_is_a_row_with_its_reason(tmp_path):
+    path = spec_file(tmp_path, """\
+        scenarios: [scenarios/s_curve.yaml]
+        controllers: [fixed-icr]
+        duration_s: 0.5
+        grid:
+          controller.fixed_icr.identified_on: [moon_dust]
+        """)
+    outcome = job.sweep(load_spec(path), tmp_path / "out", show_progress=False)
+    (row,) = outcome.table.itertuples()
+    assert row.status == FAILED and row.reason.startswith("KeyError: 'moon_dust'")
 
 
 @pytest.mark.parametrize(("text", "line", "key"), [

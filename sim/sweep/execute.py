@@ -1,8 +1,9 @@
 """One run of a sweep, where it executes (a Dask worker, or the sweep's own process).
 
-It never raises: a scenario or config the simulator refuses, a simulation that diverges
-(a non-finite error) and any exception are results with a status and a reason, so one bad
-corner of a sweep never ends it.
+It raises only when the worker's code is not the sweep's (its result would be stored under
+a key it does not belong to). A scenario or config the simulator refuses, a simulation that
+diverges (a non-finite error) and any exception are results with a status and a reason, so
+one bad corner of a sweep never ends it.
 """
 
 from __future__ import annotations
@@ -34,15 +35,15 @@ def flatten(metrics: dict) -> dict[str, float | str | None]:
 
 
 def execute(inputs: dict, expected_code: str) -> dict:
-    """Run one task's inputs (RunTask.inputs()); return its record: status, reason, metrics,
-    wall time and where it ran."""
+    """Run one task's inputs (RunTask.inputs()) on code of version `expected_code`; return
+    its record: status, reason, metrics, wall time and where it ran."""
+    if code_version() != expected_code:  # raised, not a row: the run is not stored
+        raise RuntimeError(f"worker runs crawlerd {code_version()}, the sweep "
+                           f"{expected_code}: install the same code on every worker")
     started = time.perf_counter()
     record: dict = {"status": OK, "reason": "", "metrics": {},
                     "worker": f"{socket.gethostname()}:{os.getpid()}"}
     try:
-        if code_version() != expected_code:
-            raise RuntimeError(f"worker runs crawlerd {code_version()}, the sweep "
-                               f"{expected_code}: install the same code on every worker")
         scenario, config = _inputs(inputs)
         result = run(scenario, inputs["controller"], config, state=inputs["state"],
                      estimator=inputs["estimator"])

@@ -69,7 +69,8 @@ def plot(table: pd.DataFrame, path: Path, metric: str = "rms_position_error_m") 
     """Each configuration's distribution of `metric` over its runs (cm), median and p90."""
     ok = table[table["status"] == OK]
     groups = [(label, 100 * g[metric].dropna().to_numpy())
-              for label, g in ok.groupby("configuration", sort=False)]
+              for label, g in ok.groupby("configuration", sort=False)] \
+        if metric in table.columns else []
     fig, ax = plt.subplots(figsize=(max(6, 0.6 * len(groups) + 3), 4.5))
     if groups:
         ax.boxplot([v for _, v in groups], whis=(0, 100))
@@ -102,6 +103,8 @@ def reproduce(store: ResultStore, key: str, folder: Path) -> str:
 
 def worst_runs(table: pd.DataFrame, metric: str = "rms_position_error_m") -> dict[str, str]:
     """Each configuration's worst ok run by `metric`: configuration label → run key."""
+    if metric not in table.columns:  # no run was ok
+        return {}
     ok = table[table["status"] == OK].dropna(subset=[metric])
     return {label: g.loc[g[metric].idxmax(), "key"]
             for label, g in ok.groupby("configuration", sort=False)}
