@@ -191,3 +191,15 @@ def test_tune_reports_tuned_and_baseline_gains_on_held_out_runs(tmp_path):
     snippet = (tmp_path / "out" / "tuned.yaml").read_text()
     assert snippet.startswith("controller:\n  gains:\n    kx: ")
     assert all(p.exists() for p in outcome.files)
+
+
+def test_crawlerd_sweep_runs_serially_and_refuses_a_bad_spec_with_exit_78(tmp_path, capsys):
+    path = spec_file(tmp_path, "scenarios: [scenarios/s_curve.yaml]\nduration_s: 0.5\n")
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "out"), "--serial",
+                     "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "1 runs: 0 done before, 1 ran (0 not ok), 0 lost" in printed
+    assert "worst run of proposed:\n  crawlerd evaluate --scenario" in printed
+    spec_file(tmp_path, "scenarios: [scenarios/s_curve.yaml]\nduration: 0.5\n")
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "out"), "--serial"]) == 78
+    assert f"{path}:2: unknown key 'duration'" in capsys.readouterr().err

@@ -106,6 +106,7 @@ def _on_cluster(todo: Keyed, code: str, client, stored, bar, stats: SweepStats) 
     futures = [client.submit(execute, task.inputs(), code, key=f"crawlerd-run-{key}",
                              retries=1) for key, task in todo]
     threads = sum(client.nthreads().values())
+    bar.set_postfix(running=min(len(todo), threads), failed=0, lost=0)
     for future, result in as_completed(futures, with_results=True, raise_errors=False):
         key = future.key.removeprefix("crawlerd-run-")
         if future.status == "error":

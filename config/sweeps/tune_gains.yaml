@@ -1,0 +1,15 @@
+# Tune the law's gains K_x, K_y, K_θ for the lowest p90 RMS position error over the shipped
+# paths x 4 soils (truth through the 10 Hz filter, the paper's setting), holding out one path
+# and one soil to report the tuned and the paper's gains on runs no trial saw.
+#   crawlerd tune config/sweeps/tune_gains.yaml --out out/tune
+scenarios: [scenarios/*.yaml]
+soils: [dry_clay, loose_sand, sandy_loam_15, clayey_soil_55]
+tune:
+  trials: 40
+  seed: 0
+  objective: {metric: rms_position_error_m, quantile: 0.9}
+  holdout: {paths: 0.2, soils: 0.25, seed: 0}
+  search:
+    controller.gains.kx: {low: 0.2, high: 10, log: true}
+    controller.gains.ky: {low: 0.2, high: 20, log: true}
+    controller.gains.ktheta: {low: 0.2, high: 10, log: true}
