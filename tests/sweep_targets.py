@@ -1,7 +1,8 @@
-"""Issue 17's 200-run target: the shipped 5 scenarios x 4 soils x 10 sensor seeds (estimated
-state) as one `crawlerd sweep` on a local cluster, its wall time against 200 runs at the
-measured throughput, and its table against the same runs done one by one by `crawlerd
-evaluate` (the function behind it, on the files the sweep writes to redo a run).
+"""Issue 17's 200-run target: config/sweeps/paths_soils_seeds.yaml (the shipped 5 scenarios x
+4 soils x 10 sensor seeds, estimated state) as one `crawlerd sweep` on a local cluster, its
+wall time against its runs' own time per worker, and its table against the same runs done
+one by one by `crawlerd evaluate` (the function behind it, on the files the sweep writes to
+redo a run).
 
     python -m tests.sweep_targets --out out/sweep-targets [--workers 2] [--check 200]
 
@@ -16,6 +17,7 @@ import math
 import time
 from pathlib import Path
 
+from daemon.config.paths import config_dir
 from daemon.config.schema import load_config
 from sim.commands.evaluate import evaluate
 from sim.scenario.files import load_scenario
@@ -25,9 +27,7 @@ from sim.sweep.runner import dask_client
 from sim.sweep.spec import load_spec
 from sim.sweep.store import ResultStore
 
-SPEC = {"scenarios": ["scenarios/*.yaml"],
-        "soils": ["dry_clay", "loose_sand", "sandy_loam_15", "clayey_soil_55"],
-        "state": "estimated", "seeds": 10}
+SPEC = config_dir() / "sweeps" / "paths_soils_seeds.yaml"
 COMPARED = ("rms_position_error_m", "max_position_error_m", "rms_heading_error_rad",
             "final_position_error_m", "rms_estimate_position_error_m")
 
@@ -54,9 +54,7 @@ def main() -> None:
     parser.add_argument("--check", type=int, default=200, help="runs redone serially")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    spec = args.out / "spec.yaml"
-    spec.write_text(json.dumps(SPEC))
-    loaded = load_spec(spec)
+    loaded = load_spec(SPEC)
     with dask_client(workers=args.workers, dashboard_address=":0") as client:
         client.wait_for_workers(args.workers)
         started = time.perf_counter()

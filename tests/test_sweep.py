@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 import shlex
-import shutil
 import signal
 import textwrap
 from pathlib import Path
@@ -56,14 +55,9 @@ def client():
 
 
 @pytest.fixture(scope="module")
-def serial_folder(tmp_path_factory) -> Path:
-    return tmp_path_factory.mktemp("serial")
-
-
-@pytest.fixture(scope="module")
-def serial(serial_folder) -> job.SweepOutcome:
-    return job.sweep(load_spec(spec_file(serial_folder)), serial_folder / "out",
-                     show_progress=False)
+def serial(tmp_path_factory) -> job.SweepOutcome:
+    folder = tmp_path_factory.mktemp("serial")
+    return job.sweep(load_spec(spec_file(folder)), folder / "out", show_progress=False)
 
 
 def test_a_sweep_on_two_worker_processes_equals_the_same_sweep_run_serially(
@@ -102,14 +96,19 @@ def test_a_worker_killed_mid_sweep_leaves_a_complete_table(client, serial, tmp_p
     pd.testing.assert_frame_equal(results(outcome), results(serial), check_exact=True)
 
 
-def test_a_resumed_sweep_runs_only_the_missing_runs(serial, serial_folder, tmp_path):
-    out = tmp_path / "out"
-    shutil.copytree(serial_folder / "out" / "runs", out / "runs")
-    spec = load_spec(spec_file(tmp_path))
-    for key in serial.table["key"][:3]:
-        (out / "runs" / f"{key}.json").unlink()
-    again = job.sweep(spec, out, show_progress=False)
-    assert (again.stats.ran, again.stats.skipped) == (3, RUNS - 3)
+def test_an_interrupted_sweep_resumed_runs_only_the_missing_runs(client, serial, tmp_path):
+    spec, out = load_spec(spec_file(tmp_path)), tmp_path / "out"
+
+    def interrupt(key: str, record: dict, stored: list[str] = []) -> None:  # noqa: B006
+        stored.append(key)
+        if len(stored) == 3:
+            raise KeyboardInterrupt  # what Ctrl-C does to `crawlerd sweep`
+
+    with pytest.raises(KeyboardInterrupt):
+        job.sweep(spec, out, client, show_progress=False, on_stored=interrupt)
+    assert len(list((out / "runs").glob("*.json"))) == 3
+    again = job.sweep(spec, out, client, show_progress=False)
+    assert (again.stats.ran, again.stats.skipped, again.stats.lost) == (RUNS - 3, 3, 0)
     pd.testing.assert_frame_equal(results(again), results(serial), check_exact=True)
     assert job.sweep(spec, out, show_progress=False).stats.ran == 0
 
