@@ -7,11 +7,13 @@ start most of the time."""
 
 from __future__ import annotations
 
+import json
 import os
 import shlex
 import signal
 import textwrap
 from pathlib import Path
+from typing import get_args
 
 import pandas as pd
 import pytest
@@ -21,7 +23,7 @@ from daemon.config.yamlconf import ConfigError
 from sim.sweep import job
 from sim.sweep.execute import FAILED, OK, REFUSED, flatten
 from sim.sweep.runner import dask_client
-from sim.sweep.spec import load_spec
+from sim.sweep.spec import Metric, load_spec
 from sim.sweep.tuner import tune
 
 SPEC = """\
@@ -73,6 +75,10 @@ def test_a_sweep_on_two_worker_processes_equals_the_same_sweep_run_serially(
     assert {"soil", "seed", "param.controller.gains.kx", "kx", "rms_position_error_m",
             "rms_estimate_position_error_m", "status", "reason"} <= set(table.columns)
     assert len(outcome.summary) == 2
+    produced = set(flatten(json.loads((tmp_path / "out" / "runs" / f"{table['key'][0]}.json")
+                                      .read_text())["metrics"]))
+    assert produced - {"scenario", "controller", "state", "estimator"} <= set(
+        get_args(Metric))
     assert (outcome.summary["rms_position_error_m_worst"]
             >= outcome.summary["rms_position_error_m_p90"]).all()
 
@@ -150,6 +156,8 @@ def test_a_run_that_raises_is_a_row_with_its_reason(tmp_path):
      "soils[1]"),
     ("scenarios: [scenarios/s_curve.yaml]\ngrid:\n  controller.gains.ky: [-1.0]\n", 3,
      "controller.gains.ky"),
+    ("scenarios: [scenarios/s_curve.yaml]\nmetrics:\n  - rms_position_error_m\n  - rms_cm\n",
+     4, "metrics.1"),
 ])
 def test_a_spec_error_names_the_file_the_line_and_the_key(tmp_path, text, line, key):
     path = spec_file(tmp_path, text)

@@ -22,6 +22,12 @@ Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Scalar = bool | int | float | str | None
 ConfigKey = Annotated[str, Field(pattern=r"^[a-z_]+(\.[a-z_0-9]+)+$")]
+# metrics.json's keys, flattened (sim/lockstep/results.py, sim/lockstep/estimated.py)
+Metric = Literal["rms_position_error_m", "max_position_error_m", "rms_heading_error_rad",
+                 "final_position_error_m", "realtime_factor", "rms_estimate_position_error_m",
+                 "rms_virtual_model_error_x_m", "rms_virtual_model_error_y_m",
+                 "rms_virtual_model_error_tread_m", "gnss_rejected", "nees_pose_mean",
+                 "outage_drift_m", "outage_distance_m"]
 SoilKey = Literal["cohesion_kpa", "friction_angle_deg", "shear_modulus_m", "sinkage_exponent",
                   "k_c_kn_per_m_n1", "k_phi_kn_per_m_n2"]
 
@@ -88,7 +94,7 @@ class RandomConfigs(Strict):
 class Objective(Strict):
     """The tuner's robust objective: this quantile of this metric over the training runs."""
 
-    metric: str = "rms_position_error_m"
+    metric: Metric = "rms_position_error_m"
     quantile: Annotated[float, Field(ge=0, le=1)] = 0.9
 
 
@@ -123,7 +129,7 @@ class SweepSpec(Strict):
     duration_s: Positive | None = None              # cap on each scenario's duration
     grid: dict[ConfigKey, list[Scalar]] = Field(default_factory=dict)
     random: RandomConfigs | None = None
-    metrics: list[str] | None = None                # default: every metric
+    metrics: list[Metric] | None = None             # default: every metric
     tune: TuneSection | None = None
 
     @model_validator(mode="after")

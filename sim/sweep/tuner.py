@@ -68,6 +68,9 @@ class Tuner:
     def __init__(self, loaded: LoadedSpec, out: Path, client=None) -> None:
         if loaded.spec.tune is None:
             raise ConfigError(f"{loaded.where()}: missing key 'tune' (trials, search, ...)")
+        if len(loaded.spec.controllers or ["the config's"]) != 1:
+            raise ConfigError(f"{loaded.where('controllers')}: controllers: the tuner tunes "
+                              "one controller")
         if loaded.spec.grid or loaded.spec.random:
             raise ConfigError(f"{loaded.where('grid' if loaded.spec.grid else 'random')}: "
                               "grid and random are the sweep's; the tuner draws its own trials")
@@ -82,7 +85,7 @@ class Tuner:
         self.parallel = self.tune.parallel or parallel
 
     def configuration(self, overrides: dict, config_id: str) -> Configuration:
-        (c,) = expand.configurations(self.loaded, self.base, extra=[overrides])[:1]
+        (c,) = expand.configurations(self.loaded, self.base, extra=[overrides])
         return dataclasses.replace(c, config_id=config_id)
 
     def evaluate(self, configs: list[Configuration], envs: list[Environment]) -> pd.DataFrame:
