@@ -207,6 +207,10 @@ def test_crawlerd_sweep_runs_serially_and_refuses_a_bad_spec_with_exit_78(tmp_pa
     printed = capsys.readouterr().out
     assert "1 runs: 0 done before, 1 ran (0 not ok), 0 lost" in printed
     assert "worst run of proposed:\n  crawlerd evaluate --scenario" in printed
+    (key,) = pd.read_parquet(tmp_path / "out" / "results.parquet")["key"]
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "out"), "--reproduce",
+                     key]) == 0
+    assert capsys.readouterr().out.startswith("crawlerd evaluate --scenario ")
     spec_file(tmp_path, "scenarios: [scenarios/s_curve.yaml]\nduration: 0.5\n")
     assert cli.main(["sweep", str(path), "--out", str(tmp_path / "out"), "--serial"]) == 78
     assert f"{path}:2: unknown key 'duration'" in capsys.readouterr().err

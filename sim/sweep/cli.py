@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import sys
 from pathlib import Path
 
 Subparsers = argparse._SubParsersAction  # what add_subparsers() returns
@@ -32,6 +33,8 @@ def _sweep(args: argparse.Namespace) -> int:
     from sim.sweep.spec import load_spec
 
     loaded = load_spec(args.spec)
+    if args.reproduce:
+        return _reproduce(args.out, args.reproduce)
     job.plan(loaded)  # spec errors before a cluster starts
     with _client(args) as client:
         try:
@@ -47,6 +50,18 @@ def _sweep(args: argparse.Namespace) -> int:
     for label, command in outcome.reproduce.items():
         print(f"worst run of {label}:\n  {command}")
     return 0 if outcome.stats.lost == 0 else 1
+
+
+def _reproduce(out: Path, key: str) -> int:
+    from sim.sweep import summary
+    from sim.sweep.store import ResultStore
+
+    store = ResultStore(out)
+    if not store.has(key):
+        print(f"crawlerd sweep: no run {key} in {store.runs}", file=sys.stderr)
+        return 1
+    print(summary.reproduce(store, key, out / "reproduce" / key))
+    return 0
 
 
 def _tune(args: argparse.Namespace) -> int:
@@ -86,6 +101,10 @@ def register_sweep(sub: Subparsers) -> None:
                     "per configuration) and the crawlerd evaluate command that redoes each "
                     "configuration's worst run. Runs stored in DIR are not run again.")
     _cluster_options(sweep)
+    sweep.add_argument("--reproduce", metavar="KEY",
+                       help="run nothing: write the files for the stored run KEY (the "
+                            "table's key column) and print the crawlerd evaluate command "
+                            "that redoes it")
     sweep.set_defaults(func=_sweep)
 
 
