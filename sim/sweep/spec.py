@@ -15,7 +15,7 @@ from pydantic import Discriminator, Field, Tag, model_validator
 
 from daemon.config.paths import config_dir
 from daemon.config.trajectory_file import read_yaml
-from daemon.config.yamlconf import Loc, Strict, validate
+from daemon.config.yamlconf import Loc, Strict, name_or_inline, validate
 from sim.scenario.files import SensorsSpec, SoilSpec, VehicleOverrides
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -119,7 +119,7 @@ class SweepSpec(Strict):
     scenarios: list[str] = Field(min_length=1)
     soils: list[SoilEntry] | None = None            # default: each scenario's own soil
     vehicles: list[VehicleOverrides] | None = None  # default: each scenario's own vehicle
-    sensors: list[str | SensorsSpec] | None = None  # default: each scenario's own sensors
+    sensors: list[name_or_inline(SensorsSpec)] | None = None  # default: the scenario's
     seeds: Annotated[int, Field(ge=1, le=100_000)] | list[Annotated[int, Field(ge=0)]] = 1
     controllers: list[Literal["proposed", "conventional", "fixed-icr",
                               "pure-pursuit"]] | None = None   # default: the config's kind
