@@ -137,35 +137,34 @@ def _where_key(loaded: LoadedSpec, key: str) -> str:
 def environments(loaded: LoadedSpec) -> list[Environment]:
     """Scenario files × soils × vehicles × sensor setups × seeds."""
     spec = loaded.spec
-    soils = _soils(loaded)
-    vehicles = spec.vehicles or [None]
-    sensors = spec.sensors or [None]
-    out = []
-    for path in _scenario_files(loaded):
-        raw = _raw_scenario(path)
-        for soil, vehicle, sensor, seed in itertools.product(soils, vehicles, sensors,
-                                                              spec.seed_list()):
-            data = _copy(raw)
-            labels = {"scenario": str(raw.get("name", path.stem)), "scenario_file": str(path)}
-            if soil is not None:
-                name, value, params = soil
-                data["soil"] = value
-                data["name"] = f"{labels['scenario']}@{name}"
-                labels |= {"soil": name} | {f"soil_{k}": v for k, v in params.items()}
-            else:
-                labels["soil"] = str(raw.get("soil")) if isinstance(raw.get("soil"), str) \
-                    else "inline"
-            if vehicle is not None:
-                given = vehicle.model_dump(exclude_none=True)
-                data["vehicle"] = {**(data.get("vehicle") or {}), **given}
-                labels |= {f"vehicle_{k}": v for k, v in given.items()}
-            if spec.state == "estimated":
-                data["sensors"] = _sensors(data.get("sensors"), sensor, seed)
-                labels |= {"sensors": _sensors_label(data["sensors"]), "seed": seed}
-            if spec.duration_s is not None:
-                data["duration_s"] = _capped(data, spec.duration_s)
-            out.append(Environment(data, labels))
-    return out
+    axes = (_soils(loaded), spec.vehicles or [None], spec.sensors or [None], spec.seed_list())
+    return [_environment(loaded, path, _raw_scenario(path), *point)
+            for path in _scenario_files(loaded) for point in itertools.product(*axes)]
+
+
+def _environment(loaded: LoadedSpec, path: Path, raw: dict, soil, vehicle, sensor,
+                 seed: int) -> Environment:
+    """The scenario file's data with the spec's soil, vehicle overrides, sensors, seed and
+    duration cap set, and the labels that say which."""
+    spec = loaded.spec
+    data = _copy(raw)
+    labels = {"scenario": str(raw.get("name", path.stem)), "scenario_file": str(path)}
+    if soil is not None:
+        name, value, params = soil
+        data |= {"soil": value, "name": f"{labels['scenario']}@{name}"}
+        labels |= {"soil": name} | {f"soil_{k}": v for k, v in params.items()}
+    else:
+        labels["soil"] = raw["soil"] if isinstance(raw.get("soil"), str) else "inline"
+    if vehicle is not None:
+        given = vehicle.model_dump(exclude_none=True)
+        data["vehicle"] = {**(data.get("vehicle") or {}), **given}
+        labels |= {f"vehicle_{k}": v for k, v in given.items()}
+    if spec.state == "estimated":
+        data["sensors"] = _sensors(data.get("sensors"), sensor, seed)
+        labels |= {"sensors": _sensors_label(data["sensors"]), "seed": seed}
+    if spec.duration_s is not None:
+        data["duration_s"] = _capped(data, spec.duration_s)
+    return Environment(data, labels)
 
 
 def _scenario_files(loaded: LoadedSpec) -> list[Path]:
