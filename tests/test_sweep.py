@@ -12,6 +12,7 @@ import os
 import shlex
 import signal
 import textwrap
+import time
 from pathlib import Path
 from typing import get_args
 
@@ -74,6 +75,9 @@ def test_a_sweep_on_two_worker_processes_equals_the_same_sweep_run_serially(
     assert len(table) == RUNS
     assert {"soil", "seed", "param.controller.gains.kx", "kx", "rms_position_error_m",
             "rms_estimate_position_error_m", "status", "reason"} <= set(table.columns)
+    by_seed = table.pivot_table(index=["config_id", "soil"], columns="seed",
+                                values="rms_estimate_position_error_m")
+    assert (by_seed[0] != by_seed[1]).all()  # each seed its own noise draw
     assert len(outcome.summary) == 2
     produced = set(flatten(json.loads((tmp_path / "out" / "runs" / f"{table['key'][0]}.json")
                                       .read_text())["metrics"]))
@@ -90,14 +94,18 @@ def test_a_worker_killed_mid_sweep_leaves_a_complete_table(client, serial, tmp_p
         if killed:
             return
         pids = client.run(os.getpid)
-        busy = [w for w, keys in client.processing().items() if keys]
+        for _ in range(100):  # a worker may be between two tasks: wait for one at work
+            busy = [w for w, keys in client.processing().items() if keys and w in pids]
+            if busy:
+                break
+            time.sleep(0.02)
         killed.append(pids[busy[0]])
         os.kill(killed[0], signal.SIGKILL)
 
     outcome = job.sweep(load_spec(spec_file(tmp_path)), tmp_path / "out", client,
                         show_progress=False, on_stored=kill_a_busy_worker)
     assert killed and killed[0] not in client.run(os.getpid).values()
-    assert outcome.stats.lost == 0 and outcome.stats.ran == RUNS
+    assert (outcome.stats.lost, outcome.stats.ran) == (0, RUNS), outcome.stats.line()
     assert len(outcome.table) == RUNS and outcome.table["key"].is_unique
     pd.testing.assert_frame_equal(results(outcome), results(serial), check_exact=True)
 
