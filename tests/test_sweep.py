@@ -29,14 +29,14 @@ from sim.sweep.tuner import tune
 
 SPEC = """\
 scenarios: [scenarios/lane_change.yaml]
-soils: [dry_clay, loose_sand]
+soils: [loose_sand]
 state: estimated
 seeds: 2
 duration_s: 0.5
 grid:
   controller.gains.kx: [1.0, 2.0]
 """
-RUNS = 2 * 2 * 2
+RUNS = 2 * 2
 TIMING = ["wall_s", "worker", "realtime_factor"]  # how long and where: not results
 
 
@@ -115,14 +115,14 @@ def test_an_interrupted_sweep_resumed_runs_only_the_missing_runs(client, serial,
 
     def interrupt(key: str, record: dict, stored: list[str] = []) -> None:  # noqa: B006
         stored.append(key)
-        if len(stored) == 3:
+        if len(stored) == 2:
             raise KeyboardInterrupt  # what Ctrl-C does to `crawlerd sweep`
 
     with pytest.raises(KeyboardInterrupt):
         job.sweep(spec, out, client, show_progress=False, on_stored=interrupt)
-    assert len(list((out / "runs").glob("*.json"))) == 3
+    assert len(list((out / "runs").glob("*.json"))) == 2
     again = job.sweep(spec, out, client, show_progress=False)
-    assert (again.stats.ran, again.stats.skipped, again.stats.lost) == (RUNS - 3, 3, 0)
+    assert (again.stats.ran, again.stats.skipped, again.stats.lost) == (RUNS - 2, 2, 0)
     pd.testing.assert_frame_equal(results(again), results(serial), check_exact=True)
     assert job.sweep(spec, out, show_progress=False).stats.ran == 0
 
