@@ -161,7 +161,7 @@ def snippet(best: dict[str, float]) -> str:
         *parents, leaf = dotted.split(".")
         for part in parents:
             node = node.setdefault(part, {})
-        node[leaf] = float(f"{value:.6g}")
+        node[leaf] = value
     return yaml.safe_dump(tree, sort_keys=False)
 
 
@@ -184,7 +184,7 @@ def tune(loaded: LoadedSpec, out: Path, client=None, show_progress: bool = True)
     tuner = Tuner(loaded, out, client)
     trials = tuner.search(show_progress)
     best_row = trials.loc[trials["objective"].idxmin()]
-    best = {k: float(best_row[k]) for k in tuner.tune.search}
+    best = {k: float(f"{best_row[k]:.6g}") for k in tuner.tune.search}  # as tuned.yaml has them
     held = tuner.compare(best)
     o = tuner.tune.objective
     label = f"p{round(100 * o.quantile)} {o.metric}"
@@ -208,5 +208,7 @@ def report_text(tuner: Tuner, best: dict, held: pd.DataFrame, label: str) -> str
         f"Objective: {label} over {len(tuner.train)} training runs per trial, "
         f"{tuner.tune.trials} trials (TPE, seed {tuner.tune.seed}).", "",
         "Tuned (`tuned.yaml`):", "", "```yaml", snippet(best).rstrip(), "```", "",
-        f"Held out ({len(tuner.held)} runs): {', '.join(held_names) or 'none'}", "",
+        f"Held out ({len(tuner.held)} runs): {', '.join(held_names) or 'none'}. Baseline: the "
+        f"spec's config ({tuner.loaded.spec.config or 'config/default.yaml'}) as it is. "
+        f"Errors in m.", "",
         "```", held.to_string(index=False), "```", "", "![convergence](convergence.png)", ""])
