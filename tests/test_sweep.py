@@ -23,8 +23,9 @@ from daemon import cli
 from daemon.config.yamlconf import ConfigError
 from sim.sweep import job
 from sim.sweep.execute import FAILED, OK, REFUSED, flatten
-from sim.sweep.runner import dask_client
+from sim.sweep.runner import dask_client, run_tasks
 from sim.sweep.spec import Metric, load_spec
+from sim.sweep.store import ResultStore
 from sim.sweep.tuner import tune
 
 SPEC = """\
@@ -125,6 +126,15 @@ def test_an_interrupted_sweep_resumed_runs_only_the_missing_runs(client, serial,
     assert (again.stats.ran, again.stats.skipped, again.stats.lost) == (RUNS - 2, 2, 0)
     pd.testing.assert_frame_equal(results(again), results(serial), check_exact=True)
     assert job.sweep(spec, out, show_progress=False).stats.ran == 0
+
+
+def test_runs_a_worker_cannot_do_are_lost_not_stored(client, tmp_path, capsys):
+    keyed = job.plan(load_spec(spec_file(tmp_path)))
+    store = ResultStore(tmp_path / "out")
+    stats = run_tasks(keyed, store, "0.0.0+other", client, show_progress=True)
+    assert (stats.lost, stats.ran) == (RUNS, 0)
+    assert not store.runs.exists()
+    assert "RuntimeError: worker runs crawlerd" in capsys.readouterr().err
 
 
 def test_a_refused_scenario_is_a_row_with_its_reason(tmp_path):

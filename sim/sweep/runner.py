@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import sys
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -109,9 +110,9 @@ def _on_cluster(todo: Keyed, code: str, client, stored, bar, stats: SweepStats) 
     bar.set_postfix(running=min(len(todo), threads), failed=0, lost=0)
     for future, result in as_completed(futures, with_results=True, raise_errors=False):
         key = future.key.removeprefix("crawlerd-run-")
-        if future.status == "error":
+        if future.status == "error":  # result: (type, exception, traceback)
             stats.lost += 1
-            bar.write(f"lost {key}: {type(result).__name__}: {result}")
+            bar.write(f"lost {key}: {result[0].__name__}: {result[1]}", file=sys.stderr)
         else:
             stored(key, tasks[key], result)
         future.release()
