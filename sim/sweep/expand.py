@@ -88,7 +88,9 @@ def configurations(loaded: LoadedSpec, base: CrawlerdConfig,
     for controller in spec.controllers or [base.controller.kind]:
         for point, draw in itertools.product(points, extra or draws):
             overrides = point | draw
-            config = checked_config(loaded, base_data, overrides | {"controller.kind": controller})
+            # controller.kind stays the base's: the run is given the controller apart, as
+            # `crawlerd evaluate --controller` is, so the printed command redoes it
+            config = checked_config(loaded, base_data, overrides)
             out.append(Configuration(f"c{len(out):03d}", controller, overrides, config))
     return out
 
