@@ -22,12 +22,15 @@ Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Scalar = bool | int | float | str | None
 ConfigKey = Annotated[str, Field(pattern=r"^[a-z_]+(\.[a-z_0-9]+)+$")]
-# metrics.json's keys, flattened (sim/lockstep/results.py, sim/lockstep/estimated.py)
+# metrics.json's keys, flattened (sim/lockstep/results.py, estimated.py, mission_score.py)
 Metric = Literal["rms_position_error_m", "max_position_error_m", "rms_heading_error_rad",
                  "final_position_error_m", "realtime_factor", "rms_estimate_position_error_m",
                  "rms_virtual_model_error_x_m", "rms_virtual_model_error_y_m",
                  "rms_virtual_model_error_tread_m", "gnss_rejected", "nees_pose_mean",
-                 "outage_drift_m", "outage_distance_m"]
+                 "outage_drift_m", "outage_distance_m", "newton_unconverged_steps",
+                 "newton_worst_residual", "cross_track_rms_m", "stop_position_error_m",
+                 "pivot_heading_overshoot_deg", "pivot_centre_drift_m", "time_to_complete_s",
+                 "path_speed_ratio"]
 SoilKey = Literal["cohesion_kpa", "friction_angle_deg", "shear_modulus_m", "sinkage_exponent",
                   "k_c_kn_per_m_n1", "k_phi_kn_per_m_n2"]
 
