@@ -22,10 +22,11 @@ from pydantic import Discriminator, Field, Tag, field_validator, model_validator
 from daemon.config.paths import config_dir
 from daemon.config.settings import setting
 from daemon.config.yamlconf import TAG_PREFIX, Strict, load
-from daemon.core.controllers import ControllerTuning, PurePursuitSettings
+from daemon.core.controllers import ControllerTuning
 from daemon.core.kinematics import VirtualModel
 from daemon.core.law import Gains, RestSettings
 from daemon.core.limiter import SetpointLimits
+from daemon.core.pursuit import PurePursuitSettings
 from daemon.core.rover_pivot import RoverPivotSettings
 from daemon.estimation.tuning import (
     ComplementaryGains,

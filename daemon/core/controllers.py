@@ -26,6 +26,7 @@ from typing import Protocol
 from daemon.core.kinematics import VirtualModel, crawler_speeds
 from daemon.core.law import Gains, RestSettings, TrackingErrors, VirtualRobotLaw
 from daemon.core.path import PathTrajectory
+from daemon.core.pursuit import PurePursuitSettings, carrot_curvature
 from daemon.core.rover_pivot import RoverPivotController, RoverPivotSettings
 from daemon.core.trajectory import DesiredState, SplineTrajectory
 from drivers.ports.geometry import to_body, wrap_angle
@@ -53,17 +54,6 @@ class VirtualRobotController:
         """A live reload: eq. 15's gains and eq. 15r's from the next cycle on."""
         self.law.gains = tuning.gains
         self.law.rest = tuning.rest
-
-
-@dataclass(frozen=True, slots=True)
-class PurePursuitSettings:
-    """Lookahead = speed × lookahead_time_s within [min, max]_lookahead_m, and the speed's
-    along-track correction: config `controller.pure_pursuit` (Nav2's defaults there)."""
-
-    lookahead_time_s: float
-    min_lookahead_m: float
-    max_lookahead_m: float
-    along_track_gain_per_s: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -132,12 +122,7 @@ class PurePursuitController:
         if now.speed_mps <= 0.0:
             return self._at_rest(now, pose)
         s = self.settings
-        lookahead = min(max(now.speed_mps * s.lookahead_time_s, s.min_lookahead_m),
-                        s.max_lookahead_m)
-        t_carrot = min(t + lookahead / now.speed_mps, self.trajectory.segment_span(t)[1])
-        carrot = self.trajectory.at(t_carrot)
-        x_l, y_l = to_body(carrot.x_m - pose.x_m, carrot.y_m - pose.y_m, pose.theta_rad)
-        curvature = 2.0 * y_l / max(x_l * x_l + y_l * y_l, 1e-6)
+        curvature = carrot_curvature(self.trajectory, t, now, pose, s)
         x_e, y_e = to_body(now.x_m - pose.x_m, now.y_m - pose.y_m, pose.theta_rad)
         speed = now.speed_mps + s.along_track_gain_per_s * x_e
         theta_e = wrap_angle(now.theta_rad - pose.theta_rad)

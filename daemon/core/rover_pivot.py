@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 from daemon.core.kinematics import VirtualModel
 from daemon.core.law import TrackingErrors
+from daemon.core.pursuit import carrot_curvature
 from daemon.core.trajectory import DesiredState
 from drivers.ports.geometry import to_body, wrap_angle
 from drivers.ports.samples import CrawlerSetpoint, Pose
@@ -140,11 +141,6 @@ class RoverPivotController:
                  x_e: float) -> tuple[float, float]:
         """(speed, turn rate) towards the pure-pursuit carrot."""
         p = self.pursuit
-        lookahead = min(max(now.speed_mps * p.lookahead_time_s, p.min_lookahead_m),
-                        p.max_lookahead_m)
-        t_carrot = min(t + lookahead / now.speed_mps, self.trajectory.segment_span(t)[1])
-        carrot = self.trajectory.at(t_carrot)
-        x_l, y_l = to_body(carrot.x_m - pose.x_m, carrot.y_m - pose.y_m, pose.theta_rad)
-        curvature = 2.0 * y_l / max(x_l * x_l + y_l * y_l, 1e-6)
+        curvature = carrot_curvature(self.trajectory, t, now, pose, p)
         speed = now.speed_mps + p.along_track_gain_per_s * x_e
         return speed, speed * curvature
