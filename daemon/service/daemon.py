@@ -43,6 +43,8 @@ log = logging.getLogger("crawlerd")
 
 AT_START_M = 0.1  # a first fix this close to the trajectory's start (or 3 σ) starts there
 RELEASE_TIMEOUT_S = 1.0  # after the stop: how long the drives may take to report at rest
+AT_REST_MPS = 5e-4  # a belt slower than this is at rest: the drives may be disabled
+SETTLE_TIMEOUT_S = 1.0  # how long zero is held for the belts to come to rest before that
 
 
 class StartError(RuntimeError):
@@ -246,10 +248,37 @@ class Daemon:
                 return
 
     def release_drives(self) -> None:
-        """Disable both drives, then stop them watching the daemon's heartbeat once at rest."""
+        """Hold zero until the belts are at rest, disable both drives, then stop them
+        watching the daemon's heartbeat. A disabled power stage lets its belt coast
+        (0x605C/0x605E): disabled while still turning, the vehicle would roll on."""
+        self.hold_until_at_rest()
         self.drives.disable()
         for kept in self.drives.release(RELEASE_TIMEOUT_S):
             log.warning("%s", kept)
+
+    def hold_until_at_rest(self) -> None:
+        """Zero setpoints, one per loop period, until both drives report a belt speed under
+        AT_REST_MPS or SETTLE_TIMEOUT_S passed (a drive that stopped reporting is not
+        waited for past it). Never raises: the disable comes next whatever happens here."""
+        period = self.config.loop.period_s
+        ticker = Ticker(period, self.clock)
+        deadline = self.clock() + SETTLE_TIMEOUT_S
+        try:
+            while True:
+                now, _, _ = ticker.wait()
+                sample = self.drives.poll()
+                if sample is not None and max(abs(sample.left_speed_mps),
+                                              abs(sample.right_speed_mps)) < AT_REST_MPS:
+                    return
+                if now > deadline:
+                    log.warning("the belts did not come to rest within %.1f s of the stop: "
+                                "disabling them moving", SETTLE_TIMEOUT_S)
+                    return
+                self.drives.send(ZERO)
+                self.drives.sync()
+                self.drives.heartbeat(now)
+        except Exception:
+            log.critical("holding the stop failed: disabling the drives", exc_info=True)
 
     def unrecovered_fault(self) -> str | None:
         """The cause of the last fault stop if tracking never resumed after it and it could
