@@ -15,7 +15,7 @@ DEFAULT = config_dir() / "default.yaml"
 
 
 def test_a_checker_that_does_not_answer_is_refused_in_its_time_and_replaced():
-    # its start (imports, on idle CPU only) may take long on a busy machine: not timed here
+    # its start (imports, at low priority) may take long on a busy machine: not timed here
     checker = ConfigChecker(timeout_s=120.0)
     try:
         assert checker.load(DEFAULT).loop.rate_hz == 1000.0  # started, answering
@@ -41,3 +41,23 @@ def test_a_refused_file_comes_back_as_a_config_error_naming_it(tmp_path):
             checker.load(bad)
     finally:
         checker.close()
+
+
+@pytest.mark.parametrize(("idle_only", "policy"),
+                         [(True, os.SCHED_IDLE), (False, os.SCHED_BATCH)])
+def test_the_checker_runs_below_the_loop_idle_or_batch_as_the_loop_is_normal_or_fifo(
+        idle_only, policy):
+    """Under a FIFO loop, SCHED_BATCH gets its share when other work saturates the machine
+    (the loop preempts it at once); under a normal-priority loop, idle CPU only. The child
+    takes its policy first thing (not waited for here: on a saturated machine an idle child
+    gets no CPU for its imports)."""
+    checker = ConfigChecker(idle_only=idle_only)
+    try:
+        checker.start()
+        pid = checker.proc.pid
+        deadline = time.monotonic() + 60.0
+        while os.sched_getscheduler(pid) != policy and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert os.sched_getscheduler(pid) == policy
+    finally:
+        checker.kill()

@@ -226,6 +226,43 @@ def test_a_reload_reaches_the_running_controller_through_retune(tmp_path, kind):
         rig.close()
 
 
+def test_the_loop_threads_part_of_a_reload_is_a_few_calls_that_convert_nothing(tmp_path):
+    """What the loop pays for a reload touching every live section (gains, limits, the
+    filter's noise): Plan.apply, the loop's retune and each component's, which assign
+    values the reload thread converted already. Counted, not timed: a count does not
+    change with the machine's load (the time it takes is `make bench`'s reload_stall_ratio)."""
+    import sys
+
+    from tests import bad_input as bi
+
+    old = load_config(write_config(tmp_path / "a.yaml"))
+    new = load_config(write_config(tmp_path / "b.yaml", **NEW_GAINS_EDIT,
+                                   **{"max_accel_mps2: 3.0": "max_accel_mps2: 2.0",
+                                      "gate_probability: 0.999": "gate_probability: 0.99"}))
+    plan = plan_reload(old, new)
+    assert isinstance(plan, Plan) and set(plan.tuning) == {"controller", "limits", "estimator"}
+    rig = bi.make_loop_rig(old)
+    calls: list[str] = []
+
+    def profile(frame, event, arg) -> None:
+        if event in ("call", "c_call"):
+            calls.append(getattr(arg, "__qualname__", None) or frame.f_code.co_qualname)
+
+    try:
+        rig.cycle()
+        sys.setprofile(profile)
+        try:
+            plan.apply(rig.loop)
+        finally:
+            sys.setprofile(None)
+        rig.cycle()
+    finally:
+        rig.close()
+    calls = calls[:-1]  # sys.setprofile's own call, counted on the way out
+    assert calls[:2] == ["Plan.apply", "ControlLoop.retune"], calls
+    assert len(calls) <= 8, calls  # retune of the controller, filter and limiter: no more
+
+
 def test_a_reload_reaches_either_estimator_through_retune(tmp_path):
     """The EKF takes the filter's part of the tuning, the direct method its gains."""
     from daemon.estimation.direct_model import DirectModelEstimator
@@ -372,18 +409,18 @@ def test_a_locked_key_and_a_bad_value_are_refused_and_the_old_gains_keep_acting(
     assert len(acting) > 10 and all(acting)
 
 
-def test_hundreds_of_reloads_in_a_real_time_run_cost_the_loop_little_cpu_each():
+def test_hundreds_of_reloads_in_a_real_time_run_are_each_applied_and_logged():
     """36 s of the demo: 1.5 s with a SIGHUP every 20 ms (the next one waits for the
     previous reload), the file flipping between two gain sets, then 0.5 s without, and so
     on. Every reload goes the whole way and is applied and logged: over 1,000 on an idle
-    machine; the checker runs at SCHED_BATCH nice 10, on idle CPU only, so with the
+    machine; the checker runs at SCHED_BATCH, below the loop, so with the
     machine's cores taken by other work fewer complete (617 seen at a load average of 4.8
-    on 2 cores), and the test asks for 200. What the loop thread pays for one is its CPU
-    time in the plan's retunes: a few attribute assignments (94 µs at most seen under that
-    load), held under a quarter of the 1 ms period. Thread CPU time does not grow with
-    other processes' load, so the bound holds on a busy machine; whether the reloading
-    blocks stall more often than the quiet ones depends on that load, and is
-    `make bench`'s reload_stall_ratio (side by side, in one run)."""
+    on 2 cores), and the test asks for 200. What the loop thread pays for one is counted in
+    test_the_loop_threads_part_of_a_reload_is_a_few_calls_that_convert_nothing; its CPU
+    time is printed here, not bounded (94 µs at most under a load of 4.8, 492 µs seen in
+    a fresh-clone run beside other tests: a thread's CPU time is not load-free on a
+    virtual machine); whether the reloading blocks stall more often than the quiet ones
+    is `make bench`'s reload_stall_ratio (side by side, in one run)."""
     from tests.reload_load import run
 
     figures = run(duration_s=36.0, every_s=0.020, block_s=1.5, quiet_s=0.5)
@@ -391,7 +428,6 @@ def test_hundreds_of_reloads_in_a_real_time_run_cost_the_loop_little_cpu_each():
     assert figures["failure"] is None
     assert figures["reloads_applied"] >= 200 and figures["reloads_refused"] == 0
     assert figures["reload_log_lines"] == 3 * figures["reloads_applied"]
-    assert 0 < figures["apply_cpu_max_us"] <= 250.0
 
 
 def test_crawlerd_run_reloads_on_sighup_and_restores_the_handler_after(tmp_path):

@@ -2,13 +2,20 @@
 (daemon/reload/sighup.py), and the daemon's handle on it.
 
 It exists so that the YAML parse and pydantic never hold the daemon's GIL, which the loop
-needs every period. It goes to SCHED_IDLE before importing anything heavy, so neither its
-start (numpy, scipy, pydantic: about 1.5 s of CPU) nor a parse takes CPU the loop could
-use: with SCHED_BATCH at nice 10 instead, 60 reloads a second on a saturated two-core
-machine raised the loop's deadline misses by half; under SCHED_IDLE they did not change
-(tests/reload_load.py). A reload then waits for idle CPU: milliseconds, unless the
-machine has none. One request per line: a JSON path in; `C` + the config as JSON,
-or `E` + the refusal text as a JSON string, out. It ends when its stdin closes.
+needs every period. It lowers its priority before importing anything heavy (its start:
+numpy, scipy, pydantic, about 1.5 s of CPU), so neither that nor a parse takes CPU the loop
+could use:
+
+- the loop at SCHED_FIFO (`loop.realtime_priority` > 0): SCHED_BATCH, nice 0. The loop and
+  its helper threads preempt it at once; it still gets a fair share of a machine saturated
+  by other work (two busy loops beside the daemon left it no CPU under SCHED_IDLE and 5 %
+  of a core at nice 10: its start took 30 s, and reloads timed out);
+- the loop at normal priority: SCHED_IDLE, on what the machine leaves idle (at SCHED_BATCH
+  nice 10, 60 reloads a second on a saturated two-core machine raised such a loop's misses
+  by half; under SCHED_IDLE they did not change, tests/reload_load.py).
+
+One request per line: a JSON path in; `C` + the config as JSON, or `E` + the refusal text
+as a JSON string, out. It ends when its stdin closes.
 """
 
 from __future__ import annotations
@@ -28,20 +35,24 @@ if TYPE_CHECKING:
 # How long a reload waits for the checker's answer: a parse takes milliseconds of idle CPU,
 # its start about 1.5 s; past this the machine has none to give, and the reload is refused.
 CHECK_TIMEOUT_S = 30.0
+IDLE, BATCH = "idle", "batch"  # the child's scheduling (module doc), its argument
 
 
 class ConfigChecker:
     """The daemon's side: start the child, ask it for one file at a time."""
 
-    def __init__(self, timeout_s: float = CHECK_TIMEOUT_S) -> None:
+    def __init__(self, timeout_s: float = CHECK_TIMEOUT_S, *, idle_only: bool = False) -> None:
+        """`idle_only`: SCHED_IDLE (the loop runs at normal priority); else SCHED_BATCH."""
         self.proc: subprocess.Popen[str] | None = None
         self.timeout_s = timeout_s
+        self.policy = IDLE if idle_only else BATCH
 
     def start(self) -> None:
         env = {k: v for k, v in os.environ.items()
                if k not in ("NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID")}
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "daemon.reload.checker"], stdin=subprocess.PIPE,
+            [sys.executable, "-m", "daemon.reload.checker", self.policy],
+            stdin=subprocess.PIPE,
             stdout=subprocess.PIPE, text=True, bufsize=1, env=env)
 
     def load(self, path: Path) -> CrawlerdConfig:
@@ -66,8 +77,8 @@ class ConfigChecker:
         if answer is None:
             self.kill()
             raise ConfigError(f"{path}: the config checker did not answer within "
-                              f"{self.timeout_s:g} s (it runs on idle CPU only, and the "
-                              "machine had none); retried on the next reload")
+                              f"{self.timeout_s:g} s (it runs at low priority, and the machine "
+                              "had no CPU for it); retried on the next reload")
         if not answer:
             self.close()
             raise ConfigError(f"{path}: the config checker process ended; retried on the "
@@ -104,16 +115,17 @@ class ConfigChecker:
             proc.stdout.close()
 
 
-def _lowest_priority() -> None:
-    """The checker must never take a core from the loop: SCHED_IDLE, it runs on what the
-    machine leaves idle (a parent under SCHED_FIFO would otherwise hand its policy down)."""
+def _low_priority(policy: str) -> None:
+    """The checker must never take a core from the loop (module doc); a parent thread under
+    SCHED_FIFO would otherwise hand its policy down."""
     with contextlib.suppress(OSError, AttributeError):
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        idle = os.SCHED_BATCH if policy == BATCH else os.SCHED_IDLE
+        os.sched_setscheduler(0, idle, os.sched_param(0))
 
 
-def serve_checks() -> None:
+def serve_checks(policy: str) -> None:
     """The child's side: answer each request line until stdin closes (the daemon ended)."""
-    _lowest_priority()
+    _low_priority(policy)
     from daemon.config.schema import load_config
     from daemon.config.yamlconf import ConfigError
 
@@ -129,4 +141,4 @@ def serve_checks() -> None:
 
 
 if __name__ == "__main__":
-    serve_checks()
+    serve_checks(sys.argv[1] if len(sys.argv) > 1 else IDLE)

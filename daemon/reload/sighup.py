@@ -6,7 +6,8 @@ Three parties:
 - a child process (daemon/reload/checker.py) reads and validates the file on request: the
   YAML parse and pydantic run there, never holding this process's GIL, which the loop
   needs every period (in-process, a parse held it for milliseconds at a time). It runs
-  under SCHED_IDLE, so on a busy machine it does not take CPU from the loop either;
+  at low priority (its module doc), so on a busy machine it does not take CPU from the
+  loop either;
 - the reload thread of this process waits for SIGHUP, asks the child, plans the reload
   (about 0.15 ms of Python: the child's JSON back into the config model, 30 µs; a diff of
   the changed sections' dumps; their conversion, the filter's 15 µs) and offers the
@@ -109,7 +110,7 @@ class Reloader:
         self.path = path
         self.started = self.running = started
         self.slot = slot
-        self.checker = ConfigChecker()
+        self.checker = ConfigChecker(idle_only=started.loop.realtime_priority == 0)
         self.accepted = self.refused = self.unchanged = 0
         self.last_applied_s: float | None = None
         # (answer from the checker, applied by the loop, logged) of the last accepted

@@ -63,6 +63,9 @@ from drivers.ports.samples import CrawlerSetpoint, TrackSample
 
 _WALK_RESEND_S = 0.01  # resend the walk's controlword if no state change came back
 log = logging.getLogger("crawlerd.drives")
+# canopen's refusals of an answer that is not to the request sent (drivers: _sdo)
+STALE_ANSWER = ("Unexpected response", "Node returned a value for")
+STALE_RETRIES = 3
 _NOT_AT_REST = frozenset({State.OPERATION_ENABLED, State.QUICK_STOP_ACTIVE,
                           State.FAULT_REACTION_ACTIVE, State.UNKNOWN})
 """A drive in these may still move (UNKNOWN: no statusword yet): release() keeps watching."""
@@ -651,17 +654,27 @@ class CanopenTrackDrives(TrackDrives):
 
     def _sdo(self, drive: _Drive, deadline: float, what: str,
              call: Callable[..., bytes | None], *args: object) -> bytes:
-        if time.monotonic() > deadline:
-            raise DriveConfigError(drive.node_id, str(drive.state),
-                                   f"bring-up timed out before {what}")
-        try:
-            return call(*args) or b""
-        except SdoAbortedError as exc:
-            raise DriveConfigError(drive.node_id, str(drive.state),
-                                   f"{what} refused: {exc}") from exc
-        except SdoCommunicationError as exc:
-            raise DriveConfigError(drive.node_id, str(drive.state),
-                                   f"{what}: no SDO answer ({exc})") from exc
+        """One SDO transfer. A late answer to an earlier request (one that timed out while the
+        drive was booting or starved of CPU) reaches the request after it; canopen refuses
+        it by its command or index (the transfer is not taken for another's), and the
+        request is asked again, up to STALE_RETRIES times, within the bring-up deadline."""
+        attempt = 0
+        while True:
+            if time.monotonic() > deadline:
+                raise DriveConfigError(drive.node_id, str(drive.state),
+                                       f"bring-up timed out before {what}")
+            try:
+                return call(*args) or b""
+            except SdoAbortedError as exc:
+                raise DriveConfigError(drive.node_id, str(drive.state),
+                                       f"{what} refused: {exc}") from exc
+            except SdoCommunicationError as exc:
+                attempt += 1
+                if attempt > STALE_RETRIES or not str(exc).startswith(STALE_ANSWER):
+                    raise DriveConfigError(drive.node_id, str(drive.state),
+                                           f"{what}: no SDO answer ({exc})") from exc
+                log.info("drive node %d: %s: a late answer to an earlier request (%s); "
+                         "asking again", drive.node_id, what, exc)
 
     def _walk(self, deadline: float) -> None:
         """Controlword steps until both drives report operation enabled (TPDO2).
