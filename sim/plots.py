@@ -3,6 +3,7 @@ time, virtual model (the offline evaluation); paths, true error and loop timing 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -10,7 +11,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from daemon.telemetry.plot import MODEL_STYLES, finish, path_axes, timing_histogram, write_png
-from drivers.ports.geometry import position_error_m
+from sim.hardware.truth_trace import true_errors
 from sim.lockstep.results import RunResult
 
 
@@ -61,15 +62,10 @@ def plot_demo(daemon, truth, records, path: Path) -> None:
     ax_path.plot([e.pose.x_m for e in est], [e.pose.y_m for e in est], lw=0.8, ls=":",
                  label="daemon's estimate")
     path_axes(ax_path, "paths")
-    err_t, err = [], []
-    for s in truth:
-        t = traj.start_s + s.t_s - start
-        if traj.start_s <= t <= traj.end_s:
-            d = traj.at(t)
-            err_t.append(t)
-            err.append(position_error_m(d.x_m, d.y_m, s.pose.x_m, s.pose.y_m))
-    ax_err.plot(err_t, err, lw=1.2)
-    ax_err.set(title="position error of the true vehicle", xlabel="t [s]", ylabel="[m]")
+    errors = true_errors(records, truth, math.inf)
+    ax_err.plot([t - start for t, _ in errors], [e for _, e in errors], lw=1.2)
+    ax_err.set(title="position error of the true vehicle", xlabel="t since start [s]",
+               ylabel="[m]")
     jitter = daemon.stats.jitter
     timing_histogram(ax_time, jitter.bins, "lateness")
     ax_time.set(title=f"period jitter (p99 {jitter.percentile(0.99):.0f} µs)",

@@ -368,10 +368,11 @@ def suite_config() -> CrawlerdConfig:
 
 
 def run_suite(config: CrawlerdConfig | None = None, only: set[str] | None = None) -> list[dict]:
-    """Every case; a case that could not start (the vehicle was not tracking at speed) or
-    whose fault was never seen (another stop came first and the fault cleared meanwhile:
-    on a loaded machine a starved in-process simulator stops its TPDOs for real) is run
-    once more in a fresh demo; its record then says `"attempt": 2` and keeps what the first
+    """Every case; a case that could not start (the vehicle was not tracking at speed), whose
+    fault was never seen, or whose first reaction was to another fault (another stop came
+    first, and the fault was seen late or cleared meanwhile: on a loaded machine a starved
+    in-process simulator stops its TPDOs for real) is run once more in a fresh demo; its
+    record then says `"attempt": 2` and keeps what the first
     attempt saw in `first_attempt`, with the `cause` it names (None: it names none, and
     tests/test_fault_matrix.py fails)."""
     config = config or suite_config()
@@ -380,7 +381,7 @@ def run_suite(config: CrawlerdConfig | None = None, only: set[str] | None = None
     results = _run_batches(config, recoverable, final, only)
 
     def failed(r: dict) -> bool:
-        return "error" in r or r["detected_after_ms"] is None
+        return "error" in r or r["detected_after_ms"] is None or preempted(r)
 
     again = {r["fault"] for r in results if failed(r)}
     if again:
@@ -390,6 +391,13 @@ def run_suite(config: CrawlerdConfig | None = None, only: set[str] | None = None
                    for r in _run_batches(config, recoverable, final, again)}
         results = [retried.get(r["fault"], r) if failed(r) else r for r in results]
     return results
+
+
+def preempted(record: dict) -> bool:
+    """The daemon's first reaction after the injection was to a fault other than the one
+    injected (not one of the detectors that saw it): its timing measures that other fault."""
+    reaction = record.get("first_reaction") or ""
+    return bool(reaction) and not any(name in reaction for name in record["detected_as"])
 
 
 def first_attempt(record: dict) -> dict:

@@ -64,6 +64,10 @@ def _configs(folder: Path, scenario: Path) -> tuple[Path, Path, Path]:
         "scenario: scenarios/s_curve.yaml", f"scenario: {scenario}").replace(
         # a busy machine must not quick-stop the drives mid-run: that ends the run
         "consumer_timeout_s: 0.3 ", "consumer_timeout_s: 2.0 ")
+    # nor stop the run on the in-process simulator's TPDO1 gaps: with two busy processes
+    # beside it, one of 18-19 ms now and then ended it (drive_feedback_lost, 18 ms default)
+    assert "\nsafety:" not in text
+    text += "safety:\n  feedback_timeout_s: 0.1\n"
     a, b = folder / "a.yaml", folder / "b.yaml"
     a.write_text(text)
     b.write_text(text.replace("kx: 1.0 ", "kx: 1.5 ").replace("ky: 1.0\n", "ky: 1.4\n")

@@ -176,12 +176,31 @@ def test_a_run_that_raises_is_a_row_with_its_reason(tmp_path):
      "controller.gains.ky"),
     ("scenarios: [scenarios/s_curve.yaml]\nmetrics:\n  - rms_position_error_m\n  - rms_cm\n",
      4, "metrics.1"),
+    ("scenarios: [scenarios/s_curve.yaml]\ntune:\n  search:\n"
+     "    controller.gains.kx: {low: 0.2, high: 10}\n"
+     "  objective: {metric: path_speed_ratio}\n", 5, "tune.objective.metric"),
 ])
 def test_a_spec_error_names_the_file_the_line_and_the_key(tmp_path, text, line, key):
     path = spec_file(tmp_path, text)
     with pytest.raises(ConfigError) as err:
         job.plan(load_spec(path))
     assert f"{path}:{line}:" in str(err.value) and key in str(err.value)
+
+
+def test_the_summary_takes_p90_and_worst_from_each_metrics_bad_end():
+    """An error's worst is its largest value; path_speed_ratio's (1: as fast as planned) is
+    its smallest, and its p90 the value 90 % of the runs beat."""
+    from sim.sweep.summary import summarise
+
+    table = pd.DataFrame({"key": list("abcdefghij"), "config_id": "c", "configuration": "c",
+                          "status": OK, "rms_position_error_m": [0.01 * k for k in range(1, 11)],
+                          "path_speed_ratio": [1.0 - 0.05 * k for k in range(10)]})
+    (row,) = summarise(table).to_dict("records")
+    assert row["rms_position_error_m_worst"] == pytest.approx(0.10)
+    assert row["rms_position_error_m_p90"] == pytest.approx(0.091)
+    assert row["path_speed_ratio_worst"] == pytest.approx(0.55)
+    assert row["path_speed_ratio_p90"] == pytest.approx(0.595)
+    assert row["path_speed_ratio_median"] == pytest.approx(0.775)
 
 
 def test_the_printed_evaluate_command_redoes_the_run_exactly(serial, tmp_path, capsys):

@@ -9,7 +9,6 @@ scoring never takes a lock on the daemon's loop. SIGHUP re-reads the config file
 
 from __future__ import annotations
 
-import bisect
 import json
 import logging
 import math
@@ -34,13 +33,13 @@ from daemon.runtime.loop import CycleRecord
 from daemon.runtime.scheduling import GIL_SWITCH_S, realtime
 from daemon.service.daemon import Daemon
 from daemon.telemetry.writer import open_telemetry
-from drivers.ports.geometry import position_error_m
 from sim.commands.sim_process import make_vehicle
 from sim.hardware.autopilot import MavlinkEmitter
 from sim.hardware.bus_monitor import BusMonitor
 from sim.hardware.realtime import run_realtime
 from sim.hardware.shared_bus import split_bus
 from sim.hardware.simulated import SimulatedVehicle, VehicleTruth, compile_plant
+from sim.hardware.truth_trace import true_errors
 from sim.plant.vehicle import TrackedVehicle
 from sim.scenario.files import Scenario, load_scenario
 
@@ -69,23 +68,9 @@ MISSION_SLACK_S = 10.0  # a mission's demo: cut off at 2 × its plan + this, in 
 
 def score(records: list[CycleRecord], truth: list[VehicleTruth], until_s: float
           ) -> dict[str, float]:
-    """Position error |p_o − p_od| of the true vehicle over the tracking window: against the
-    desired pose the loop commanded at each recorded cycle, since the trajectory's clock
-    pauses while the vehicle is stopped and runs slower while degraded (a 2 % GNSS dropout
-    degrades it for a period now and then), so the wall clock's desired pose is not the
-    one the vehicle was told to be at. The truth is interpolated to the cycle's time."""
-    times = [s.t_s for s in truth]
-    errors = []
-    for r in records:
-        d = r.desired
-        i = bisect.bisect_left(times, r.t_s)
-        if d is None or r.t_s > until_s or not 0 < i < len(truth):
-            continue
-        a, b = truth[i - 1], truth[i]
-        w = (r.t_s - a.t_s) / (b.t_s - a.t_s) if b.t_s > a.t_s else 1.0
-        x = a.pose.x_m + w * (b.pose.x_m - a.pose.x_m)
-        y = a.pose.y_m + w * (b.pose.y_m - a.pose.y_m)
-        errors.append(position_error_m(d.x_m, d.y_m, x, y))
+    """RMS and max position error |p_o − p_od| of the true vehicle over the tracking window
+    (sim/plots.py true_errors: against the desired pose of each cycle)."""
+    errors = [e for _, e in true_errors(records, truth, until_s)]
     if not errors:
         return {"rms_position_error_m": math.nan, "max_position_error_m": math.nan}
     return {"rms_position_error_m": math.sqrt(sum(e * e for e in errors) / len(errors)),

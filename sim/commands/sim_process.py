@@ -50,10 +50,16 @@ def make_vehicle(scenario: Scenario, sensors: SensorSetup, left_bus: can.BusABC,
                  seed: int | None = None, attitude_rate_hz: float = 0.0,
                  clock: Callable[[], float] | None = None) -> SimulatedVehicle:
     """The scenario's vehicle on its soil at the origin, its drives' encoders those of the
-    sensor setup, noise from `seed` (default: the setup's own seed). `clock`: the real-time
+    sensor setup, noise from `seed` (default: the setup's own seed), the scenario's GNSS
+    outages counted from t0_s (the vehicle's start) as lockstep counts them from the
+    trajectory's start. `clock`: the real-time
     clock the vehicle is stepped on, read by the drives when they take a frame off the bus
     (None in lockstep, where a step takes no time on its clock)."""
     rng = np.random.default_rng(sensors.seed if seed is None else seed)
+    # the scenario's outages are in its trajectory's time (lockstep); here, from t0_s on
+    shift = t0_s - scenario.trajectory.start_s
+    sensors = sensors.model_copy(update={"gnss_outages": tuple(
+        (start + shift, end + shift) for start, end in sensors.gnss_outages)})
     suite = SensorSuite(sensors, 0.001, t0_s, rng)
     left = DriveEmulator(left_bus, left_node_id, drive_units(sensors.encoders, invert_left),
                          clock)

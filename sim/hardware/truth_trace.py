@@ -14,12 +14,15 @@ is the world time the simulator has skipped so far because it fell behind real t
 
 from __future__ import annotations
 
+import bisect
 import csv
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import TextIO
 
+from drivers.ports.geometry import position_error_m
 from sim.hardware.simulated import SimulatedVehicle
 
 DEFAULT_PERIOD_S = 0.01
@@ -74,3 +77,25 @@ def read_truth(path: Path) -> list[TruthRow]:
         reader = csv.DictReader(f)
         return [TruthRow(*(float(r[c]) for c in COLUMNS[:6]), r["left_state"], r["right_state"],
                          float(r["frozen_s"])) for r in reader]
+
+
+def true_errors(records: Sequence, truth: Sequence, until_s: float) -> list[tuple[float, float]]:
+    """(cycle time, |p_o − p_od|) of the true vehicle for each recorded cycle with a desired
+    pose, up to until_s: against the pose the loop commanded at that cycle, since the
+    trajectory's clock pauses while the vehicle is stopped and runs slower while degraded
+    (a GNSS gap), so the wall clock's desired pose is not the one the vehicle was told to
+    be at (against it, every degraded spell left a lasting step in the plotted error). The
+    truth is interpolated to the cycle's time."""
+    times = [s.t_s for s in truth]
+    out = []
+    for r in records:
+        d = r.desired
+        i = bisect.bisect_left(times, r.t_s)
+        if d is None or r.t_s > until_s or not 0 < i < len(truth):
+            continue
+        a, b = truth[i - 1], truth[i]
+        w = (r.t_s - a.t_s) / (b.t_s - a.t_s) if b.t_s > a.t_s else 1.0
+        x = a.pose.x_m + w * (b.pose.x_m - a.pose.x_m)
+        y = a.pose.y_m + w * (b.pose.y_m - a.pose.y_m)
+        out.append((r.t_s, position_error_m(d.x_m, d.y_m, x, y)))
+    return out

@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import Discriminator, Field, Tag, model_validator
+from pydantic import Discriminator, Field, Tag, field_validator, model_validator
 
 from daemon.config.paths import config_dir
 from daemon.config.trajectory_file import read_yaml
@@ -31,6 +31,9 @@ Metric = Literal["rms_position_error_m", "max_position_error_m", "rms_heading_er
                  "newton_worst_residual", "cross_track_rms_m", "stop_position_error_m",
                  "pivot_heading_overshoot_deg", "pivot_centre_drift_m", "time_to_complete_s",
                  "path_speed_ratio"]
+HIGHER_IS_BETTER = frozenset({"path_speed_ratio"})
+"""Metrics where a larger value is the better run (1: the mission as fast as planned); every
+other metric is an error or a count, smaller is better."""
 SoilKey = Literal["cohesion_kpa", "friction_angle_deg", "shear_modulus_m", "sinkage_exponent",
                   "k_c_kn_per_m_n1", "k_phi_kn_per_m_n2"]
 
@@ -95,10 +98,19 @@ class RandomConfigs(Strict):
 
 
 class Objective(Strict):
-    """The tuner's robust objective: this quantile of this metric over the training runs."""
+    """The tuner's robust objective: this quantile of this metric over the training runs,
+    minimised: an error or a count, not a HIGHER_IS_BETTER metric."""
 
     metric: Metric = "rms_position_error_m"
     quantile: Annotated[float, Field(ge=0, le=1)] = 0.9
+
+    @field_validator("metric")
+    @classmethod
+    def _an_error(cls, metric: str) -> str:
+        if metric in HIGHER_IS_BETTER:
+            raise ValueError(f"{metric} is better when higher; the tuner minimises its "
+                             "objective: choose an error or a count")
+        return metric
 
 
 class Holdout(Strict):

@@ -11,6 +11,7 @@ import pandas as pd
 import yaml
 
 from sim.sweep.execute import OK
+from sim.sweep.spec import HIGHER_IS_BETTER
 from sim.sweep.store import ResultStore
 
 STATS = {"median": 0.5, "p90": 0.9}
@@ -30,7 +31,8 @@ def metric_columns(table: pd.DataFrame) -> list[str]:
 
 def summarise(table: pd.DataFrame) -> pd.DataFrame:
     """One row per configuration: runs, runs not ok, and median/p90/worst of each metric
-    over its ok runs (worst = the largest: every metric here is an error or a count)."""
+    over its ok runs, p90 and worst from the metric's bad end (the largest error or count;
+    the smallest of a HIGHER_IS_BETTER metric: its p90 is the value 90 % of runs beat)."""
     ok = table[table["status"] == OK]
     metrics = metric_columns(ok) if len(ok) else []
     rows = []
@@ -41,10 +43,18 @@ def summarise(table: pd.DataFrame) -> pd.DataFrame:
         for m in metrics:
             values = good[m].dropna()
             for name, q in STATS.items():
-                row[f"{m}_{name}"] = float(values.quantile(q)) if len(values) else float("nan")
-            row[f"{m}_worst"] = float(values.max()) if len(values) else float("nan")
+                row[f"{m}_{name}"] = bad_end(values, m, q)
+            row[f"{m}_worst"] = bad_end(values, m, 1.0)
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def bad_end(values: pd.Series, metric: str, q: float) -> float:
+    """The q-quantile counted from the metric's bad end (q = 1: the worst value): of the
+    values themselves for an error or a count, of their negation if higher is better."""
+    if not len(values):
+        return float("nan")
+    return float(values.quantile(1.0 - q if metric in HIGHER_IS_BETTER else q))
 
 
 def text(summary: pd.DataFrame) -> str:

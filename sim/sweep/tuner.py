@@ -30,6 +30,7 @@ from sim.sweep.keys import code_version
 from sim.sweep.runner import run_tasks
 from sim.sweep.spec import LoadedSpec
 from sim.sweep.store import ResultStore
+from sim.sweep.summary import bad_end
 
 FAILED_OBJECTIVE = 1e3  # what a trial with a run not ok scores: worse than any real error (m)
 
@@ -59,9 +60,10 @@ def split(loaded: LoadedSpec, envs: list[Environment]) -> tuple[list[Environment
 
 
 def objective(table: pd.DataFrame, metric: str, quantile: float) -> float:
+    """What the tuner minimises: the metric's quantile (an error: Objective)."""
     if len(table) == 0 or (table["status"] != OK).any():
         return FAILED_OBJECTIVE
-    return float(table[metric].quantile(quantile))
+    return bad_end(table[metric], metric, quantile)
 
 
 class Tuner:
@@ -138,8 +140,9 @@ class Tuner:
                 ok = t[t["status"] == OK][o.metric]
                 rows.append({"runs": name, "gains": c.config_id, "n": len(t),
                              "not_ok": int((t["status"] != OK).sum()),
-                             "median": ok.median(), quantile_column(o.quantile):
-                             objective(t, o.metric, o.quantile), "worst": ok.max(),
+                             "median": ok.median(),
+                             quantile_column(o.quantile): bad_end(ok, o.metric, o.quantile),
+                             "worst": bad_end(ok, o.metric, 1.0),
                              **_gains(c)})
         return pd.DataFrame(rows)
 

@@ -1,0 +1,68 @@
+"""A GNSS gap in the real-time demo (issue 12 item 8): no lasting step in the true error.
+
+`make demo` on a busy machine showed the plotted error of the true vehicle stepping up by
+~1.7 cm at each 0.3 s GNSS gap and staying there. The vehicle was not off its path: while
+degraded the trajectory's clock runs at `degraded_speed_ratio` (the vehicle slows down and
+its desired pose with it), and the plot took the desired pose from the wall clock, which
+does not slow down. The error is taken against the pose the loop commanded at each cycle
+(sim/hardware/truth_trace.py true_errors), as the summary's figures always were.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import threading
+import time
+
+from sim.hardware.truth_trace import true_errors
+from tests.fault_suite import Rig, circle_laps, suite_config
+
+GAP_S = 0.5  # the fix stream stops: gnss_lost after the default 0.3 s timeout, then degraded
+BEFORE_S, SETTLE_S, AFTER_S = 2.0, 2.5, 2.0
+
+
+def test_a_gnss_gap_in_the_real_time_demo_leaves_no_lasting_step_in_the_true_error():
+    rig = Rig(suite_config(), circle_laps(20.0))
+    records = []
+    gap = {}
+
+    def on_cycle(record) -> None:
+        records.append(record)
+        rig.on_cycle(record)
+
+    def operator() -> None:
+        """At speed on the circle for 4 s, the GNSS off for GAP_S, then the error settles."""
+        try:
+            while not rig.daemon.stop_requested.is_set() and rig.daemon.stats.cycles < 6000:
+                time.sleep(0.01)
+            gap["start"] = time.monotonic()
+            rig.vehicle.set_gnss_output(False)
+            time.sleep(GAP_S)
+            rig.vehicle.set_gnss_output(True)
+            gap["end"] = time.monotonic()
+            time.sleep(SETTLE_S + AFTER_S)
+        finally:
+            rig.daemon.stop_requested.set()
+
+    try:
+        rig.daemon.bring_up()
+        rig.daemon.wait_for_sensors()
+        side = threading.Thread(target=operator, name="gnss-gap", daemon=True)
+        side.start()
+        rig.daemon.run(on_cycle)
+        side.join(timeout=5)
+    finally:
+        rig.close()
+    causes = [e.cause for e in rig.events()]
+    assert any(c.startswith("gnss_lost") for c in causes), causes  # the gap was seen
+    assert "degraded" in rig.states_seen and "stopping" not in rig.states_seen
+    errors = true_errors(records, rig.truth(), math.inf)
+    start, end = gap["start"], gap["end"]
+    before = [e for t, e in errors if start - BEFORE_S <= t < start]
+    after = [e for t, e in errors if end + SETTLE_S <= t < end + SETTLE_S + AFTER_S]
+    assert len(before) > 1000 and len(after) > 1000
+    print(f"true error before the gap {statistics.mean(before) * 100:.2f} cm, "
+          f"after {statistics.mean(after) * 100:.2f} cm")
+    # a lasting step would be the trajectory's lag: the degraded spell's (1 - 0.5) x 0.3 m/s
+    assert statistics.mean(after) <= statistics.mean(before) + 0.005
