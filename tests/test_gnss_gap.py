@@ -15,6 +15,7 @@ import statistics
 import threading
 import time
 
+from daemon.safety.states import State
 from sim.hardware.truth_trace import true_errors
 from tests.fault_suite import Rig, circle_laps, suite_config
 
@@ -22,8 +23,17 @@ GAP_S = 0.5  # the fix stream stops: gnss_lost after the default 0.3 s timeout, 
 BEFORE_S, SETTLE_S, AFTER_S = 2.0, 2.5, 2.0
 
 
+def gap_config():
+    """The shipped defaults (the 0.3 s GNSS timeout, degraded at half speed), but a drive
+    feedback timeout that rides out the in-process simulator's rare TPDO1 gaps on a busy
+    machine (18-19 ms seen with two busy processes beside it): this test is about the GNSS."""
+    config = suite_config()
+    return config.model_copy(update={"safety": config.safety.model_copy(
+        update={"feedback_timeout_s": 0.1})})
+
+
 def test_a_gnss_gap_in_the_real_time_demo_leaves_no_lasting_step_in_the_true_error():
-    rig = Rig(suite_config(), circle_laps(20.0))
+    rig = Rig(gap_config(), circle_laps(20.0))
     records = []
     gap = {}
 
@@ -54,11 +64,13 @@ def test_a_gnss_gap_in_the_real_time_demo_leaves_no_lasting_step_in_the_true_err
         side.join(timeout=5)
     finally:
         rig.close()
-    causes = [e.cause for e in rig.events()]
-    assert any(c.startswith("gnss_lost") for c in causes), causes  # the gap was seen
-    assert "degraded" in rig.states_seen and "stopping" not in rig.states_seen
-    errors = true_errors(records, rig.truth(), math.inf)
     start, end = gap["start"], gap["end"]
+    events = [e for e in rig.events() if e.t_s >= start - BEFORE_S]
+    assert any(e.target is State.DEGRADED and e.cause.startswith("gnss_lost")
+               and start <= e.t_s <= end + 0.1 for e in events), events  # the gap was seen
+    stops = [e for e in events if e.target is State.STOPPING]
+    assert [e.cause for e in stops] == ["stop requested"], stops  # only the run's end
+    errors = true_errors(records, rig.truth(), math.inf)
     before = [e for t, e in errors if start - BEFORE_S <= t < start]
     after = [e for t, e in errors if end + SETTLE_S <= t < end + SETTLE_S + AFTER_S]
     assert len(before) > 1000 and len(after) > 1000

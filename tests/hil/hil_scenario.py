@@ -477,7 +477,14 @@ def main(argv: list[str] | None = None) -> int:
                         help="s of tracking before the kill (the s-curve is at speed by 2 s)")
     parser.add_argument("--kill-margin", type=float, default=0.3,
                         help="s allowed beyond heartbeat timeout + quick-stop ramp")
-    summary = run(parser.parse_args(argv))
+    args = parser.parse_args(argv)
+    # The logger stops on SIGINT (it closes its file on Ctrl-C). A run started in the
+    # background of a script (`make test &`: SIGINT ignored, as POSIX has it for
+    # asynchronous lists) hands SIG_IGN down through every exec, Python then installs no
+    # KeyboardInterrupt, and the logger never stopped. A handled SIGINT is reset to the
+    # default in each child at exec, where Python turns it into KeyboardInterrupt.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    summary = run(args)
     for failure in summary["failures"]:
         print(f"FAIL: {failure}")
     print("hil: PASSED" if summary["passed"] else "hil: FAILED")
