@@ -135,6 +135,26 @@ class Rig:
     def close(self) -> None:
         self.sim.close_with(self.daemon)
 
+    def run_with(self, side: Callable[[], None], name: str,
+                 on_cycle: Callable[[CycleRecord], None] | None = None) -> None:
+        """Bring up, then run the loop in this thread while `side` runs in another; the
+        loop stops when `side` ends (or raises); the rig is closed after."""
+        def wrapped() -> None:
+            try:
+                side()
+            finally:
+                self.daemon.stop_requested.set()
+
+        try:
+            self.daemon.bring_up()
+            self.daemon.wait_for_sensors()
+            thread = threading.Thread(target=wrapped, name=name, daemon=True)
+            thread.start()
+            self.daemon.run(on_cycle or self.on_cycle)
+            thread.join()
+        finally:
+            self.close()
+
 
 Lever = Callable[[Rig], None]
 
@@ -340,22 +360,11 @@ def run_rig(config: CrawlerdConfig, batch: list[Case]) -> list[dict]:
     results: list[dict] = []
 
     def inject_all() -> None:
-        try:
-            for case in batch:
-                results.append(run_case(rig, case))
-                log.info("fault %s: %s", case.name, results[-1])
-        finally:
-            rig.daemon.stop_requested.set()
+        for case in batch:
+            results.append(run_case(rig, case))
+            log.info("fault %s: %s", case.name, results[-1])
 
-    try:
-        rig.daemon.bring_up()
-        rig.daemon.wait_for_sensors()
-        injector = threading.Thread(target=inject_all, name="fault-injector", daemon=True)
-        injector.start()
-        rig.daemon.run(rig.on_cycle)
-        injector.join()
-    finally:
-        rig.close()
+    rig.run_with(inject_all, "fault-injector")
     return results
 
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import math
 import statistics
-import threading
 import time
 
 from daemon.safety.states import State
@@ -43,27 +42,17 @@ def test_a_gnss_gap_in_the_real_time_demo_leaves_no_lasting_step_in_the_true_err
 
     def operator() -> None:
         """At speed on the circle for 4 s, the GNSS off for GAP_S, then the error settles."""
-        try:
-            while not rig.daemon.stop_requested.is_set() and rig.daemon.stats.cycles < 6000:
-                time.sleep(0.01)
-            gap["start"] = time.monotonic()
-            rig.vehicle.set_gnss_output(False)
-            time.sleep(GAP_S)
-            rig.vehicle.set_gnss_output(True)
-            gap["end"] = time.monotonic()
-            time.sleep(SETTLE_S + AFTER_S)
-        finally:
-            rig.daemon.stop_requested.set()
+        deadline = time.monotonic() + 60.0  # the loop may end on its own: the test fails then
+        while rig.daemon.stats.cycles < 6000 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        gap["start"] = time.monotonic()
+        rig.vehicle.set_gnss_output(False)
+        time.sleep(GAP_S)
+        rig.vehicle.set_gnss_output(True)
+        gap["end"] = time.monotonic()
+        time.sleep(SETTLE_S + AFTER_S)
 
-    try:
-        rig.daemon.bring_up()
-        rig.daemon.wait_for_sensors()
-        side = threading.Thread(target=operator, name="gnss-gap", daemon=True)
-        side.start()
-        rig.daemon.run(on_cycle)
-        side.join(timeout=5)
-    finally:
-        rig.close()
+    rig.run_with(operator, "gnss-gap", on_cycle)
     start, end = gap["start"], gap["end"]
     events = [e for e in rig.events() if e.t_s >= start - BEFORE_S]
     assert any(e.target is State.DEGRADED and e.cause.startswith("gnss_lost")
