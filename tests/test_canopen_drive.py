@@ -22,7 +22,12 @@ from hypothesis import strategies as st
 
 from drivers.canopen.cia402 import DriveUnits, State
 from drivers.canopen.drives import CanopenTrackDrives, HeartbeatSettings, ProfileRamps
-from drivers.canopen.protocol import EMCY_HEARTBEAT_LOST, EMCY_OVERCURRENT
+from drivers.canopen.protocol import (
+    COB_SDO_RX,
+    COB_SDO_TX,
+    EMCY_HEARTBEAT_LOST,
+    EMCY_OVERCURRENT,
+)
 from drivers.ports.drives import DriveConfigError, DriveEnableError
 from drivers.ports.samples import CrawlerSetpoint, TrackSample
 from sim.hardware.drive_emulator import DriveEmulator, EmulatorPump
@@ -79,7 +84,9 @@ class Rig:
         return frames
 
 
-def make_rig(*, with_right: bool = True) -> Rig:
+def make_rig(*, with_right: bool = True, stale_answers: int = 0) -> Rig:
+    """`stale_answers`: that many of the right drive's first SDO downloads meet a late
+    answer to an earlier request on the way (StaleAnswers)."""
     channel = f"crawlerd-test-{uuid.uuid4()}"
     buses: list[can.BusABC] = []
 
@@ -90,10 +97,34 @@ def make_rig(*, with_right: bool = True) -> Rig:
     clock = ManualClock()
     left = DriveEmulator(bus(), LEFT, LEFT_UNITS)
     right = DriveEmulator(bus(), RIGHT, RIGHT_UNITS) if with_right else None
-    drives = CanopenTrackDrives(bus(), LEFT, RIGHT, LEFT_UNITS, RIGHT_UNITS, clock,
+    daemon_bus = bus()
+    if stale_answers:
+        daemon_bus = StaleAnswers(daemon_bus, bus(), RIGHT, stale_answers)
+    drives = CanopenTrackDrives(daemon_bus, LEFT, RIGHT, LEFT_UNITS, RIGHT_UNITS, clock,
                                 heartbeat=HEARTBEAT, ramps=RAMPS, step_timeout_s=STEP_TIMEOUT_S,
                                 sdo_timeout_s=SDO_TIMEOUT_S)
     return Rig(drives, left, right, clock, bus(), buses)
+
+
+class StaleAnswers:
+    """The daemon's bus handle. Just before each of the first `count` SDO downloads to `node`
+    goes out, the drive's late answer to an earlier device-type read (0x1000, asked while it
+    was booting, say) reaches the daemon: it is queued before the download's own answer."""
+
+    def __init__(self, bus: can.BusABC, drive_side: can.BusABC, node: int, count: int) -> None:
+        self.bus, self.drive_side, self.node, self.left = bus, drive_side, node, count
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if self.left and msg.arbitration_id == COB_SDO_RX + self.node \
+                and msg.data[0] & 0xE0 == 0x20:  # an initiate-download request
+            self.left -= 1
+            late = bytes([0x43, 0x00, 0x10, 0x00, 0x92, 0x01, 0x02, 0x00])  # 0x1000 = 0x20192
+            self.drive_side.send(can.Message(arbitration_id=COB_SDO_TX + self.node, data=late,
+                                             is_extended_id=False))
+        self.bus.send(msg, timeout)
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.bus, name)
 
 
 @pytest.fixture
@@ -219,6 +250,22 @@ def test_absent_drive_fails_configuration_naming_it():
         assert caught.value.node == RIGHT
         assert "no SDO answer" in str(caught.value)
         assert time.monotonic() - started < 1.5 + 2 * SDO_TIMEOUT_S  # within the bring-up's
+    finally:
+        for bus in rig.buses:
+            bus.shutdown()
+
+
+def test_a_late_answer_to_an_earlier_request_is_refused_and_the_request_asked_again(caplog):
+    """canopen refuses an SDO answer that is not to the request sent (its command or index);
+    bring-up asks again, and the drive comes up. Without that, the first late answer ended
+    the bring-up with DriveConfigError ('Unexpected response 0x43')."""
+    rig = make_rig(stale_answers=2)
+    try:
+        with caplog.at_level("INFO", logger="crawlerd.drives"):
+            rig.bring_up()
+        assert rig.right.state is State.OPERATION_ENABLED
+        late = [r for r in caplog.records if "a late answer to an earlier request" in r.message]
+        assert len(late) >= 2, [r.message for r in caplog.records]
     finally:
         for bus in rig.buses:
             bus.shutdown()
