@@ -368,12 +368,13 @@ def run_rig(config: CrawlerdConfig, batch: list[Case]) -> list[dict]:
     return results
 
 
-def suite_config() -> CrawlerdConfig:
+def suite_config(**safety: object) -> CrawlerdConfig:
     """The shipped default config (config/default.yaml): the deadlines under test; only the
-    limit on recoveries per run is lifted, since the suite injects a dozen faults per run."""
+    limit on recoveries per run is lifted, since the suite injects a dozen faults per run.
+    `safety`: other safety settings of a test's own (keys of the safety section)."""
     config = load_config()
     return config.model_copy(update={"safety": config.safety.model_copy(
-        update={"max_recoveries": 10_000})})
+        update={"max_recoveries": 10_000, **safety})})
 
 
 def run_suite(config: CrawlerdConfig | None = None, only: set[str] | None = None) -> list[dict]:

@@ -26,9 +26,7 @@ def gap_config():
     """The shipped defaults (the 0.3 s GNSS timeout, degraded at half speed), but a drive
     feedback timeout that rides out the in-process simulator's rare TPDO1 gaps on a busy
     machine (18-19 ms seen with two busy processes beside it): this test is about the GNSS."""
-    config = suite_config()
-    return config.model_copy(update={"safety": config.safety.model_copy(
-        update={"feedback_timeout_s": 0.1})})
+    return suite_config(feedback_timeout_s=0.1)
 
 
 def test_a_gnss_gap_in_the_real_time_demo_leaves_no_lasting_step_in_the_true_error():

@@ -240,9 +240,7 @@ class Daemon:
             setpoint = ramp_down(setpoint, c.safety.stop_decel_mps2 * period)
             try:
                 self.drives.poll()
-                self.drives.send(setpoint)
-                self.drives.sync()
-                self.drives.heartbeat(now)
+                self._drives_alone(now, setpoint)
             except Exception:
                 log.critical("the stop ramp failed: disabling the drives", exc_info=True)
                 return
@@ -274,11 +272,15 @@ class Daemon:
                     log.warning("the belts did not come to rest within %.1f s of the stop: "
                                 "disabling them moving", SETTLE_TIMEOUT_S)
                     return
-                self.drives.send(ZERO)
-                self.drives.sync()
-                self.drives.heartbeat(now)
+                self._drives_alone(now, ZERO)
         except Exception:
             log.critical("holding the stop failed: disabling the drives", exc_info=True)
+
+    def _drives_alone(self, now: float, setpoint: CrawlerSetpoint) -> None:
+        """One period on the drives without the loop: the setpoint, SYNC, our heartbeat."""
+        self.drives.send(setpoint)
+        self.drives.sync()
+        self.drives.heartbeat(now)
 
     def unrecovered_fault(self) -> str | None:
         """The cause of the last fault stop if tracking never resumed after it and it could
