@@ -4,7 +4,8 @@ The same model and inputs, built here from DESIGN.md §3 rather than from the EK
 per-cycle motion model and its Jacobian (the EKF accumulates the product in closed form),
 the process noise per second, per metre and per metre of track speed difference, the
 variance caps, the gyro measurement z = a Δ̄ + b_g with Δ̄ the mean of the drives' speed
-differences in the IMU's interval, its inflation rule, and the EKF's schedule (a sample's
+differences in the IMU's interval, its spin and inflation rules (the encoders spin on
+stones in the replay), and the EKF's schedule (a sample's
 covariance flush in the cycle after it came, its update in the one after that). filterpy
 does the covariance propagation P ← F P Fᵀ + Q and the measurement updates (in Joseph form;
 the EKF in the short form). The GNSS fixes are left out of the replay: the EKF fuses them
@@ -77,6 +78,7 @@ class FilterpyMirror:
         self.r_gyro = imu.gyro_noise_density_radps_per_rthz ** 2 * imu.rate_hz
         self.yaw_ratio = s.yaw_model_sigma_ratio
         self.gate = chi2_1_isf(s.gyro_inflation_probability)
+        self.spin_max_s, self.disagree_since = s.track_spin_max_s, None
         self.a_bounds, self.flush_every = ekf.a_bounds, s.flush_every_steps
         self.gap_s = MAX_IMU_GAP_INTERVALS / imu.rate_hz
         self.phi, self.dist, self.turn, self.steps = np.eye(8), 0.0, 0.0, 0
@@ -153,7 +155,13 @@ class FilterpyMirror:
         r = self.r_gyro + (self.yaw_ratio * x[A] * delta) ** 2
         y = imu.gyro_z_radps - (x[A] * delta + x[BG])
         s = float((h @ kf.P @ h.T)[0, 0]) + r
-        if y * y > self.gate * s:  # the slip changed: grow a's (or the bias's) variance
+        if y * y > self.gate * s:
+            if self.disagree_since is None:
+                self.disagree_since = ref[0]
+            if imu.t_s - self.disagree_since <= self.spin_max_s:  # a spin: heading from the gyro
+                kf.x[TH, 0] += y * (imu.t_s - ref[0])
+                return
+            # the slip changed: grow a's (or the bias's) variance
             extra = y * y / self.gate - s
             P = kf.P.copy()
             if abs(delta) >= 0.05:
@@ -161,6 +169,8 @@ class FilterpyMirror:
             else:
                 P[BG, BG] += extra
             kf.P = P
+        else:
+            self.disagree_since = None
         kf.update(np.array([[imu.gyro_z_radps]]), lambda _x: h,
                   lambda v: np.array([[v[A, 0] * delta + v[BG, 0]]]), R=np.array([[r]]))
         x = kf.x
@@ -172,8 +182,11 @@ def test_the_hand_written_ekf_steps_as_filterpy_s_on_a_replayed_turning_drive():
     config = load_config()
     scenario = load_scenario(shipped_scenarios()[0])
     truth = record_truth(scenario, turning, DURATION_S, config.loop.period_s)
+    stony = scenario.sensors.encoders.model_copy(update={
+        "stone_rate_per_m": 1.0, "stone_slip_m": 0.02, "stone_duration_s": 0.2})  # spins
+    sensors = scenario.sensors.model_copy(update={"encoders": stony})
     frames = [dataclasses.replace(f, fix=None)
-              for f in sense(truth, scenario.sensors, config.loop.period_s)]
+              for f in sense(truth, sensors, config.loop.period_s)]
     ekf = make_estimator("filter", scenario, config, 0.0, truth[0].pose)
     mirror = FilterpyMirror(ekf, scenario.sensors.imu)
     worst_x = worst_p = 0.0
@@ -187,6 +200,7 @@ def test_the_hand_written_ekf_steps_as_filterpy_s_on_a_replayed_turning_drive():
             scale = np.sqrt(np.outer(np.diag(ekf.P), np.diag(ekf.P)))
             worst_p = max(worst_p, float(np.max(np.abs(ekf.P - mirror.kf.P) / scale)))
     assert updates > 0.9 * DURATION_S * scenario.sensors.imu.rate_hz
+    assert ekf.gyro_spins > 0 and ekf.gyro_inflations > 0  # both of the gate's branches ran
     assert worst_x <= 1e-9, worst_x
     assert worst_p <= 1e-9, worst_p
     assert ekf.x[A] == pytest.approx(mirror.kf.x[A, 0], abs=1e-12)

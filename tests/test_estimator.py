@@ -300,3 +300,39 @@ def test_a_frozen_or_lost_imu_mid_turn_costs_no_fix(turning_truth, kind: str) ->
     errors, est = replay(_imu_fault(frames, 8.0, 3.0, kind))
     assert est.gnss_rejected == clean.gnss_rejected
     assert np.max(errors[8000:]) < np.max(clean_errors[8000:]) + 0.01
+
+
+def _with_spin_window(spin_max_s: float):
+    f = CONFIG.estimator.filter.model_copy(update={"track_spin_max_s": spin_max_s})
+    return CONFIG.model_copy(update={"estimator": CONFIG.estimator.model_copy(
+        update={"filter": f})})
+
+
+def test_a_track_spinning_on_stones_turns_neither_the_heading_nor_the_model(turning_truth):
+    """A stone every 5 m of belt travel, a 2 cm spin over 0.2 s each (the `realistic_rtk`
+    encoders): the heading comes from the gyro while gyro and belts disagree briefly, so the
+    heading stays within 2° and T̄ within 5 % (p95 after 10 s). With the window at 0, each
+    spin is taken for a new slip: the heading went 11° off and T̄ 160 %."""
+    stony = SCENARIO.sensors.encoders.model_copy(update={
+        "stone_rate_per_m": 0.2, "stone_slip_m": 0.02, "stone_duration_s": 0.2})
+    frames = draw(turning_truth, encoders=stony)
+    figures = {}
+    for window in (CONFIG.estimator.filter.track_spin_max_s, 0.0):
+        config = _with_spin_window(window)
+        est = make_estimator("filter", SCENARIO, config, 0.0,
+                             initial_guess(frames[0].truth.pose, config,
+                                           np.random.default_rng(100)))
+        heading, tread = [], []
+        for f in frames:
+            e = est.step(f.t_s, f.track, f.imu, f.fix)
+            heading.append(abs(math.remainder(e.pose.theta_rad - f.truth.pose.theta_rad,
+                                              math.tau)))
+            true = f.truth.model
+            if true is not None and f.t_s > 10.0:
+                tread.append(abs(e.model.tread_m - true.tread_m) / true.tread_m)
+        figures[window] = (math.degrees(max(heading)), float(np.percentile(tread, 95)),
+                           est.gyro_spins)
+    (heading_deg, tread_p95, spins), (off_heading, off_tread, _) = figures.values()
+    assert spins > 0
+    assert heading_deg <= 2.0 and tread_p95 <= 0.05, figures
+    assert off_heading > 2.0 and off_tread > 0.05, figures  # the stones do bite without it

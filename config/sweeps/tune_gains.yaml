@@ -1,8 +1,11 @@
 # Tune the law's gains K_x, K_y, K_θ for the lowest p90 RMS position error over the shipped
-# paths x 4 soils (truth through the 10 Hz filter, the paper's setting), holding out one path
-# and one soil to report the tuned and the paper's gains on runs no trial saw.
+# paths x 4 soils (truth through the 10 Hz filter, the paper's setting), holding out two paths
+# and one soil to report the tuned and the paper's gains on runs no trial saw. Each shipped
+# path once: the missions' `*_sandy_loam` files are the same paths on a soil this spec sweeps.
 #   crawlerd tune config/sweeps/tune_gains.yaml --out out/tune
-scenarios: [scenarios/*.yaml]
+scenarios: [scenarios/fast_s_curve.yaml, scenarios/figure_eight.yaml, scenarios/lane_change.yaml,
+            scenarios/s_curve.yaml, scenarios/tight_turn.yaml, scenarios/out_and_back.yaml,
+            scenarios/square_pivots.yaml, scenarios/stop_and_hold.yaml, scenarios/zigzag.yaml]
 soils: [dry_clay, loose_sand, sandy_loam_15, clayey_soil_55]
 tune:
   trials: 40

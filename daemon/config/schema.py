@@ -466,6 +466,9 @@ class FilterSection(Strict):
         setting(1e-6, "a gyro innovation this unlikely grows the slip variance", live=_FILTER)
     yaw_model_sigma_ratio: NonNegative = setting(
         0.01, "ω = aΔ holds to this fraction (drive/soil lag)", live=_FILTER)
+    track_spin_max_s: Annotated[float, Field(ge=0, le=5, allow_inf_nan=False)] = setting(
+        0.3, "gyro and belts disagreeing this long at most: a track spun on a stone (heading "
+        "from the gyro); longer, the slip changed (0: never a spin)", live=_FILTER)
     max_consecutive_rejections: Annotated[int, Field(ge=1)] = setting(
         5, "then the GNSS solution moved: re-anchor on it", live=_FILTER)
     history_s: Annotated[float, Field(gt=0, le=5, allow_inf_nan=False)] = setting(

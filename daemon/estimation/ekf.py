@@ -30,8 +30,12 @@ Fixes are χ²-gated (position and velocity separately); each rejection is count
 (a real jump of the GNSS solution, not an outlier). The gyro is not gated: an innovation
 beyond `gyro_inflation_probability` means the slip changed (a turn began), so the variance of
 a (or of the bias, when not turning) grows until it fits; a hard gate there locked the gyro
-out after one confident wrong tread. Without fixes the filter dead-reckons with the learned
-parameters.
+out after one confident wrong tread. But for its first `track_spin_max_s` such a disagreement
+is blamed on the belts: a track that spins on a stone counts travel the ground did not see,
+and the interval's heading is taken from the gyro, θ += (z − b_g − a Δ̄) δt, with the slip
+parameters kept (gyrodometry, Borenstein & Feng 1996). Growing a's variance there had a
+2 cm spin pull T̄ half a metre off and the tracking error to 15–27 cm on `realistic_rtk`.
+Without fixes the filter dead-reckons with the learned parameters.
 
 Outputs: the body velocity follows from the state and this cycle's track speeds; the model
 is (x_ō, y_ō, T̄) = (−c, b, 1)/a within the §4.3 limits, with its first-order covariance.
@@ -132,6 +136,8 @@ class VirtualModelFilter:
         self.gyro_rejected = 0
         self.gyro_inflations = 0
         self.gyro_repeats = 0
+        self.gyro_spins = 0
+        self._disagree_since: float | None = None
         self.inputs_rejected = 0
         self._speeds_now = (0.0, 0.0)  # (left, right) belt speeds
 
@@ -336,7 +342,12 @@ class VirtualModelFilter:
             self.gyro_rejected += 1
             return
         if y * y > self._gate_gyro * s:
+            if self._spinning(ref[0], imu.t_s):
+                self._heading_from_gyro(y * (imu.t_s - ref[0]))
+                return
             ph, s = self._inflate(delta, y * y / self._gate_gyro - s, r)
+        else:
+            self._disagree_since = None
         gain = ph / s
         for i, g in enumerate((gain * y).tolist()):
             x[i] += g
@@ -344,6 +355,21 @@ class VirtualModelFilter:
         T = self._T
         self._T = T - np.outer(gain, delta * T[A] + T[BG])
         self._bound()
+
+    def _spinning(self, t0: float, t: float) -> bool:
+        """Gyro and belts disagree since t0 or earlier: within `track_spin_max_s` of the
+        start the belts are blamed (a track spinning on a stone or a root), after it the slip
+        model. A spin lasts a fraction of a second; a new slip lasts the turn."""
+        if self._disagree_since is None:
+            self._disagree_since = t0
+        return t - self._disagree_since <= self.settings.track_spin_max_s
+
+    def _heading_from_gyro(self, dth: float) -> None:
+        """The interval's heading from the gyro instead of the belts (gyrodometry,
+        Borenstein & Feng 1996): θ += (z − b_g − a Δ̄) δt; the slip parameters are kept."""
+        self.x[TH] += dth
+        self._corr[2] += dth
+        self.gyro_spins += 1
 
     def _speed_sum_at(self, t: float) -> tuple[float, int]:
         """Running sum of v_r − v_l, and the count of samples, up to time t."""

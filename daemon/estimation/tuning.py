@@ -55,6 +55,7 @@ class FilterSettings:
     gate_probability: float
     gyro_inflation_probability: float
     yaw_model_sigma_ratio: float
+    track_spin_max_s: float
     max_consecutive_rejections: int
     history_s: float
     flush_every_steps: int
