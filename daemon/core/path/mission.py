@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 MAX_COORDINATE_M = 1.0e6  # a local frame wider than 1000 km is a unit or frame mistake
 MERGE_DISTANCE_M = 1.0e-3  # consecutive waypoints closer than this are one place
@@ -56,6 +56,10 @@ class Mission:
     cruise_speed_mps: float
     limits: PathLimits = PathLimits()
     start_heading_rad: float | None = None  # None: along the first leg (no initial pivot)
+    start_speed_mps: float = 0.0
+    """Speed at the first waypoint, along the first leg (a re-plan of a moving vehicle):
+    the first run starts there instead of at rest, so no initial pivot is possible."""
+    end_heading_rad: float | None = None  # a pivot to this heading after the last stop
 
 
 def _positive(value: float, what: str, waypoint: int | None = None) -> None:
@@ -77,14 +81,18 @@ def check_mission(mission: Mission) -> Mission:
     if not 0 < lim.pivot_angle_rad <= math.pi:
         raise PathError(f"limits.pivot_angle_deg = {math.degrees(lim.pivot_angle_rad)!r}: "
                         "must be in (0, 180]")
-    if mission.start_heading_rad is not None and not math.isfinite(mission.start_heading_rad):
-        raise PathError(f"start_heading_deg = {mission.start_heading_rad!r}: must be finite")
+    for key in ("start_heading_rad", "end_heading_rad"):
+        value = getattr(mission, key)
+        if value is not None and not math.isfinite(value):
+            raise PathError(f"{key.removesuffix('_rad')}_deg = {value!r}: must be finite")
+    if not (math.isfinite(mission.start_speed_mps) and mission.start_speed_mps >= 0):
+        raise PathError(f"start_speed_mps = {mission.start_speed_mps!r}: must be >= 0")
     points = [_check_waypoint(i, w) for i, w in enumerate(mission.waypoints)]
     merged = _merge(points)
     if len(merged) < 2:
         raise PathError(f"waypoints: {len(mission.waypoints)} given, {len(merged)} distinct "
                         "place(s): a path needs at least 2")
-    return Mission(tuple(merged), mission.cruise_speed_mps, lim, mission.start_heading_rad)
+    return replace(mission, waypoints=tuple(merged))
 
 
 def _check_waypoint(i: int, w: Waypoint) -> Waypoint:

@@ -47,6 +47,9 @@ def plan_path(mission: Mission) -> list[Segment]:
     segments: list[Segment] = []
     t, theta = 0.0, float(headings[0])
     start = mission.start_heading_rad
+    if mission.start_speed_mps > 0 and start is not None \
+            and abs(wrap_angle(theta - start)) >= MIN_PIVOT_RAD:
+        raise PathError("a moving start must head along the first leg: no pivot at speed")
     if start is not None and abs(wrap_angle(theta - start)) >= MIN_PIVOT_RAD:
         t = _pivot(segments, t, pts[0], start, wrap_angle(theta - start), mission)
     else:
@@ -66,6 +69,12 @@ def plan_path(mission: Mission) -> list[Segment]:
             t = _pivot(segments, t, pts[v.index], segments[-1].at(t).theta_rad,
                        v.deflection_rad, mission)
         run_start = v.index
+    end = mission.end_heading_rad
+    if end is not None:
+        last = segments[-1].at(segments[-1].end_s).theta_rad
+        turn = wrap_angle(end - last)
+        if abs(turn) >= MIN_PIVOT_RAD:
+            _pivot(segments, t, pts[-1], last, turn, mission)
     return segments
 
 
@@ -87,6 +96,17 @@ def _unwrapped(segments: list[Segment], theta: float) -> float:
         return theta
     last = segments[-1].at(segments[-1].end_s).theta_rad
     return last + wrap_angle(theta - last)
+
+
+def turn_in_place(x_m: float, y_m: float, start_rad: float, target_rad: float,
+                  limits: PathLimits) -> list[Segment]:
+    """A pivot about (x, y) from `start_rad` to `target_rad` the short way (a yaw-only GUIDED
+    target), then at rest: one Pivot, or a Hold when the turn is below MIN_PIVOT_RAD."""
+    turn = wrap_angle(target_rad - start_rad)
+    if abs(turn) < MIN_PIVOT_RAD:
+        return [Hold(0.0, 0.0, x_m, y_m, start_rad)]
+    profile = PivotProfile.plan(start_rad, turn, limits.turn_rate_radps, limits.turn_accel_radps2)
+    return [Pivot(0.0, profile.duration_s, x_m, y_m, profile)]
 
 
 def _pivot(segments: list[Segment], t: float, point: np.ndarray, start_rad: float,
@@ -127,7 +147,8 @@ def _run(segments: list[Segment], t0: float, mission: Mission, pts: np.ndarray,
     _line(grid, cursor, (float(pts[last, 0]), float(pts[last, 1])), heading,
           cruise[last - 1], mission.limits)
     s, x, y, th, k, cap = (list(col) for col in zip(*grid, strict=True))
-    speed = speed_profile(s, k, cap, mission.limits)
+    start = mission.start_speed_mps if first == 0 else 0.0
+    speed = speed_profile(s, k, cap, mission.limits, start)
     times = grid_times(s, speed)
     if not all(math.isfinite(t) for t in times):
         raise PathError(f"waypoints {first}..{last}: no feasible speed profile")

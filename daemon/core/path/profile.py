@@ -18,8 +18,8 @@ from daemon.core.path.mission import PathLimits
 
 
 def speed_profile(s: list[float], kappa: list[float], cruise_mps: list[float],
-                  limits: PathLimits) -> list[float]:
-    """V at each grid point, zero at both ends."""
+                  limits: PathLimits, start_mps: float = 0.0) -> list[float]:
+    """V at each grid point, zero at the end and `start_mps` (capped) at the start."""
     sa, k = np.asarray(s), np.abs(np.asarray(kappa))
     ds = np.diff(sa)
     kmax = np.maximum(k[1:], k[:-1])
@@ -36,7 +36,7 @@ def speed_profile(s: list[float], kappa: list[float], cruise_mps: list[float],
     up = (2.0 * np.minimum(limits.accel_mps2, turn_share) * ds).tolist()
     down = (2.0 * np.minimum(limits.decel_mps2, turn_share) * ds).tolist()
     w2 = cap2.tolist()
-    w2[0] = w2[-1] = 0.0
+    w2[0], w2[-1] = min(w2[0], start_mps * start_mps), 0.0
     for j in range(len(w2) - 1):
         w2[j + 1] = min(w2[j + 1], w2[j] + up[j])
     for j in range(len(w2) - 2, -1, -1):

@@ -34,6 +34,11 @@ class Run:
                               (np.diff(ka) / ds).tolist(), v[:-1],
                               (np.diff(va * va) / (2.0 * ds)).tolist(), strict=True))
 
+    @property
+    def times_s(self) -> list[float]:
+        """The time at each grid point (rows of `xy`)."""
+        return self._t
+
     def nearest(self, x_m: float, y_m: float) -> tuple[float, float]:
         """(time, distance) of the point of the run's polyline nearest (x, y)."""
         a, b = self.xy[:-1], self.xy[1:]

@@ -19,9 +19,11 @@ class PathTrajectory:
     """Desired state along a mission: runs with V_od ≥ 0 (zero only at their ends), holds and
     pivots with V_od = 0. Before the start and after the end: at rest there."""
 
-    def __init__(self, mission: Mission) -> None:
+    def __init__(self, mission: Mission, segments: list[Segment] | None = None) -> None:
+        """The mission planned (daemon/core/path/plan.py), or `segments` already planned for
+        it (a turn in place: plan.turn_in_place)."""
         self.mission = mission
-        self.segments: list[Segment] = plan_path(mission)
+        self.segments: list[Segment] = segments or plan_path(mission)
         self.start_s = 0.0
         self.end_s = self.segments[-1].end_s
         self._starts = [seg.start_s for seg in self.segments]
