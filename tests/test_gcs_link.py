@@ -99,16 +99,16 @@ def test_key_file_raw_or_hex_and_errors_name_the_file_not_the_key(tmp_path: Path
         load_key(tmp_path / "missing.key")
 
 
-def test_the_gcs_section_is_strict_and_autostart_false_waits_for_the_loop() -> None:
+def test_the_gcs_section_is_strict_and_autostart_false_is_accepted() -> None:
     config = CrawlerdConfig.model_validate({"gcs": {"connection": "udpin:0.0.0.0:14550"}})
     assert config.gcs.autostart and config.gcs.component_id == 1
     with pytest.raises(ValueError, match="component_id"):
         CrawlerdConfig.model_validate({"gcs": {"component_id": 2}})
     with pytest.raises(ValueError, match="sysid"):
         CrawlerdConfig.model_validate({"gcs": {"sysid": 2}})
-    with pytest.raises(ValueError, match="step 5"):
-        CrawlerdConfig.model_validate({"gcs": {"connection": "udpin:0.0.0.0:14550",
-                                               "autostart": False}})
+    obeying = CrawlerdConfig.model_validate({"gcs": {"connection": "udpin:0.0.0.0:14550",
+                                                     "autostart": False}})
+    assert not obeying.gcs.autostart and obeying.gcs.path.pivot_angle_deg == 60.0
 
 
 def test_every_supervisor_transition_goes_out_once_as_statustext() -> None:

@@ -13,6 +13,7 @@ setting names), the track drives, the MAVLink sensor link, and the trajectory to
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -26,6 +27,7 @@ from daemon.core.controllers import ControllerTuning
 from daemon.core.kinematics import VirtualModel
 from daemon.core.law import Gains, RestSettings
 from daemon.core.limiter import SetpointLimits
+from daemon.core.path import PathLimits
 from daemon.core.pursuit import PurePursuitSettings
 from daemon.core.rover_pivot import RoverPivotSettings
 from daemon.estimation.tuning import (
@@ -385,6 +387,25 @@ class MavlinkSection(Strict):
         return self.origin_lat_deg, self.origin_lon_deg, self.origin_alt_m
 
 
+class GcsPathSection(Strict):
+    """The limits of the paths crawlerd plans for AUTO, RTL and GUIDED (daemon/core/path),
+    as a scenario's `path.limits`."""
+
+    accel_mps2: Positive = setting(0.5, "along the path", locked=_GCS)
+    decel_mps2: Positive = setting(0.5, "along the path (HOLD's stop: safety.stop_decel_mps2)",
+                                   locked=_GCS)
+    lateral_accel_mps2: Positive = setting(0.3, "in blended corners", locked=_GCS)
+    turn_rate_radps: Positive = setting(1.0, "in pivots and corners", locked=_GCS)
+    turn_accel_radps2: Positive = setting(2.0, "in pivots and corners", locked=_GCS)
+    pivot_angle_deg: Annotated[float, Field(gt=0, le=180, allow_inf_nan=False)] = setting(
+        60.0, "sharper corners are stop, pivot, go (ArduPilot's WP_PIVOT_ANGLE)", locked=_GCS)
+
+    def resolve(self) -> PathLimits:
+        return PathLimits(self.accel_mps2, self.decel_mps2, self.lateral_accel_mps2,
+                          self.turn_rate_radps, self.turn_accel_radps2,
+                          math.radians(self.pivot_angle_deg))
+
+
 class GcsSection(Strict):
     """The ground-control link (daemon/gcs/): null connection, no link. Heartbeats from
     `gcs_system_ids` (empty: any MAV_TYPE_GCS) feed the failsafe; the signing key file holds
@@ -406,12 +427,13 @@ class GcsSection(Strict):
                                            "hex digits; relative to this file", locked=_GCS)
     require_signing: bool = setting(True, "with a key: unsigned frames dropped and counted",
                                     locked=_GCS)
-    autostart: bool = setting(True, "arm and run the trajectory at start, as without a GCS",
-                              locked=_GCS)
+    autostart: bool = setting(True, "arm and run the trajectory at start, as without a GCS; "
+                              "false: wait disarmed for the GCS's commands", locked=_GCS)
     cruise_speed_mps: Positive = setting(0.5, "mission speed before any DO_CHANGE_SPEED",
                                          locked=_GCS)
     poll_period_s: Annotated[float, Field(ge=0.001, le=0.1, allow_inf_nan=False)] = setting(
         0.01, "the GCS thread's poll period when the link is quiet", locked=_GCS)
+    path: GcsPathSection = GcsPathSection()
 
     @field_validator("connection", "signing_key_file")
     @classmethod
@@ -419,13 +441,6 @@ class GcsSection(Strict):
         if v is not None and not v.strip():
             raise ValueError("give a value, or null for none")
         return v
-
-    @model_validator(mode="after")
-    def _autostart_until_the_loop_obeys(self) -> GcsSection:
-        if self.connection is not None and not self.autostart:
-            raise ValueError("autostart: false needs the loop to follow the GCS's modes, "
-                             "which it does not yet (issue 14 step 5): keep autostart true")
-        return self
 
 
 class TrajectorySection(Strict):

@@ -30,6 +30,10 @@ class LoopView:
     frame: LocalTangentPlane | None
     drives_enabled: bool
     fix_sigma_m: float | None
+    order: object | None = None
+    """The order the loop follows (daemon/runtime/orders.py), and its trajectory's clock:
+    the loop stores the clock first, then the order, so read them the other way round."""
+    elapsed_s: float = 0.0
 
 
 class Observer:

@@ -14,6 +14,7 @@ from collections.abc import Callable
 
 from daemon.gcs.link import GcsLink
 from daemon.gcs.observe import LoopView, Observer
+from daemon.gcs.pilot import Pilot
 
 View = Callable[[], LoopView]
 
@@ -41,8 +42,13 @@ class Boundary:
 
 class GcsRunner:
     def __init__(self, link: GcsLink, view: View, clock: Callable[[], float],
-                 period_s: float = 0.01, boundary: Boundary | None = None) -> None:
+                 period_s: float = 0.01, boundary: Boundary | None = None,
+                 pilot: Pilot | None = None) -> None:
+        """`pilot`: the loop obeys the ground station (gcs.autostart false): after each poll
+        it orders what the link's vehicle was asked for (daemon/gcs/pilot.py)."""
         self.link = link
+        self.pilot = pilot
+        self.pilot_errors = 0
         self.observer = Observer(clock())
         self._view = view
         self._clock = clock
@@ -62,7 +68,15 @@ class GcsRunner:
             if self._boundary is not None:
                 self._boundary.wait(self._period_s)
             now = self._clock()
-            busy = self.link.poll(self.observer.snapshot(now, self._view()))
+            view = self._view()
+            snap = self.observer.snapshot(now, view)
+            busy = self.link.poll(snap)
+            if self.pilot is not None:
+                try:
+                    self.pilot.step(view, snap)
+                except Exception:  # a planning bug must not end the link: counted, stopped
+                    self.pilot_errors += 1
+                    self.pilot.abandon()
             pause = 0.0 if busy and self._boundary is not None else self._period_s
 
     def close(self) -> None:

@@ -45,16 +45,17 @@ class GcsSettings:
     max_speed_mps: float = 1.5
     cruise_speed_mps: float = 0.5
     obeyed: bool = True
-    """False while the loop does not follow the GCS (crawlerd today, `gcs.autostart`): the
+    """False with `gcs.autostart: true`, where the loop runs the config's trajectory: the
     commands that would move or stop the vehicle are refused, and HEARTBEAT reports what the
-    loop does (armed while the drives follow the config's trajectory, AUTO while tracking)."""
+    loop does (armed while the drives follow the config's trajectory, AUTO while tracking).
+    True: the loop does what this vehicle was asked (daemon/gcs/pilot.py)."""
 
 
 CONTROL_COMMANDS = frozenset({
     mavlink.MAV_CMD_COMPONENT_ARM_DISARM, mavlink.MAV_CMD_DO_SET_MODE,
     mavlink.MAV_CMD_MISSION_START, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH,
     mavlink.MAV_CMD_DO_CHANGE_SPEED, mavlink.MAV_CMD_DO_REPOSITION})
-NOT_OBEYED = "crawlerd follows its config's path: GCS control is not wired to the loop yet"
+NOT_OBEYED = "gcs.autostart: crawlerd runs its config's path"
 ENGAGED = frozenset({"tracking", "degraded", "stopping"})
 TRACKING = frozenset({"tracking", "degraded"})
 

@@ -20,6 +20,7 @@ from daemon.core.trajectory import DesiredState, SplineTrajectory
 from daemon.estimation.interface import Estimate, StateEstimator
 from daemon.estimation.tuning import EstimatorTuning
 from daemon.runtime.gc_slack import SlackCollector
+from daemon.runtime.orders import Order
 from daemon.runtime.stats import LoopStats
 from daemon.runtime.ticker import Ticker
 from daemon.safety.monitor import SafetyMonitor, ramp_down
@@ -68,6 +69,28 @@ class ControlLoop:
         # degraded), so after a stop and a recovery tracking resumes where it stopped.
         self.elapsed_s = 0.0
         self._last_now = start_s
+        # Under a ground station (gcs.autostart false, daemon/runtime/orders.py): the run
+        # never ends by itself, and `holding` stops the vehicle until an order with a path.
+        self.endless = False
+        self.holding = False
+        self.order: Order | None = None
+
+    def obey(self) -> None:
+        """From now on orders say what to drive: hold at rest until one comes."""
+        self.endless = self.holding = True
+
+    def follow(self, order: Order, elapsed_s: float) -> None:
+        """Between two cycles (OrderSlot.apply): follow the order's trajectory from
+        `elapsed_s` into it, or stop. Controllers that look along the path (pure pursuit,
+        rover-pivot) are given it too."""
+        traj = order.trajectory
+        if traj is not None:
+            self.trajectory = traj
+            self.elapsed_s = elapsed_s
+            if hasattr(self.controller, "trajectory"):
+                self.controller.trajectory = traj
+        self.holding = traj is None
+        self.order = order
 
     def retune(self, *, controller: ControllerTuning | None = None,
                estimator: EstimatorTuning | None = None,
@@ -85,7 +108,8 @@ class ControlLoop:
         return self.trajectory.start_s + self.elapsed_s
 
     def finished(self, now: float) -> bool:
-        return self.trajectory_time(now) >= self.trajectory.end_s
+        """The trajectory is done and the run may end (never while obeying a GCS)."""
+        return not self.endless and self.trajectory_time(now) >= self.trajectory.end_s
 
     def _drain_sensors(self) -> tuple[ImuSample | None, bool]:
         imu = None
@@ -122,7 +146,8 @@ class ControlLoop:
         if self.track is not None:
             fix = self.fixes.popleft() if self.fixes else None
             estimate = self.estimator.step(now, self.track, imu, fix)
-            if state in MOVING and not self.stopping and not self.finished(now):
+            if state in MOVING and not self.stopping and not self.holding \
+                    and not self.finished(now):
                 desired = self.trajectory.at(self.trajectory_time(now))
         if safety is not None:
             if self.stopping:
@@ -145,7 +170,7 @@ class ControlLoop:
         """This cycle's command before the limiter, by the supervisor's state."""
         if self.stopping and self.safety is None:
             return ZERO
-        if state is State.STOPPING and self.safety is not None:
+        if self.safety is not None and (state is State.STOPPING or self.holding):
             step = self.safety.settings.stop_decel_mps2 * self.stats.period_s
             return ramp_down(self.limiter.last, step)
         if state not in MOVING or desired is None or estimate is None or self.stopping:

@@ -33,9 +33,11 @@ from daemon.gcs.link import GcsLink
 from daemon.gcs.modes import RoverMode
 from daemon.gcs.observe import LoopView
 from daemon.gcs.params import ParameterServer
+from daemon.gcs.pilot import Pilot
 from daemon.gcs.runner import Boundary, GcsRunner
 from daemon.gcs.vehicle import GcsSettings, GcsVehicle
 from daemon.reload.rules import Plan
+from daemon.runtime.orders import Order
 from daemon.safety.monitor import SafetyMonitor
 from drivers.canopen.drives import CanopenTrackDrives
 from drivers.mavlink.codec import MavlinkCodec
@@ -126,9 +128,11 @@ def build_safety(config: CrawlerdConfig, drives: TrackDrives,
 
 def build_gcs(config: CrawlerdConfig, config_dir: Path, clock: Clock,
               view: Callable[[], LoopView], on_plan: Callable[[Plan], None],
-              boundary: Boundary | None = None) -> GcsRunner | None:
+              boundary: Boundary | None = None,
+              on_order: Callable[[Order], None] | None = None) -> GcsRunner | None:
     """The ground-control link of the `gcs:` section (None when it has no connection);
-    its key file is relative to the config file's folder."""
+    its key file is relative to the config file's folder. With `gcs.autostart: false` its
+    pilot gives the loop its orders through `on_order` (daemon/gcs/pilot.py)."""
     g = config.gcs
     if g.connection is None:
         return None
@@ -145,4 +149,7 @@ def build_gcs(config: CrawlerdConfig, config_dir: Path, clock: Clock,
                                      lambda plan, _new: on_plan(plan))
     link = GcsLink(g.connection, vehicle, MavlinkCodec(g.system_id, g.component_id, key,
                                                        g.require_signing))
-    return GcsRunner(link, view, clock, g.poll_period_s, boundary)
+    pilot = None
+    if not g.autostart and on_order is not None:
+        pilot = Pilot(vehicle, on_order, g.path.resolve())
+    return GcsRunner(link, view, clock, g.poll_period_s, boundary, pilot)

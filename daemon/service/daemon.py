@@ -3,12 +3,18 @@
 Start: open the CAN bus, bring both drives to operation enabled, wait until the GPS/IMU link
 delivers, then track. Stop (SIGTERM/SIGINT, or the trajectory's end): ramp both tracks to
 zero within the configured deceleration, disable the drives, exit 0.
+
+Under a ground station (`gcs.autostart: false`) the loop runs from the same start but
+drives nothing until the GCS arms it and gives it a mode: it waits disarmed (drives enabled
+at zero), follows the orders the GCS thread hands it between cycles (daemon/runtime/
+orders.py), and ends only on SIGTERM/SIGINT, never when a mission does.
 """
 
 from __future__ import annotations
 
 import gc
 import logging
+import math
 import signal
 import threading
 import time
@@ -26,6 +32,7 @@ from daemon.reload.rules import Plan
 from daemon.reload.sighup import Pending, TuningSlot
 from daemon.runtime.gc_slack import SlackCollector
 from daemon.runtime.loop import ZERO, ControlLoop, CycleRecord, run_fixed_rate
+from daemon.runtime.orders import OrderSlot
 from daemon.runtime.scheduling import realtime
 from daemon.runtime.stats import LoopStats
 from daemon.runtime.ticker import Ticker
@@ -79,18 +86,23 @@ class Daemon:
         self.resume: tuple[float, Pose] | None = None  # start_point(): trajectory time, pose
         self.last_record: CycleRecord | None = None  # the GCS thread's view of the loop
         self.cycle_ends = Boundary()
+        self.orders = OrderSlot()  # the GCS's modes, applied between cycles
+        self.obeys_gcs = config.gcs.connection is not None and not config.gcs.autostart
         self.gcs = assembly.build_gcs(config, config_dir, clock, self.loop_view,
-                                      self._offer_plan, self.cycle_ends)
+                                      self._offer_plan, self.cycle_ends, self.orders.offer)
         if self.gcs is not None:
             self.gcs.start()
 
     def loop_view(self) -> LoopView:
         """The loop's state for the GCS thread: references, no copies (daemon/gcs/observe.py)."""
         left, right, _ = self.drives.health()
-        fix = self.loop.fixes[-1] if self.loop is not None and self.loop.fixes else None
+        loop = self.loop
+        fix = loop.fixes[-1] if loop is not None and loop.fixes else None
+        order = None if loop is None else loop.order  # before its clock: observe.LoopView
         return LoopView(self.last_record, self.safety, self.sensors.frame,
                         left.enabled and right.enabled and not (left.fault or right.fault),
-                        None if fix is None else fix.sigma_m)
+                        None if fix is None else fix.sigma_m, order,
+                        0.0 if loop is None else loop.elapsed_s)
 
     def _offer_plan(self, plan: Plan) -> None:
         """A PARAM_SET's plan goes to the loop as a reload's does."""
@@ -160,6 +172,10 @@ class Daemon:
         off = position_error_m(d.x_m, d.y_m, fix.east_m, fix.north_m)
         if off <= max(AT_START_M, 3.0 * fix.sigma_m):
             return traj.start_s, Pose(x_m=d.x_m, y_m=d.y_m, theta_rad=d.theta_rad)
+        if self.obeys_gcs:  # the path is the GCS's: the config's only says the heading
+            log.info("waiting for the GCS at (%.2f, %.2f) m, heading %.1f° (the trajectory's "
+                     "start heading)", fix.east_m, fix.north_m, math.degrees(d.theta_rad))
+            return traj.start_s, Pose(x_m=fix.east_m, y_m=fix.north_m, theta_rad=d.theta_rad)
         t, dist = traj.nearest(fix.east_m, fix.north_m)
         bound = self.config.safety.max_tracking_error_m
         if dist > bound:
@@ -194,13 +210,17 @@ class Daemon:
             self.controller, self.trajectory, assembly.build_limiter(c), self.stats, start_s,
             safety)
         loop.elapsed_s = resume_t - self.trajectory.start_s
+        if self.obeys_gcs:
+            loop.obey()
         self.loop = loop
-        log.info("tracking at %.0f Hz", self.config.loop.rate_hz)
+        log.info("%s at %.0f Hz", "waiting disarmed for the GCS" if self.obeys_gcs
+                 else "tracking", self.config.loop.rate_hz)
 
         def each_cycle(record: CycleRecord) -> None:
             self.last_record = record
             self.cycle_ends.notify()
             self.tuning.apply(loop, record.t_s)
+            self.orders.apply(loop, record.t_s)
             if self.telemetry is not None:
                 s = self.stats
                 self.telemetry.append(record, s.cycles, s.last_lateness_s, s.last_compute_s,
