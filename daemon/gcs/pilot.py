@@ -14,15 +14,16 @@ What each state is, for the loop:
   stop, not disabled: an enabled velocity loop at zero holds the tracks against rolling,
   and arming is then immediate, with no CiA 402 re-enable that could fail at that moment);
 - AUTO: the mission from its current item, from where the vehicle is;
-- RTL: a path home, then at rest there (still RTL, as ArduPilot Rover);
+- RTL: a path home, then stopped there (still RTL, as ArduPilot Rover);
 - GUIDED: a path to the target point (then a pivot to its yaw, if given), or a pivot in
-  place to a yaw-only target.
+  place to a yaw-only target, then stopped.
+A path's end is held actively (eq. 15r on its last point) until the vehicle is still, then
+the order becomes a stop: the belts at zero rather than servoing on estimate noise.
 A DO_CHANGE_SPEED in AUTO, RTL or GUIDED re-plans from where the vehicle is, at its speed.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 
 from daemon.core.path import PathLimits
@@ -127,12 +128,18 @@ class Pilot:
         elapsed = view.elapsed_s
         while self._reaches and self._reaches[0][1] <= elapsed:
             self.vehicle.reached(self._reaches.pop(0)[0])
-        if not self._mission or self._reaches:
+        if self._reaches or (order.trajectory is None and not self._mission):
             return
         end = 0.0 if order.trajectory is None else order.trajectory.end_s
         pose = snap.pose
         still = pose is not None and abs(pose.vx_mps) < AT_REST_MPS \
             and abs(pose.omega_radps) < AT_REST_RADPS
-        if elapsed >= end and (still or elapsed >= end + SETTLE_MAX_S or math.isnan(end)):
+        if not (elapsed >= end and (still or elapsed >= end + SETTLE_MAX_S)):
+            return
+        if self._mission:  # AUTO's end: HOLD (MIS_DONE_BEHAVE 0), whose order is a stop
             self._mission = False
             self.vehicle.completed()
+        else:  # RTL or GUIDED there: stop, in the same mode (the belts at zero, not servoing)
+            self._serial += 1
+            self._order = Order(None, order.planned_at_s, self._serial)
+            self._offer(self._order)

@@ -18,6 +18,7 @@ import math
 import signal
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 
@@ -86,6 +87,7 @@ class Daemon:
         self.resume: tuple[float, Pose] | None = None  # start_point(): trajectory time, pose
         self.last_record: CycleRecord | None = None  # the GCS thread's view of the loop
         self.cycle_ends = Boundary()
+        self.param_offers: deque[tuple[int, Pending]] = deque(maxlen=16)
         self.orders = OrderSlot()  # the GCS's modes, applied between cycles
         self.obeys_gcs = config.gcs.connection is not None and not config.gcs.autostart
         self.gcs = assembly.build_gcs(config, config_dir, clock, self.loop_view,
@@ -105,8 +107,11 @@ class Daemon:
                         0.0 if loop is None else loop.elapsed_s)
 
     def _offer_plan(self, plan: Plan) -> None:
-        """A PARAM_SET's plan goes to the loop as a reload's does."""
-        self.tuning.offer(Pending(plan))
+        """A PARAM_SET's plan goes to the loop as a reload's does; kept with the loop's cycle
+        count at its acceptance, for how soon the loop applied it (`Pending.done`)."""
+        pending = Pending(plan)
+        self.param_offers.append((self.stats.cycles, pending))
+        self.tuning.offer(pending)
 
     def mavlink_heartbeat_s(self) -> float | None:
         """Arrival of the latest MAVLink HEARTBEAT from any system (None before one)."""
