@@ -20,13 +20,18 @@ from dataclasses import replace
 from typing import Any
 
 from daemon.config.schema import load_config
+from daemon.core.path import PathLimits
 from daemon.gcs.mission_items import WaypointStep
 from daemon.gcs.modes import FLOWN
+from daemon.gcs.observe import LoopView
 from daemon.gcs.params import PARAMETERS, ParameterServer
+from daemon.gcs.pilot import Pilot
 from daemon.gcs.vehicle import GcsSettings, GcsVehicle
+from daemon.runtime.loop import ZERO, CycleRecord
+from daemon.runtime.orders import Order
 from drivers.mavlink.codec import MavlinkCodec
 from drivers.mavlink.wire import mavlink
-from tests.gcs_bench import READY
+from tests.gcs_bench import FRAME, READY
 
 M = mavlink
 KINDS = ("heartbeat", "command_long", "command_int", "set_mode", "mission_count",
@@ -75,6 +80,25 @@ def random_message(rng: random.Random) -> Any:
     return cls(*args)
 
 
+def broken_order(order: Order, max_speed_mps: float) -> str | None:
+    """A path the pilot handed the loop that is not finite or drives faster than the
+    limit, at its ends and 20 points between (the limiter bounds the setpoints anyway)."""
+    traj = order.trajectory
+    if traj is None:
+        return None
+    span = traj.end_s - traj.start_s
+    if not (math.isfinite(span) and span >= 0):
+        return f"order span {span}"
+    for k in range(22):
+        d = traj.at(traj.start_s + span * k / 21)
+        if not all(math.isfinite(v) for v in (d.x_m, d.y_m, d.theta_rad, d.speed_mps,
+                                              d.omega_radps)):
+            return f"order desired {d}"
+        if not 0.0 <= d.speed_mps <= max_speed_mps + 1e-9:
+            return f"order speed {d.speed_mps}"
+    return None
+
+
 def broken(vehicle: GcsVehicle, max_speed_mps: float) -> str | None:
     if not (math.isfinite(vehicle.speed_mps) and 0 < vehicle.speed_mps <= max_speed_mps):
         return f"speed {vehicle.speed_mps}"
@@ -102,10 +126,12 @@ def run(messages: int, seed: int = 1, garbage_every: int = 10, tick_every: int =
     vehicle = GcsVehicle(settings)
     vehicle.params = ParameterServer(config, vehicle.outbox.append, vehicle.say,
                                      lambda plan, new: None)
+    orders: list[Order] = []  # what the pilot would hand the loop (gcs.autostart false)
+    pilot = Pilot(vehicle, orders.append, PathLimits())
     link_codec = MavlinkCodec(1, 1)
     senders = [MavlinkCodec(s, c) for s, c in ((245, 190), (255, 230), (1, 1), (7, 0))]
     out = {"messages": 0, "garbage_datagrams": 0, "crashes": 0, "unencodable": 0,
-           "outside_limits": 0, "replies": 0}
+           "outside_limits": 0, "replies": 0, "orders": 0}
     snap, first = READY, None
     i = 0
     while out["messages"] < messages:
@@ -128,6 +154,9 @@ def run(messages: int, seed: int = 1, garbage_every: int = 10, tick_every: int =
                 replies = vehicle.handle(msg, snap)
                 if out["messages"] % tick_every == 0:
                     replies += vehicle.tick(snap)
+                view = LoopView(CycleRecord(snap.t_s, None, None, ZERO, None), None, FRAME,
+                                True, 0.02, orders[-1] if orders else None, snap.t_s)
+                pilot.step(view, snap)
             except Exception as exc:
                 out["crashes"] += 1
                 first = first or repr(exc)
@@ -141,6 +170,9 @@ def run(messages: int, seed: int = 1, garbage_every: int = 10, tick_every: int =
                     out["unencodable"] += 1
                     first = first or f"{reply.get_type()}: {exc!r}"
             why = broken(vehicle, settings.max_speed_mps)
+            for order in orders[out["orders"]:]:
+                why = why or broken_order(order, settings.max_speed_mps)
+            out["orders"] = len(orders)
             if why is not None:
                 out["outside_limits"] += 1
                 first = first or why

@@ -1,7 +1,8 @@
 """The GCS link on the running daemon (crawlerd and the simulated vehicle in one process, in
 real time): telemetry of the vehicle as it tracks, supervisor transitions as STATUSTEXT, a
-PARAM_SET that the loop applies, and, while the loop does not follow GCS commands
-(`gcs.autostart`), arming and mode changes refused rather than pretended."""
+PARAM_SET that the loop applies, and, with `gcs.autostart: true` (the loop runs the config's
+trajectory), arming and mode changes refused rather than pretended. The loop obeying the GCS
+(`autostart: false`): tests/test_gcs_obey_mavsdk.py, tests/test_gcs_mavproxy.py."""
 
 from __future__ import annotations
 

@@ -1,8 +1,8 @@
 """MAVSDK, unchanged, against the GCS link (issue 14 targets, the parts the protocol core
 answers without the loop): connect as an ArduPilot rover, MissionRaw upload and download
 of a mission with a pivot corner, arm, AUTO by start_mission, HOLD, RTL, PARAM_SET of a live
-gain and refusal of a locked key. The vehicle stands still: following the mission needs the
-loop integration (issue 14 step 5)."""
+gain and refusal of a locked key, on the protocol core alone (the vehicle stands still).
+The loop flying it: tests/test_gcs_obey_mavsdk.py."""
 
 from __future__ import annotations
 
