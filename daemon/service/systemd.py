@@ -126,7 +126,7 @@ def serve(daemon: Daemon, notify: SdNotify, duration_s: float | None = None,
         daemon.bring_up()
         notify.status("drives enabled, waiting for GNSS and IMU")
         daemon.wait_for_sensors()
-        notify.ready("tracking")
+        notify.ready("disarmed, waiting for the GCS" if daemon.obeys_gcs else "tracking")
         if notify.watchdog_s is not None:
             log.info("watchdog: %.3f s, pinging every %.3f s", notify.watchdog_s,
                      hook.interval_s)
