@@ -131,6 +131,12 @@ class ObeyingRig:
         assert until(still, timeout_s), f"not at rest within {timeout_s} s: {self.truth()}"
         return self.truth()
 
+    def cruising_past(self, x_m: float, timeout_s: float = 20.0) -> None:
+        """Until the true vehicle is past x at cruise speed (a GNSS gap on a loaded host
+        degrades it to half speed for a while: a HOLD is to be judged from cruise)."""
+        assert until(lambda: self.truth().pose.x_m > x_m
+                     and speed(self.truth()) > 0.9 * CRUISE_MPS, timeout_s), self.truth()
+
     def stopped_after(self, stops: int, timeout_s: float) -> VehicleTruth:
         """The truth at rest once the loop took another stop order than the first `stops`
         (a path's end: the pilot stops the vehicle there)."""

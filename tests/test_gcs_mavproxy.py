@@ -74,7 +74,7 @@ def test_mavproxy_flies_holds_resumes_and_tunes_crawlerd(tmp_path: Path) -> None
         assert say("wp load " + str(mission), lambda: len(vehicle.mission.items) == 3)
         assert say("arm throttle", lambda: vehicle.armed)
         assert say("mode auto", lambda: vehicle.mode is RoverMode.AUTO)
-        assert until(lambda: rig.truth().pose.x_m > 1.0, 20), rig.truth()
+        rig.cruising_past(1.0)
         stops = len(rig.hold_applied)
         assert say("mode hold", lambda: vehicle.mode is RoverMode.HOLD)
         hold_rest = rig.stopped_after(stops, 5)

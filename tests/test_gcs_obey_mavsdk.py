@@ -19,7 +19,7 @@ from mavsdk.plugins.mission_raw import MissionItem
 
 from daemon.core.controllers import VirtualRobotController
 from drivers.mavlink.wire import mavlink
-from tests.gcs_rig import CRUISE_MPS, ObeyingRig, distance, speed, until
+from tests.gcs_rig import CRUISE_MPS, ObeyingRig, distance, speed
 
 CORNER = (2.5, 0.0)  # 90° left turn here: sharper than the 60° pivot angle, so a pivot
 LAST = (2.5, 1.5)
@@ -55,7 +55,7 @@ async def scenario(rig: ObeyingRig) -> dict[str, object]:
         await action.arm()
         await mission.start_mission()
         # HOLD at cruise on the first leg
-        assert until(lambda: rig.truth().pose.x_m > 1.2, 20), rig.truth()
+        rig.cruising_past(1.2)
         await action.hold()
         out["hold_rest"] = rig.at_rest(5)
         await mission.start_mission()  # resumes at the item not yet reached
