@@ -35,7 +35,9 @@ class Piloted:
 
     def __init__(self, timeout_s: float = 5.0) -> None:
         from daemon.gcs.vehicle import GcsSettings
-        self.bench = Bench(settings=GcsSettings(failsafe_timeout_s=timeout_s))
+        # the supervisor tracks from the start under a GCS: the pilot decides what to drive
+        self.bench = Bench(replace(READY, supervisor_state="tracking"),
+                           settings=GcsSettings(failsafe_timeout_s=timeout_s))
         self.orders: list[Order] = []
         self.pilot = Pilot(self.bench.vehicle, self.orders.append, LIMITS)
         self.elapsed_s = 0.0
@@ -83,7 +85,12 @@ def test_a_mission_is_ordered_reached_item_by_item_completed_then_held(piloted: 
     p.step()
     assert [m.seq for m in of("MISSION_ITEM_REACHED", p.bench.heard)] == [1]
     p.elapsed_s = traj.end_s
-    p.bench.snap = replace(p.bench.snap, pose=Pose(3.0, 2.0, math.pi / 2))  # at rest there
+    p.bench.snap = replace(p.bench.snap, pose=Pose(2.9, 2.0, math.pi / 2),
+                           supervisor_state="fault")  # a fault stopped it short: not done
+    p.step()
+    assert not any(t == "Mission complete" for t in texts(p.bench.heard))
+    p.bench.snap = replace(p.bench.snap, pose=Pose(3.0, 2.0, math.pi / 2),
+                           supervisor_state="tracking")  # at rest there
     p.step()
     assert [m.seq for m in of("MISSION_ITEM_REACHED", p.bench.heard)] == [1, 2]
     assert "Mission complete" in texts(p.bench.heard)

@@ -39,7 +39,11 @@ AT_REST_MPS = 0.01
 AT_REST_RADPS = 0.02
 SETTLE_MAX_S = 3.0
 """A mission is complete when the path has ended and the vehicle is at rest (speed under
-AT_REST_MPS, yaw rate under AT_REST_RADPS), or this long after the path's end."""
+AT_REST_MPS, yaw rate under AT_REST_RADPS) while the supervisor lets it track, or when the
+path's clock (which runs only then) is this far past its end. A vehicle a fault stopped
+short of the end is at rest too: it is not done until tracking resumed and brought it
+there."""
+TRACKING = frozenset({"tracking", "degraded"})
 
 
 class Pilot:
@@ -133,7 +137,7 @@ class Pilot:
         end = 0.0 if order.trajectory is None else order.trajectory.end_s
         pose = snap.pose
         still = pose is not None and abs(pose.vx_mps) < AT_REST_MPS \
-            and abs(pose.omega_radps) < AT_REST_RADPS
+            and abs(pose.omega_radps) < AT_REST_RADPS and snap.supervisor_state in TRACKING
         if not (elapsed >= end and (still or elapsed >= end + SETTLE_MAX_S)):
             return
         if self._mission:  # AUTO's end: HOLD (MIS_DONE_BEHAVE 0), whose order is a stop
