@@ -86,8 +86,9 @@ def test_mavsdk_flies_a_mission_holds_returns_and_tunes_crawlerd() -> None:
     # HOLD: from the true pose where the loop took the stop order to rest, within the
     # deceleration distance of a ramp at a through drives that lag it by τ_a (a first-order
     # lag adds v τ to any stop): v²/(2a) + v (τ_a + 10 ms), the 10 ms the order's way to the
-    # belts (the next cycle, its RPDO and SYNC, the drive's next step: ~3 ms) and the tracks'
-    # slip as they brake on clay (measured: 5-6 ms of travel at 0.7 m/s)
+    # belts (the next cycle, its RPDO and SYNC, the drive's next step: 4 ms measured on a
+    # quiet host, up to 8 ms on a loaded one); the tracks' slip while braking on clay adds
+    # under 1 mm (body and belt travel compared)
     (_, at_hold), *_ = rig.hold_applied
     v, decel = speed(at_hold), daemon.config.safety.stop_decel_mps2
     lag = daemon.config.controller.at_rest.actuator_lag_s + 0.010
