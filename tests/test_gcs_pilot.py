@@ -173,14 +173,16 @@ def test_mission_targets_fold_delays_speeds_and_the_return_home() -> None:
 
 
 def test_two_hundred_waypoints_plan_off_the_loop_in_tens_of_ms() -> None:
-    """The cost the GCS thread carries so that the loop does not (printed: a loaded host
-    takes 2-3 times longer; not asserted below a generous bound)."""
+    """The work the GCS thread carries so that the loop does not, in the thread's CPU time
+    (wall time on a shared host measures the other processes too): 30-40 ms on a quiet
+    core, printed; asserted only against an order-of-magnitude regression."""
     targets = [Target(2.0 * i, 0.3 * (i % 2), (i + 1,)) for i in range(200)]
-    start = time.perf_counter()
+    plan_to(Pose(0.0, 0.0, 0.0), targets[:3], 1.0, LIMITS)  # first-call costs aside
+    start = time.thread_time()
     planned = plan_to(Pose(0.0, 0.0, 0.0), targets, 1.0, LIMITS)
-    took = time.perf_counter() - start
-    print(f"200 waypoints planned with their reach times in {took * 1e3:.1f} ms")
-    assert len(planned.reaches) == 200 and took < 1.0
+    took = time.thread_time() - start
+    print(f"200 waypoints planned with their reach times in {took * 1e3:.1f} ms of CPU")
+    assert len(planned.reaches) == 200 and took < 0.5
 
 
 def test_disarm_and_hold_stop_the_loop(piloted: Piloted) -> None:
