@@ -350,7 +350,8 @@ class Daemon:
     def rejections(self) -> dict[str, int]:
         """What the daemon refused from outside, by where, besides the drives' frames: MAVLink
         bytes and messages (by reason, drivers/mavlink/decode.py), samples the estimator
-        would not take, GNSS fixes its gate rejected, and controller outputs the limiter
+        would not take, GNSS fixes its gate rejected, gyro samples whose interval's belt
+        travel it did not believe (a track spinning), and controller outputs the limiter
         replaced by a stop (non-finite)."""
         mavlink = self.sensors.stats
         out = {f"mavlink_{k}": mavlink.get(k, 0) for k in REJECTION_KEYS}
@@ -359,6 +360,7 @@ class Daemon:
             out["estimator_inputs_rejected"] = getattr(estimator, "inputs_rejected", 0)
             out["gnss_rejected"] = estimator.gnss_rejected
             out["imu_repeats"] = getattr(estimator, "gyro_repeats", 0)  # not fused: frozen IMU?
+            out["track_spins"] = getattr(estimator, "gyro_spins", 0)  # heading from the gyro
             out["setpoints_rejected"] = self.loop.limiter.rejected
         return out
 
