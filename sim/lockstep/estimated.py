@@ -37,6 +37,7 @@ from drivers.ports.samples import (
     Pose,
     TrackSample,
 )
+from sim.lockstep.events import Pushes, make_plant
 from sim.lockstep.results import (
     RECORD_EVERY,
     RunResult,
@@ -206,7 +207,8 @@ def run_estimated(scenario: Scenario, controller_name: str, config: CrawlerdConf
                   progress: Callable[[float], None] | None = None) -> RunResult:
     """The lockstep loop of sim/lockstep/truth.py with sensors and an estimator in between."""
     dt = config.loop.period_s
-    plant = TrackedVehicle(scenario.vehicle, scenario.soil)
+    plant = make_plant(scenario)
+    pushes = Pushes(scenario)
     controller = make_controller(controller_name, scenario, config)
     limiter = assembly.build_limiter(config)
     traj = scenario.trajectory
@@ -223,6 +225,8 @@ def run_estimated(scenario: Scenario, controller_name: str, config: CrawlerdConf
     started = time.perf_counter()
     for k in range(steps + 1):
         t = t0 + k * dt
+        if pushes.pending:
+            pushes.apply(k * dt, plant)
         pose = plant.pose
         desired = traj.at(t)
         e = score.add(desired, pose)
@@ -244,4 +248,4 @@ def run_estimated(scenario: Scenario, controller_name: str, config: CrawlerdConf
         plant.step(dt, setpoint)
     wall = time.perf_counter() - started
     return score.result(scenario.name, controller_name, scenario.duration_s / wall, trace,
-                        plant, scores.record(estimator_name, estimator), traj)
+                        plant, scores.record(estimator_name, estimator), traj, scenario)

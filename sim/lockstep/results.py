@@ -16,6 +16,7 @@ from daemon.core.trajectory import DesiredState
 from daemon.service import assembly
 from drivers.ports.geometry import position_error_m, wrap_angle
 from drivers.ports.samples import CrawlerSetpoint, Pose
+from sim.lockstep.events import recoveries, terrain_changes
 from sim.lockstep.mission_score import mission_metrics
 from sim.plant.params import VehicleParams
 from sim.plant.soil import Soil
@@ -31,7 +32,7 @@ class Trace:
 
     columns: tuple[str, ...] = (
         "t_s", "x_d", "y_d", "x", "y", "theta", "error_m", "model_x", "model_y", "model_tread",
-        "true_x", "true_y", "true_tread", "v_right", "v_left")
+        "true_x", "true_y", "true_tread", "v_right", "v_left", "soil")
     rows: list[tuple[float, ...]] = field(default_factory=list)
 
     def array(self) -> np.ndarray:
@@ -52,13 +53,14 @@ class RunResult:
     newton_worst_residual: float
     estimation: dict[str, float | str] | None = None
     mission: dict[str, float | None] | None = None  # a path's metrics (mission_score.py)
+    events: dict | None = None  # terrain changes and recoveries (events.py)
 
     def metrics(self) -> dict[str, float | str | None]:
         record = {k: getattr(self, k) for k in (
             "scenario", "controller", "rms_position_error_m", "max_position_error_m",
             "rms_heading_error_rad", "final_position_error_m", "realtime_factor",
             "newton_unconverged_steps", "newton_worst_residual")}
-        return record | (self.mission or {}) | (self.estimation or {})
+        return record | (self.mission or {}) | (self.estimation or {}) | (self.events or {})
 
 
 class TrackingScore:
@@ -80,7 +82,7 @@ class TrackingScore:
 
     def result(self, scenario: str, controller: str, realtime_factor: float, trace: Trace,
                plant: TrackedVehicle, estimation: dict | None = None,
-               trajectory=None) -> RunResult:
+               trajectory=None, events_of: Scenario | None = None) -> RunResult:
         """The run's figures; the plant's Newton counters say whether its steps converged;
         on a path (`trajectory` a PathTrajectory) its mission metrics."""
         mission = None
@@ -91,7 +93,31 @@ class TrackingScore:
                                       a[:, c.index("y")], a[:, c.index("theta")])
         return RunResult(scenario, controller, math.sqrt(self.sum_e2 / self.n), self.max_e,
                          math.sqrt(self.sum_h2 / self.n), self.last_e, realtime_factor, trace,
-                         plant.unconverged_steps, plant.worst_residual, estimation, mission)
+                         plant.unconverged_steps, plant.worst_residual, estimation, mission,
+                         event_metrics(trace, events_of) if events_of else None)
+
+
+def _worst(values: list[float | None]) -> float | None:
+    return None if any(v is None for v in values) else max(values)
+
+
+def event_metrics(trace: Trace, scenario: Scenario) -> dict | None:
+    """Per terrain change and per recovery (sim/lockstep/events.py), with the worst of each
+    figure at the top level; None for a scenario without such events."""
+    a = trace.array()
+    col = trace.columns.index
+    changes = terrain_changes(a, col)
+    recovered = recoveries(a, col, scenario)
+    out: dict = {}
+    if changes:
+        out["terrain_changes"] = changes
+        out["reconvergence_s"] = _worst([c["reconvergence_s"] for c in changes])
+        out["terrain_peak_error_3s_m"] = max(c["peak_error_3s_m"] for c in changes)
+    if recovered:
+        out["recoveries"] = recovered
+        out["recovery_s"] = _worst([r["recovery_s"] for r in recovered])
+        out["recovery_overshoot_m"] = max(r["recovery_overshoot_m"] for r in recovered)
+    return out or None
 
 
 @lru_cache(maxsize=16)
@@ -127,4 +153,5 @@ def row(t, desired, pose, e, controller, model, plant, setpoint) -> tuple[float,
     true = plant.true_virtual_model()
     tx, ty, tt = (true.x_m, true.y_m, true.tread_m) if true else (math.nan,) * 3
     return (t, desired.x_m, desired.y_m, pose.x_m, pose.y_m, pose.theta_rad, e, used.x_m,
-            used.y_m, used.tread_m, tx, ty, tt, setpoint.right_mps, setpoint.left_mps)
+            used.y_m, used.tread_m, tx, ty, tt, setpoint.right_mps, setpoint.left_mps,
+            float(plant.soil_region))

@@ -11,6 +11,7 @@ from collections.abc import Callable
 
 from daemon.config.schema import CrawlerdConfig
 from daemon.service import assembly
+from sim.lockstep.events import Pushes, make_plant
 from sim.lockstep.results import (
     RECORD_EVERY,
     RunResult,
@@ -19,7 +20,6 @@ from sim.lockstep.results import (
     make_controller,
     row,
 )
-from sim.plant.vehicle import TrackedVehicle
 from sim.scenario.files import Scenario
 
 
@@ -27,7 +27,8 @@ def run_truth(scenario: Scenario, controller_name: str, config: CrawlerdConfig,
               progress: Callable[[float], None] | None) -> RunResult:
     dt = config.loop.period_s
     vehicle = scenario.vehicle
-    plant = TrackedVehicle(vehicle, scenario.soil)
+    plant = make_plant(scenario)
+    pushes = Pushes(scenario)
     controller = make_controller(controller_name, scenario, config)
     limits = assembly.model_limits(config, vehicle.tread_m, vehicle.track_length_m)
     estimator = assembly.build_direct_model(config, limits)
@@ -39,6 +40,8 @@ def run_truth(scenario: Scenario, controller_name: str, config: CrawlerdConfig,
     started = time.perf_counter()
     for k in range(steps + 1):
         t = traj.start_s + k * dt
+        if pushes.pending:
+            pushes.apply(k * dt, plant)
         pose = plant.pose
         desired = traj.at(t)
         e = score.add(desired, pose)
@@ -54,4 +57,4 @@ def run_truth(scenario: Scenario, controller_name: str, config: CrawlerdConfig,
         plant.step(dt, setpoint)
     wall = time.perf_counter() - started
     return score.result(scenario.name, controller_name, scenario.duration_s / wall, trace,
-                        plant, trajectory=traj)
+                        plant, trajectory=traj, events_of=scenario)

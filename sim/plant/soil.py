@@ -37,3 +37,12 @@ class Soil:
         k = self.k_c / track_width_m + self.k_phi
         z = (pressure_pa / k) ** (1.0 / n)
         return track_width_m * k * z ** (n + 1.0) / (n + 1.0)
+
+
+@dataclass(frozen=True, slots=True)
+class SoilRegion:
+    """Another soil over a polygon of the ground (world frame, vertices [m] in order)."""
+
+    name: str
+    soil: Soil
+    polygon: tuple[tuple[float, float], ...]

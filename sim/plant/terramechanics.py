@@ -14,6 +14,13 @@ velocity update is linearly implicit Euler with the analytic Jacobian of the for
 
 which is stable at the 1 ms control period on every soil. numba compiles the kernel: a few
 hundred elements every millisecond would cost CPython far more than the loop's budget.
+
+Each element carries its own soil (rows G_TAU, G_K of the geometry: τ_max = c + p tan φ and
+K), so a track half on one soil and half on another is simulated as such; on uniform ground
+every row holds the one soil's values, the same doubles the kernel used before. On a
+scenario's soil regions `lay_soil` writes the rows each step from the soil under each
+element's ground position, and the compaction resistance becomes the sum of the elements'
+shares, with the yaw moment of a difference between the tracks (P_ROLL_M = Σ y_i r_i).
 """
 
 from __future__ import annotations
@@ -35,19 +42,26 @@ NEWTON_TOL = 1e-5  # m/s, rad/s: backward-Euler residual accepted
 NEWTON_MAX_ITER = 12
 MAX_SPLIT = 16  # substeps a step that did not converge is done again in, at most
 SOLVED_TOL = 1e-14  # m/s, rad/s: a start state this close already is the step's solution
-# Rows of the element geometry array: x, y, (L²/4 − x²)/2, 1.0 for the left track.
-G_X, G_Y, G_HALF_C2, G_LEFT = range(4)
-# Indices into the parameter vector built by `pack_params`.
-(P_MASS, P_INERTIA, P_TAU_MAX, P_K, P_AREA, P_VMIN, P_EPS, P_ROLL, P_ROLL_V,
- P_DRIVE_TAU, P_BELT_MASS, P_HALF_L) = range(12)
-PARAM_SIZE = 12
+# Rows of the element geometry array: x, y, (L²/4 − x²)/2, 1.0 for the left track, and the
+# element's soil: shear strength τ_max [Pa] and shear deformation modulus K [m].
+G_X, G_Y, G_HALF_C2, G_LEFT, G_TAU, G_K = range(6)
+GEOM_ROWS = 6
+# Indices into the parameter vector built by TrackedVehicle._pack; P_ROLL is the total
+# compaction resistance [N], P_ROLL_M its yaw moment coefficient Σ y_i r_i [N m] (0 on
+# uniform ground).
+(P_MASS, P_INERTIA, P_AREA, P_VMIN, P_EPS, P_ROLL, P_ROLL_V,
+ P_DRIVE_TAU, P_BELT_MASS, P_HALF_L, P_ROLL_M) = range(11)
+PARAM_SIZE = 11
+# Columns of the soil table `lay_soil` reads: τ_max [Pa], K [m], compaction resistance of
+# one element [N]; row 0 is the scenario's default soil, row r + 1 region r.
+S_TAU, S_K, S_ROLL = range(3)
 
 
 @njit(cache=True)
 def _contact(q, geom, prm, f, jac):
     """Sum of element forces F = (F_x, F_y, M_z, F_x,l, F_x,r) and ∂F/∂q into f, jac."""
     u, v, w = q[0], q[1], q[2]
-    tau_max, kmod, area, vmin, eps = prm[P_TAU_MAX], prm[P_K], prm[P_AREA], prm[P_VMIN], prm[P_EPS]
+    area, vmin, eps = prm[P_AREA], prm[P_VMIN], prm[P_EPS]
     for r in range(5):
         f[r] = 0.0
         for c in range(5):
@@ -57,7 +71,9 @@ def _contact(q, geom, prm, f, jac):
     gjx = np.zeros(5)
     gjy = np.zeros(5)
     ex, ey, half_c2, left = geom[G_X], geom[G_Y], geom[G_HALF_C2], geom[G_LEFT]
+    taus, kmods = geom[G_TAU], geom[G_K]
     for i in range(ex.shape[0]):
+        tau_max, kmod = taus[i], kmods[i]
         col = 3 if left[i] > 0.5 else 4
         vt = q[col]
         sgn = 1.0 if vt >= 0.0 else -1.0
@@ -149,7 +165,10 @@ def _dynamics(q, f, jac, set_left, set_right, prm, fmax_l, fmax_r, rhs, a):
     th = math.tanh(u / prm[P_ROLL_V])
     rhs[0] = (f[0] - prm[P_ROLL] * th) / m + w * v
     rhs[1] = f[1] / m - w * u
-    rhs[2] = f[2] / inertia
+    if prm[P_ROLL_M] != 0.0:  # the tracks on different soils: their resistances yaw
+        rhs[2] = (f[2] + prm[P_ROLL_M] * th) / inertia
+    else:
+        rhs[2] = f[2] / inertia
     for c in range(5):
         a[0, c] = jac[0, c] / m
         a[1, c] = jac[1, c] / m
@@ -157,6 +176,8 @@ def _dynamics(q, f, jac, set_left, set_right, prm, fmax_l, fmax_r, rhs, a):
         a[3, c] = 0.0
         a[4, c] = 0.0
     a[0, 0] -= prm[P_ROLL] * (1.0 - th * th) / prm[P_ROLL_V] / m
+    if prm[P_ROLL_M] != 0.0:
+        a[2, 0] += prm[P_ROLL_M] * (1.0 - th * th) / prm[P_ROLL_V] / inertia
     a[0, 1] += w
     a[0, 2] += v
     a[1, 0] -= w
@@ -282,3 +303,58 @@ def step(state, set_left, set_right, dt, geom, prm):
     if worst >= NEWTON_TOL:
         state[CAPPED] += 1.0
     state[WORST] = max(state[WORST], worst)
+
+
+@njit(cache=True)
+def _inside(px, py, verts, start, end):
+    """Even–odd ray casting: is (px, py) inside the polygon verts[start:end]?"""
+    inside = False
+    j = end - 1
+    for i in range(start, end):
+        xi, yi, xj, yj = verts[i, 0], verts[i, 1], verts[j, 0], verts[j, 1]
+        if (yi > py) != (yj > py) and px < (xj - xi) * (py - yi) / (yj - yi) + xi:
+            inside = not inside
+        j = i
+    return inside
+
+
+@njit(cache=True)
+def region_at(px, py, verts, offsets):
+    """The soil table row under a ground point: 1 + the last region (polygon
+    verts[offsets[r]:offsets[r + 1]]) that contains it, later regions lying over earlier
+    ones; 0 (the default soil) outside them all."""
+    for r in range(offsets.shape[0] - 2, -1, -1):
+        if _inside(px, py, verts, offsets[r], offsets[r + 1]):
+            return r + 1
+    return 0
+
+
+@njit(cache=True, nogil=True)
+def lay_soil(state, geom, prm, verts, offsets, soils, rows):
+    """Give each element the soil under its ground position at the current pose.
+
+    Writes its τ_max and K into the geometry rows, the compaction resistance Σ r_i into
+    P_ROLL and its yaw moment Σ y_i r_i into P_ROLL_M; `rows` keeps each element's soil
+    row, and a change of any invalidates the cached contact forces (they were for other
+    soil). Returns the row under the vehicle centre O.
+    """
+    c, s = math.cos(state[THETA]), math.sin(state[THETA])
+    ox, oy = state[X], state[Y]
+    ex, ey = geom[G_X], geom[G_Y]
+    roll = 0.0
+    moment = 0.0
+    changed = False
+    for i in range(ex.shape[0]):
+        r = region_at(ox + c * ex[i] - s * ey[i], oy + s * ex[i] + c * ey[i], verts, offsets)
+        if r != rows[i]:
+            rows[i] = r
+            geom[G_TAU, i] = soils[r, S_TAU]
+            geom[G_K, i] = soils[r, S_K]
+            changed = True
+        roll += soils[r, S_ROLL]
+        moment += ey[i] * soils[r, S_ROLL]
+    prm[P_ROLL] = roll
+    prm[P_ROLL_M] = moment
+    if changed:
+        state[CACHE_OK] = 0.0
+    return region_at(ox, oy, verts, offsets)

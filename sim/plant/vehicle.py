@@ -10,7 +10,7 @@ from daemon.core.kinematics import VirtualModel, virtual_model_from_motion
 from drivers.ports.samples import BodyVelocity, CrawlerSetpoint, Pose
 from sim.plant import terramechanics as tm
 from sim.plant.params import VehicleParams
-from sim.plant.soil import Soil
+from sim.plant.soil import Soil, SoilRegion
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -33,12 +33,18 @@ class ContactGrid:
 
 
 class TrackedVehicle:
-    """Planar rigid body on two tracks, moved by the soil's shear forces (never by eq. 5)."""
+    """Planar rigid body on two tracks, moved by the soil's shear forces (never by eq. 5).
+
+    `regions` lay other soils on the ground (later ones over earlier ones, `soil` elsewhere):
+    each contact element then takes the soil under it, every step.
+    """
 
     def __init__(self, vehicle: VehicleParams, soil: Soil, grid: ContactGrid | None = None,
-                 pose: Pose | None = None) -> None:
+                 pose: Pose | None = None, speed_mps: float = 0.0,
+                 regions: tuple[SoilRegion, ...] = ()) -> None:
         self.vehicle = vehicle
         self.soil = soil
+        self.regions = regions
         grid = grid or ContactGrid()
         self._elements(vehicle, grid)
         self.params = self._pack(vehicle, soil, grid)
@@ -46,6 +52,50 @@ class TrackedVehicle:
         self.state[[tm.FMAX_L, tm.FMAX_R]] = vehicle.drive_force_max_n
         if pose is not None:
             self.state[[tm.X, tm.Y, tm.THETA]] = pose.x_m, pose.y_m, pose.theta_rad
+        if speed_mps:  # already driving straight: body and belts at this speed
+            self.state[[tm.U, tm.VL, tm.VR]] = speed_mps
+        self._region = 0
+        self._terrain = self._lay_out(vehicle, regions) if regions else None
+        self._lay_soil()
+
+    def _soil_row(self, soil: Soil) -> tuple[float, float, float]:
+        """τ_max, K and one element's share of the compaction resistance on `soil`."""
+        v = self.vehicle
+        pressure = v.ground_pressure_pa
+        n = self.geometry.shape[1]
+        return (soil.shear_strength_pa(pressure), soil.shear_modulus_m,
+                2.0 * soil.compaction_resistance_n(pressure, v.track_width_m) / n)
+
+    def _lay_out(self, vehicle: VehicleParams, regions: tuple[SoilRegion, ...]):
+        """The regions as kernel arrays: vertices, offsets, soil table, each element's row."""
+        verts = np.ascontiguousarray(
+            np.vstack([np.asarray(r.polygon, dtype=float) for r in regions]))
+        offsets = np.cumsum([0, *(len(r.polygon) for r in regions)]).astype(np.int64)
+        soils = np.asarray([self._soil_row(s) for s in (self.soil, *(r.soil for r in regions))])
+        rows = np.zeros(self.geometry.shape[1], dtype=np.int64)
+        return verts, offsets, soils, rows
+
+    def _lay_soil(self) -> None:
+        if self._terrain is not None:
+            self._region = int(tm.lay_soil(self.state, self.geometry, self.params,
+                                           *self._terrain))
+
+    @property
+    def soil_region(self) -> int:
+        """Under the vehicle centre: 0 the default soil, r + 1 the scenario's region r."""
+        return self._region
+
+    def displace(self, dx_m: float, dy_m: float, dtheta_rad: float = 0.0,
+                 domega_radps: float = 0.0) -> None:
+        """A push: move the vehicle on the ground, or change its yaw rate, at once."""
+        s = self.state
+        s[tm.X] += dx_m
+        s[tm.Y] += dy_m
+        s[tm.THETA] += dtheta_rad
+        if domega_radps:
+            s[tm.W] += domega_radps
+            s[tm.CACHE_OK] = 0.0
+        self._lay_soil()
 
     def _elements(self, vehicle: VehicleParams, grid: ContactGrid) -> None:
         dx = vehicle.track_length_m / grid.along
@@ -60,8 +110,12 @@ class TrackedVehicle:
                 left.extend([side > 0] * grid.along)
         ex = np.asarray(ex)
         half_c2 = (vehicle.track_length_m ** 2 / 4 - ex ** 2) / 2
+        pressure = vehicle.ground_pressure_pa
+        n = ex.shape[0]
         self.geometry = np.ascontiguousarray(
-            np.vstack([ex, ey, half_c2, np.asarray(left, dtype=float)]))
+            np.vstack([ex, ey, half_c2, np.asarray(left, dtype=float),
+                       np.full(n, self.soil.shear_strength_pa(pressure)),
+                       np.full(n, self.soil.shear_modulus_m)]))
         self.element_area_m2 = dx * dy
 
     def _pack(self, vehicle: VehicleParams, soil: Soil, grid: ContactGrid) -> np.ndarray:
@@ -69,8 +123,6 @@ class TrackedVehicle:
         pressure = vehicle.ground_pressure_pa
         p[tm.P_MASS] = vehicle.mass_kg
         p[tm.P_INERTIA] = vehicle.yaw_inertia_kgm2
-        p[tm.P_TAU_MAX] = soil.shear_strength_pa(pressure)
-        p[tm.P_K] = soil.shear_modulus_m
         p[tm.P_AREA] = self.element_area_m2
         p[tm.P_VMIN] = grid.min_belt_speed_mps
         p[tm.P_EPS] = grid.slip_velocity_epsilon_mps
@@ -92,6 +144,7 @@ class TrackedVehicle:
         """Advance by dt [s] with the drives following these belt speed setpoints."""
         tm.step(self.state, setpoint.left_mps, setpoint.right_mps, dt, self.geometry,
                 self.params)
+        self._lay_soil()
 
     @property
     def pose(self) -> Pose:

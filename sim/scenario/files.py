@@ -1,5 +1,7 @@
 """Scenario files (config/scenarios/*.yaml): soil, vehicle, trajectory (timed waypoints) or
-path (a mission: waypoints, speed, limits, stops), duration.
+path (a mission: waypoints, speed, limits, stops), duration; optionally soil regions laid on
+the ground (`soil_regions`), a start off the path (`start`) and pushes during the run
+(`pushes`).
 
 The format is shared with other tools, so it is strict: unknown keys and bad values are
 errors that name the key and its line.
@@ -26,7 +28,7 @@ from daemon.config.yamlconf import ConfigError, Strict, load, name_or_inline, va
 from daemon.core.path import PathTrajectory
 from daemon.core.trajectory import SplineTrajectory
 from sim.plant.params import VehicleParams
-from sim.plant.soil import Soil
+from sim.plant.soil import Soil, SoilRegion
 from sim.scenario.sensors import (
     EncoderSpec,
     GnssSpec,
@@ -37,6 +39,7 @@ from sim.scenario.sensors import (
 )
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+Finite = Annotated[float, Field(allow_inf_nan=False)]
 
 
 class SoilSpec(Strict):
@@ -87,9 +90,65 @@ class SensorsSpec(Strict):
         return self
 
 
+class StripSpec(Strict):
+    """A band of ground `width_m` wide, centred on the line through `point_m` at
+    `heading_deg` (from +x, anticlockwise), `length_m` long centred on the point."""
+
+    point_m: tuple[Finite, Finite]
+    heading_deg: Finite
+    width_m: Positive
+    length_m: Positive = 2000.0
+
+    def polygon(self) -> tuple[tuple[float, float], ...]:
+        c, s = math.cos(math.radians(self.heading_deg)), math.sin(math.radians(self.heading_deg))
+        a, w = self.length_m / 2, self.width_m / 2
+        x, y = self.point_m
+        return tuple((x + c * u - s * v, y + s * u + c * v)
+                     for u, v in ((-a, -w), (a, -w), (a, w), (-a, w)))
+
+
+class SoilRegionSpec(Strict):
+    """Another soil (a catalogue name or inline) over a strip or a polygon of the ground."""
+
+    name: str = ""
+    soil: str | SoilSpec
+    strip: StripSpec | None = None
+    polygon: Annotated[tuple[tuple[Finite, Finite], ...], Field(min_length=3)] | None = None
+
+    @model_validator(mode="after")
+    def _one_shape(self) -> SoilRegionSpec:
+        if (self.strip is None) == (self.polygon is None):
+            raise ValueError("give either strip: or polygon:, not "
+                             + ("both" if self.strip else "neither"))
+        return self
+
+
+class StartSpec(Strict):
+    """The vehicle's start relative to the desired pose at the first time: `along_m` ahead,
+    `lateral_m` to the left, `heading_deg` anticlockwise of it, driving straight at
+    `speed_mps` (body and belts)."""
+
+    along_m: Finite = 0.0
+    lateral_m: Finite = 0.0
+    heading_deg: Annotated[float, Field(ge=-180, le=180, allow_inf_nan=False)] = 0.0
+    speed_mps: Annotated[float, Field(ge=-2, le=2, allow_inf_nan=False)] = 0.0
+
+
+class PushSpec(Strict):
+    """A push at `t_s` after the start: the vehicle moved `lateral_m` to its left at once,
+    and/or its yaw rate changed by `yaw_impulse_nms` / I_z."""
+
+    t_s: Annotated[float, Field(ge=0, allow_inf_nan=False)]
+    lateral_m: Annotated[float, Field(ge=-2, le=2, allow_inf_nan=False)] = 0.0
+    yaw_impulse_nms: Annotated[float, Field(ge=-20, le=20, allow_inf_nan=False)] = 0.0
+
+
 class ScenarioSpec(Strict):
     name: str
     soil: str | SoilSpec
+    soil_regions: tuple[SoilRegionSpec, ...] = ()
+    start: StartSpec | None = None
+    pushes: tuple[PushSpec, ...] = ()
     vehicle: VehicleOverrides = VehicleOverrides()
     trajectory: TrajectorySpec | None = None
     path: PathSpec | None = None
@@ -110,7 +169,10 @@ class Scenario:
     def __init__(self, name: str, soil: Soil, vehicle: VehicleParams,
                  trajectory: SplineTrajectory | PathTrajectory, duration_s: float,
                  path: Path | None,
-                 sensors: SensorSetup | None = None) -> None:
+                 sensors: SensorSetup | None = None,
+                 regions: tuple[SoilRegion, ...] = (),
+                 start: StartSpec | None = None,
+                 pushes: tuple[PushSpec, ...] = ()) -> None:
         self.name = name
         self.soil = soil
         self.vehicle = vehicle
@@ -118,15 +180,35 @@ class Scenario:
         self.duration_s = duration_s
         self.path = path
         self.sensors = sensors or load_sensor_presets().default_setup()
+        self.regions = regions
+        self.start = start
+        self.pushes = tuple(sorted(pushes, key=lambda p: p.t_s))
+
+    def _copy(self, **changes) -> Scenario:
+        fields = dict(name=self.name, soil=self.soil, vehicle=self.vehicle,
+                      trajectory=self.trajectory, duration_s=self.duration_s, path=self.path,
+                      sensors=self.sensors, regions=self.regions, start=self.start,
+                      pushes=self.pushes)
+        return Scenario(**(fields | changes))
 
     def with_soil(self, soil: Soil) -> Scenario:
         """The same scenario on another soil (for checks on soils nobody tuned on)."""
-        return Scenario(f"{self.name}@{soil.name}", soil, self.vehicle, self.trajectory,
-                        self.duration_s, self.path, self.sensors)
+        return self._copy(name=f"{self.name}@{soil.name}", soil=soil)
 
     def with_sensors(self, sensors: SensorSetup) -> Scenario:
-        return Scenario(self.name, self.soil, self.vehicle, self.trajectory, self.duration_s,
-                        self.path, sensors)
+        return self._copy(sensors=sensors)
+
+    def start_state(self) -> tuple[tuple[float, float, float], float]:
+        """(x, y, θ) and forward speed the vehicle starts with: at rest at the origin along
+        +x, or `start:` relative to the desired pose at the first time."""
+        if self.start is None:
+            return (0.0, 0.0, 0.0), 0.0
+        d = self.trajectory.at(self.trajectory.start_s)
+        st = self.start
+        c, s = math.cos(d.theta_rad), math.sin(d.theta_rad)
+        return ((d.x_m + c * st.along_m - s * st.lateral_m,
+                 d.y_m + s * st.along_m + c * st.lateral_m,
+                 d.theta_rad + math.radians(st.heading_deg)), st.speed_mps)
 
 
 def load_soils(path: Path | None = None) -> dict[str, Soil]:
@@ -167,17 +249,34 @@ def resolve_sensors(spec: str | SensorsSpec | None, presets: SensorCatalogue, so
                        gnss_outages=tuple(spec.gnss_outages), seed=spec.seed)
 
 
+def _soil(value: str | SoilSpec, inline_name: str, soils: dict[str, Soil], where: str,
+          key: str) -> Soil:
+    if isinstance(value, str):
+        if value not in soils:
+            raise ConfigError(f"{where}: {key} = {value!r}: not in the soil catalogue; "
+                              f"known soils: {', '.join(sorted(soils))}")
+        return soils[value]
+    return value.to_soil(inline_name)
+
+
+def _regions(spec: ScenarioSpec, soils: dict[str, Soil], source: str,
+             lines: dict) -> tuple[SoilRegion, ...]:
+    out = []
+    for i, r in enumerate(spec.soil_regions):
+        line = lines.get(("soil_regions", i, "soil"), lines.get(("soil_regions",), "?"))
+        where = f"{source}:{line}"
+        name = r.name or f"region{i}"
+        soil = _soil(r.soil, f"{spec.name}-{name}", soils, where, f"soil_regions[{i}].soil")
+        polygon = r.strip.polygon() if r.strip is not None else tuple(r.polygon)
+        out.append(SoilRegion(name, soil, polygon))
+    return tuple(out)
+
+
 def resolve(spec: ScenarioSpec, soils: dict[str, Soil], source: str,
             lines: dict, path: Path | None = None,
             presets: SensorCatalogue | None = None) -> Scenario:
     where = f"{source}:{lines.get(('soil',), '?')}"
-    if isinstance(spec.soil, str):
-        if spec.soil not in soils:
-            raise ConfigError(f"{where}: soil = {spec.soil!r}: not in the soil catalogue; "
-                              f"known soils: {', '.join(sorted(soils))}")
-        soil = soils[spec.soil]
-    else:
-        soil = spec.soil.to_soil(f"{spec.name}-inline")
+    soil = _soil(spec.soil, f"{spec.name}-inline", soils, where, "soil")
     vehicle = replace(VehicleParams(), **spec.vehicle.model_dump(exclude_none=True))
     if spec.path is not None:
         trajectory = build_path(spec.path, source, lines)
@@ -191,7 +290,8 @@ def resolve(spec: ScenarioSpec, soils: dict[str, Soil], source: str,
             f"{source}:{lines.get(('duration_s',), '?')}: duration_s = {duration}: "
             f"longer than the trajectory ({span} s from the first to the last waypoint)")
     sensors = resolve_sensors(spec.sensors, presets or load_sensor_presets(), source, lines)
-    return Scenario(spec.name, soil, vehicle, trajectory, duration, path, sensors)
+    return Scenario(spec.name, soil, vehicle, trajectory, duration, path, sensors,
+                    _regions(spec, soils, source, lines), spec.start, spec.pushes)
 
 
 def shipped_scenarios() -> list[Path]:
