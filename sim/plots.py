@@ -30,7 +30,7 @@ def plot_scenario(results: list[RunResult], path: Path, pivots: Sequence = ()) -
         ax_path.plot(a[:, ci["x"]], a[:, ci["y"]], lw=1.2, label=r.controller)
         ax_err.plot(a[:, ci["t_s"]], a[:, ci["error_m"]], lw=1.2,
                     label=f"{r.controller} (rms {r.rms_position_error_m * 100:.1f} cm)")
-        if r.controller == "proposed":
+        if r.controller == "proposed":  # (proposed-ff uses the same model)
             t = a[:, ci["t_s"]]
             for name, style in MODEL_STYLES:
                 ax_model.plot(t, a[:, ci[f"model_{name}"]], style, lw=1.2, label=f"{name} used")

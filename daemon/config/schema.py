@@ -13,6 +13,7 @@ setting names), the track drives, the MAVLink sensor link, and the trajectory to
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -25,6 +26,7 @@ from daemon.config.yamlconf import TAG_PREFIX, Strict, load
 from daemon.core.controllers import ControllerTuning
 from daemon.core.kinematics import VirtualModel
 from daemon.core.law import Gains, RestSettings
+from daemon.core.law_ff import FeedForwardSettings
 from daemon.core.limiter import SetpointLimits
 from daemon.core.pursuit import PurePursuitSettings
 from daemon.core.rover_pivot import RoverPivotSettings
@@ -204,8 +206,30 @@ class RestSection(Strict):
         return RestSettings(self.heading_gain_per_s, self.actuator_lag_s)
 
 
+class FeedForwardSection(Strict):
+    """`proposed-ff`'s gains by design at a nominal speed, and its approach angle
+    (daemon/core/law_ff.py, eqs. 15a/b): K_x = 1/τ, K_y = (ω_n/V)², K_θ = 2ζω_n/V."""
+
+    time_constant_s: Positive = setting(0.5, "τ = 1/K_x, the along-track error's",
+                                        live=_GAINS)
+    damping: Annotated[float, Field(gt=0, le=5, allow_inf_nan=False)] = setting(
+        1.0, "ζ of the lateral and heading error", live=_GAINS)
+    natural_frequency_radps: Positive = setting(
+        1.5, "ω_n of the lateral and heading error at nominal_speed_mps", live=_GAINS)
+    nominal_speed_mps: Positive = setting(0.5, "the speed V the design is made at",
+                                          live=_GAINS)
+    max_approach_deg: Annotated[float, Field(gt=0, le=90, allow_inf_nan=False)] = setting(
+        45.0, "the lateral term's bound: the steepest heading a large offset is corrected at",
+        live=_GAINS)
+
+    def resolve(self) -> FeedForwardSettings:
+        gains = Gains.from_dynamics(self.time_constant_s, self.damping,
+                                    self.natural_frequency_radps, self.nominal_speed_mps)
+        return FeedForwardSettings(gains, math.radians(self.max_approach_deg))
+
+
 class ControllerSection(Strict):
-    kind: Literal["proposed", "conventional", "fixed-icr", "pure-pursuit",
+    kind: Literal["proposed", "proposed-ff", "conventional", "fixed-icr", "pure-pursuit",
                   "rover-pivot"] = setting(
         "proposed", "the controller (README, Controllers)",
         locked="another controller mid-track would jump the command: stop, then start with it")
@@ -222,11 +246,12 @@ class ControllerSection(Strict):
     fixed_icr: FixedIcrSection = FixedIcrSection()
     pure_pursuit: PurePursuitSection = PurePursuitSection()
     rover_pivot: RoverPivotSection = RoverPivotSection()
+    proposed_ff: FeedForwardSection = FeedForwardSection()
 
     def resolve(self) -> ControllerTuning:
         """What a live reload hands the running controller."""
         return ControllerTuning(self.gains.resolve(), self.pure_pursuit.resolve(),
-                                self.at_rest.resolve())
+                                self.at_rest.resolve(), self.proposed_ff.resolve())
 
 
 class LimitsSection(Strict):

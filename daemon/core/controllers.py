@@ -3,6 +3,8 @@
 once per cycle by the caller (which also needs it for errors and telemetry).
 
 - `proposed`: the virtual-robot law with the observed (or estimated) virtual model.
+- `proposed-ff`: the same with α̇ fed forward, gains by design and a bounded approach for
+  large errors (daemon/core/law_ff.py).
 - `conventional`: the same law on the vehicle centre with the ideal model (the paper's baseline).
 - `fixed-icr`: the virtual-robot law with a constant model identified offline (Martinez 2005).
 - `pure-pursuit`: geometric path following with a time-based carrot, ideal kinematics
@@ -25,6 +27,7 @@ from typing import Protocol
 
 from daemon.core.kinematics import VirtualModel, crawler_speeds
 from daemon.core.law import Gains, RestSettings, TrackingErrors, VirtualRobotLaw
+from daemon.core.law_ff import FeedForwardLaw, FeedForwardSettings
 from daemon.core.path import PathTrajectory
 from daemon.core.pursuit import PurePursuitSettings, carrot_curvature
 from daemon.core.rover_pivot import RoverPivotController, RoverPivotSettings
@@ -32,7 +35,8 @@ from daemon.core.trajectory import DesiredState, SplineTrajectory
 from drivers.ports.geometry import to_body, wrap_angle
 from drivers.ports.samples import CrawlerSetpoint, Pose
 
-CONTROLLER_NAMES = ("proposed", "conventional", "fixed-icr", "pure-pursuit", "rover-pivot")
+CONTROLLER_NAMES = ("proposed", "proposed-ff", "conventional", "fixed-icr", "pure-pursuit",
+                    "rover-pivot")
 Trajectory = SplineTrajectory | PathTrajectory
 
 
@@ -40,8 +44,9 @@ class VirtualRobotController:
     """Eqs. 10–15 each cycle; `fixed_model` replaces the observed model when given."""
 
     def __init__(self, gains: Gains, fixed_model: VirtualModel | None = None,
-                 rest: RestSettings | None = None) -> None:
-        self.law = VirtualRobotLaw(gains, rest)
+                 rest: RestSettings | None = None,
+                 law: VirtualRobotLaw | FeedForwardLaw | None = None) -> None:
+        self.law = law or VirtualRobotLaw(gains, rest)
         self.fixed_model = fixed_model
         self.errors: TrackingErrors | None = None
 
@@ -51,8 +56,13 @@ class VirtualRobotController:
         return setpoint
 
     def retune(self, tuning: ControllerTuning) -> None:
-        """A live reload: eq. 15's gains and eq. 15r's from the next cycle on."""
-        self.law.gains = tuning.gains
+        """A live reload: eq. 15's gains (15a/b's design) and eq. 15r's from the next cycle
+        on."""
+        if isinstance(self.law, FeedForwardLaw):
+            if tuning.feed_forward is not None:
+                self.law.settings = tuning.feed_forward
+        else:
+            self.law.gains = tuning.gains
         self.law.rest = tuning.rest
 
 
@@ -63,6 +73,7 @@ class ControllerTuning:
     gains: Gains
     pure_pursuit: PurePursuitSettings
     rest: RestSettings
+    feed_forward: FeedForwardSettings | None = None
 
 
 class Controller(Protocol):
@@ -82,11 +93,16 @@ def build_controller(name: str, gains: Gains, tread_m: float, trajectory: Trajec
                      pure_pursuit: PurePursuitSettings,
                      fixed_model: VirtualModel | None = None,
                      rest: RestSettings | None = None,
-                     rover_pivot: RoverPivotSettings | None = None
+                     rover_pivot: RoverPivotSettings | None = None,
+                     feed_forward: FeedForwardSettings | None = None
                      ) -> VirtualRobotController | PurePursuitController | RoverPivotController:
-    """The named controller; `fixed-icr` needs its identified model."""
+    """The named controller; `fixed-icr` needs its identified model, `proposed-ff` takes
+    its designed gains (`feed_forward`, else `gains`)."""
     if name == "proposed":
         return VirtualRobotController(gains, None, rest)
+    if name == "proposed-ff":
+        law = FeedForwardLaw(feed_forward or FeedForwardSettings(gains), rest)
+        return VirtualRobotController(gains, None, rest, law)
     if name == "conventional":
         return VirtualRobotController(gains, VirtualModel.ideal(tread_m), rest)
     if name == "fixed-icr":

@@ -111,7 +111,8 @@ def build_control(config: CrawlerdConfig, trajectory: SplineTrajectory | PathTra
     return build_controller(kind or c.kind, c.gains.resolve(), tread_m or config.vehicle.tread_m,
                             trajectory, c.pure_pursuit.resolve(),
                             fixed_model or c.fixed_icr.resolve(), c.at_rest.resolve(),
-                            c.rover_pivot.resolve(config.limits.max_speed_mps))
+                            c.rover_pivot.resolve(config.limits.max_speed_mps),
+                            c.proposed_ff.resolve())
 
 
 def build_limiter(config: CrawlerdConfig) -> SetpointLimiter:

@@ -35,10 +35,27 @@ def derived_figures(config: CrawlerdConfig, nominal_speed_mps: float) -> dict[st
         "along_track_time_constant_s": round(tau, 4),
         "damping": round(damping, 4),
         "natural_frequency_radps": round(wn, 4),
+        **feed_forward_figures(config, nominal_speed_mps),
         "can_bus_load_pct": round(load_pct(planned_traffic(config), config.can.bitrate), 2),
         "loop_period_us": round(config.loop.period_s * 1e6, 1),
         **telemetry_figures(config),
     }
+
+
+def feed_forward_figures(config: CrawlerdConfig, nominal_speed_mps: float) -> dict[str, object]:
+    """`proposed-ff`'s designed gains and their dynamics at its design speed and at the
+    nominal speed (daemon/core/law_ff.py)."""
+    design = config.controller.proposed_ff
+    gains = design.resolve().gains
+    out: dict[str, object] = {
+        "proposed_ff_gains_kx_ky_ktheta": tuple(round(g, 4) for g in (
+            gains.kx, gains.ky, gains.ktheta))}
+    for label, speed in (("design", design.nominal_speed_mps), ("nominal", nominal_speed_mps)):
+        tau, damping, wn = gains.dynamics(speed)
+        out[f"proposed_ff_at_{label}_speed"] = {
+            "speed_mps": speed, "time_constant_s": round(tau, 4), "damping": round(damping, 4),
+            "natural_frequency_radps": round(wn, 4)}
+    return out
 
 
 def telemetry_figures(config: CrawlerdConfig) -> dict[str, object]:

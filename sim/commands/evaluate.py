@@ -13,7 +13,7 @@ from sim.lockstep.run import run
 from sim.plots import plot_scenario
 from sim.scenario.files import Scenario
 
-DEFAULT_CONTROLLERS = ("proposed", "conventional")
+DEFAULT_CONTROLLERS = ("proposed", "proposed-ff", "conventional")
 
 
 def evaluate(scenarios: list[Scenario], controllers: list[str], config: CrawlerdConfig,

@@ -136,7 +136,7 @@ class SweepSpec(Strict):
     vehicles: list[VehicleOverrides] | None = None  # default: each scenario's own vehicle
     sensors: list[name_or_inline(SensorsSpec)] | None = None  # default: the scenario's
     seeds: Annotated[int, Field(ge=1, le=100_000)] | list[Annotated[int, Field(ge=0)]] = 1
-    controllers: list[Literal["proposed", "conventional", "fixed-icr",
+    controllers: list[Literal["proposed", "proposed-ff", "conventional", "fixed-icr",
                               "pure-pursuit"]] | None = None   # default: the config's kind
     config: str | None = None                       # default: config/default.yaml
     state: Literal["truth", "estimated"] = "truth"

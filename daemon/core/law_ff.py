@@ -1,0 +1,113 @@
+"""`proposed-ff`: the virtual-robot law with the posture alteration's rate fed forward, gains
+by design, and a bounded approach for large errors (issue 15). `proposed` (daemon/core/law.py)
+stays the paper's law.
+
+The paper's eq. 10 gives the heading offset α = asin(x_ō ω_d / V_od) that lets the centre
+follow the path with the virtual centre Ō on the nonslip line; but its eq. 15 feeds forward
+ω_d, the rate of θ_od, not of θ_ōd = θ_od + α. Wherever the curvature changes α changes, and
+the law leaves α̇ to its feedback (a ~1 cm residual on a kinematic unicycle with
+x_ō = −4 cm). Here, with x_ō held between cycles (the model is slow beside the path):
+
+    α̇ = x_ō (ω̇_d V_od − ω_d V̇_od) / (V_od² cos α)          (10d, 0 where eq. 10 clamps)
+    ω_ōd = ω_d + α̇                                            (rate of θ_ōd)
+    α' = asin(x_ō ω_ōd / V_od)                                 (10')
+    V_ōd = V_od cos α' − ω_ōd y_ō                             (11', p_ōd's speed along θ_ōd)
+
+and eq. 11 with α' for α. Why 10': Ō has no sideways velocity, so a vehicle whose centre
+follows p_od at heading θ_od + α needs −V_od sin α + θ̇ x_ō = 0 with θ̇ = ω_d + α̇, not ω_d:
+eq. 10 is this with α̇ dropped. With 10d for α̇ in it, the virtual desired trajectory's
+sideways velocity, x_ō (α̇' − α̇), is of third order (a tenth of a millimetre on the
+shipped paths with x_ō = −4 cm; with eq. 10's α it is x_ō α̇, millimetres on a figure
+eight). 11' is the velocity of p_ōd = p_od + R(θ_od + α')[x_ō, y_ō]ᵀ along θ_ōd: ṗ_od is
+V_od at −α' to it, the rotation adds ω_ōd × [x_ō, y_ō]ᵀ; the paper's V_od − y_ō ω_d drops
+cos α' and α̇ y_ō.
+
+Errors as eq. 14; the law
+
+    V_ref = V_ōd cos θ_e + K_x x_e                                               (15a)
+    ω_ref = ω_ōd + V_ōd K_θ (sin θ_e + c_max tanh((K_y / K_θ) y_e / c_max))       (15b)
+
+is Kanayama's (15) for small errors (tanh u ≈ u); for a large lateral error the lateral
+term saturates at c_max = sin(approach angle): the heading the error is corrected at is
+bounded (45° by default), so a vehicle 1 m off does not drive at the path square-on and
+overshoot it. Gains come from a design at a nominal speed V_n (the linearisation of
+DESIGN.md §1): K_x = 1/τ, K_y = (ω_n/V_n)², K_θ = 2ζω_n/V_n. The default, τ = 0.5 s,
+ζ = 1 (a double pole: no overshoot of the lateral error), ω_n = 1.5 rad/s at 0.5 m/s
+(K = 2, 9, 6): a critically damped lateral error falls from 0.33 m to 2 cm in
+(1 + ω_n t) e^(−ω_n t) = 0.06, t ≈ 3 s, inside issue 15's 4 s for a 0.3 m, 30° start.
+The gains are fixed, so the lateral dynamics are fixed in distance travelled: ω_n = V√K_y
+grows with the speed. At V_od = 0 the law is eq. 15r, as `proposed`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from daemon.core.kinematics import VirtualModel, crawler_speeds, virtual_centre
+from daemon.core.law import Gains, RestSettings, TrackingErrors, at_rest
+from daemon.core.trajectory import DesiredState
+from drivers.ports.geometry import to_body, wrap_angle
+from drivers.ports.samples import CrawlerSetpoint, Pose
+
+MIN_COS_ALPHA = 0.2  # eq. 10d's 1/cos α is held below 5 (α near ±90° is a clamped eq. 10)
+
+
+@dataclass(frozen=True, slots=True)
+class FeedForwardSettings:
+    """The gains of eq. 15a/b and the approach angle that bounds the lateral term."""
+
+    gains: Gains
+    max_approach_rad: float = math.radians(45.0)
+
+
+def alteration_and_rate(model: VirtualModel, desired: DesiredState) -> tuple[float, float]:
+    """α of eq. 10 and α̇ of eq. 10d; (0, 0) at rest."""
+    v = desired.speed_mps
+    if v <= 0.0:
+        return 0.0, 0.0
+    arg = model.x_m * desired.omega_radps / v
+    if abs(arg) >= 1.0:
+        return math.copysign(math.pi / 2, arg), 0.0
+    alpha = math.asin(arg)
+    rate = model.x_m * (desired.omega_dot_radps2 * v - desired.omega_radps * desired.accel_mps2)
+    return alpha, rate / (v * v * max(math.cos(alpha), MIN_COS_ALPHA))
+
+
+class FeedForwardLaw:
+    """Eqs. 10, 10d, 10', 11', 13, 14, 15a/b (15r at rest) and the inverse of eq. 5."""
+
+    def __init__(self, settings: FeedForwardSettings, rest: RestSettings | None = None) -> None:
+        self.settings = settings
+        self.rest = rest or RestSettings()
+
+    @property
+    def gains(self) -> Gains:
+        return self.settings.gains
+
+    def command(self, pose: Pose, model: VirtualModel,
+                desired: DesiredState) -> tuple[CrawlerSetpoint, TrackingErrors]:
+        g = self.settings.gains
+        moving = desired.speed_mps > 0.0
+        if not moving:
+            model = at_rest(model)
+        alpha, alpha_dot = alteration_and_rate(model, desired)
+        omega_d = desired.omega_radps + alpha_dot
+        if moving:  # eq. 10'
+            arg = model.x_m * omega_d / desired.speed_mps
+            alpha = math.asin(min(1.0, max(-1.0, arg)))
+        theta_d = desired.theta_rad + alpha
+        v_d = desired.speed_mps * math.cos(alpha) - omega_d * model.y_m
+        xd, yd = virtual_centre(desired.x_m, desired.y_m, theta_d, model)
+        xo, yo = virtual_centre(pose.x_m, pose.y_m, pose.theta_rad, model)
+        x_e, y_e = to_body(xd - xo, yd - yo, pose.theta_rad)
+        theta_e = wrap_angle(theta_d - pose.theta_rad)
+        v_ref = v_d * math.cos(theta_e) + g.kx * x_e
+        if moving:
+            c_max = math.sin(self.settings.max_approach_rad)
+            lateral = c_max * math.tanh(g.ky / g.ktheta * y_e / c_max)
+            omega_ref = omega_d + v_d * g.ktheta * (math.sin(theta_e) + lateral)
+        else:  # eq. 15r
+            omega_ref = self.rest.omega(desired, theta_e)
+        return crawler_speeds(v_ref, omega_ref, model), TrackingErrors(
+            x_e, y_e, theta_e, v_ref, omega_ref)

@@ -1,0 +1,90 @@
+"""`proposed-ff` (daemon/core/law_ff.py): α̇ fed forward tracks a kinematic unicycle with an
+offset virtual centre exactly; the designed gains are the design; `proposed` is the paper's."""
+
+import math
+
+import pytest
+
+from daemon.config.paths import config_dir
+from daemon.core.controllers import build_controller
+from daemon.core.kinematics import VirtualModel, virtual_centre
+from daemon.core.law import Gains
+from daemon.core.law_ff import FeedForwardLaw, FeedForwardSettings, alteration_and_rate
+from daemon.core.pursuit import PurePursuitSettings
+from drivers.ports.geometry import position_error_m
+from drivers.ports.samples import Pose
+from sim.scenario.files import load_scenario
+
+MODEL = VirtualModel(-0.04, -0.01, 0.55)
+PAPER_GAINS = Gains(1.0, 1.0, 0.81)
+
+
+def unicycle_run(name: str, scenario: str = "s_curve", dt: float = 0.002,
+                 gains: Gains = PAPER_GAINS) -> float:
+    """The vehicle's virtual centre Ō moves as a unicycle (eq. 5 with T̄, exactly): the
+    kinematics the law assumes. Started on the virtual desired pose; the largest |p_o − p_od|."""
+    traj = load_scenario(config_dir() / "scenarios" / f"{scenario}.yaml").trajectory
+    law = build_controller(name, gains, 0.34, traj, PurePursuitSettings(1.5, 0.3, 0.9, 1.0),
+                           feed_forward=FeedForwardSettings(gains)).law
+    d = traj.at(traj.start_s)
+    alpha, _ = alteration_and_rate(MODEL, d)
+    x, y, th = d.x_m, d.y_m, d.theta_rad + alpha
+    xo, yo = virtual_centre(x, y, th, MODEL)
+    worst = 0.0
+    t = traj.start_s
+    while t < traj.end_s - dt:
+        d = traj.at(t)
+        x, y = xo - (math.cos(th) * MODEL.x_m - math.sin(th) * MODEL.y_m), \
+            yo - (math.sin(th) * MODEL.x_m + math.cos(th) * MODEL.y_m)
+        worst = max(worst, position_error_m(d.x_m, d.y_m, x, y))
+        sp, _ = law.command(Pose(x_m=x, y_m=y, theta_rad=th), MODEL, d)
+        v, w = (sp.right_mps + sp.left_mps) / 2, (sp.right_mps - sp.left_mps) / MODEL.tread_m
+        mid = th + 0.5 * w * dt
+        xo += v * math.cos(mid) * dt
+        yo += v * math.sin(mid) * dt
+        th += w * dt
+        t += dt
+    return worst
+
+
+@pytest.mark.parametrize(("scenario", "gains"), [
+    ("s_curve", PAPER_GAINS), ("fast_s_curve", PAPER_GAINS), ("figure_eight", None)])
+def test_alpha_rate_fed_forward_tracks_the_kinematic_unicycle_to_a_millimetre(scenario, gains):
+    from daemon.config.schema import FeedForwardSection
+
+    gains = gains or FeedForwardSection().resolve().gains
+    assert unicycle_run("proposed-ff", scenario, gains=gains) <= 1e-3
+    # the paper's law leaves α̇ to its feedback: 2.5 mm on s_curve, 7 mm on figure_eight
+    assert unicycle_run("proposed", scenario, gains=gains) > 2e-3
+
+
+def test_alpha_rate_is_the_derivative_of_eq_10():
+    traj = load_scenario(config_dir() / "scenarios" / "s_curve.yaml").trajectory
+    h = 1e-4
+    for t in (3.2, 9.3, 17.1, 24.4):  # between waypoints: ω̇_d jumps at them
+        _, rate = alteration_and_rate(MODEL, traj.at(t))
+        a1, _ = alteration_and_rate(MODEL, traj.at(t + h))
+        am, _ = alteration_and_rate(MODEL, traj.at(t - h))
+        assert rate == pytest.approx((a1 - am) / (2 * h), rel=1e-3, abs=1e-7)
+
+
+def test_designed_gains_have_the_designed_dynamics():
+    from daemon.config.schema import FeedForwardSection
+
+    s = FeedForwardSection().resolve()
+    tau, zeta, wn = s.gains.dynamics(0.5)
+    assert (tau, zeta, wn) == pytest.approx((0.5, 1.0, 1.5))
+
+
+def test_small_errors_get_kanayamas_law():
+    """With the α̇ term and the bound inactive (straight path, small offset) it is eq. 15."""
+    from daemon.core.law import VirtualRobotLaw
+    from daemon.core.trajectory import DesiredState
+
+    g = Gains(2.0, 5.76, 4.8)
+    d = DesiredState(0.0, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0)
+    pose = Pose(x_m=-0.01, y_m=0.002, theta_rad=0.01)
+    a, _ = FeedForwardLaw(FeedForwardSettings(g)).command(pose, MODEL, d)
+    b, _ = VirtualRobotLaw(g).command(pose, MODEL, d)
+    assert a.left_mps == pytest.approx(b.left_mps, abs=2e-6)
+    assert a.right_mps == pytest.approx(b.right_mps, abs=2e-6)
