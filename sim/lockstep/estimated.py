@@ -177,7 +177,7 @@ class SensorFrame:
 def record_truth(scenario: Scenario, setpoints: Callable[[float], CrawlerSetpoint],
                  duration_s: float, period_s: float = 0.001) -> list[TruthFrame]:
     """Drive the plant open-loop with `setpoints(t)`; its true state at every cycle."""
-    plant = TrackedVehicle(scenario.vehicle, scenario.soil)
+    plant = make_plant(scenario)
     frames = []
     for k in range(round(duration_s / period_s)):
         t = k * period_s

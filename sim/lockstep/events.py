@@ -5,11 +5,16 @@ pushes during the run (`pushes:`). Scoring from the recorded trace (every 10 ms)
 
 - per terrain change (the soil under the vehicle centre O changes, at t_c):
   `reconvergence_s`, the turning time from t_c until the model the controller uses stays
-  within 10 % of the true one (eq. 6 on the true motion: |ΔT̄| ≤ 0.1 T̄ and |Δx_ō| ≤ 0.1 T̄,
-  x_ō scaled by the tread as the track ICRs are), counted over the samples that turn
-  (|ω| ≥ 0.02 rad/s and ≥ 0.05 |V| per m: elsewhere eq. 6 is singular), up to the next
-  change; None when it never settles in that span. `peak_error_3s_m` and `rms_error_3s_m`:
-  the position error |p_o − p_od| over [t_c, t_c + 3 s].
+  within 10 % of its new steady value (issue 15's definition): the median of the model over
+  2 s ending 1 s before the next change (or the run's end: the track's front meets the next
+  soil before the centre does), |ΔT̄| ≤ 0.1 T̄ and
+  |Δx_ō| ≤ max(0.1 |x_ō|, 5 mm) (x_ō is a few cm or less; 5 mm of it is a heading offset
+  of 5 mrad per m⁻¹ of curvature; y_ō is left out, as the filter's y_ō leaves out eq. 6's
+  straight-slip term). Turning: |ω| ≥ 0.02 rad/s and ≥ 0.05 |V| per m. None when the span
+  is under 4 s (no steady value) or the last turning sample is still out of the band.
+  `model_error_after_m`: how far that steady x_ō, T̄ is from the truth's (eq. 6 on the true
+  motion, median over the same samples): max(|Δx_ō|, |ΔT̄|). `peak_error_3s_m` and
+  `rms_error_3s_m`: the position error |p_o − p_od| over [t_c, t_c + 3 s].
 - per recovery (a start off the path, at t = 0, and each push): `recovery_s`, the time
   from the event until |p_o − p_od| is under 2 cm to stay (up to the next event; None if
   never), and `recovery_overshoot_m`, how far the vehicle passes to the other side of the
@@ -27,7 +32,10 @@ from drivers.ports.samples import Pose
 from sim.plant.vehicle import TrackedVehicle
 from sim.scenario.files import Scenario
 
-MODEL_TOLERANCE = 0.10  # of T̄
+MODEL_TOLERANCE = 0.10  # of T̄ and of x_ō
+OFFSET_FLOOR_M = 0.005  # the least |Δx_ō| tolerated
+STEADY_S = 2.0  # the new steady value: the model's median over this long before the span ends
+GUARD_S = 1.0  # ... which ends this long before the next change (or the run's end)
 WINDOW_S = 3.0
 RECOVERED_M = 0.02
 TURNING_MIN_OMEGA_RADPS = 0.02
@@ -72,26 +80,38 @@ def terrain_changes(a: np.ndarray, col) -> list[dict]:
         return []
     t, e = a[:, col("t_s")], a[:, col("error_m")]
     turning = _turning(t, a[:, col("x")], a[:, col("y")], a[:, col("theta")])
-    tread = a[:, col("true_tread")]
-    bad = ((np.abs(a[:, col("model_tread")] - tread) > MODEL_TOLERANCE * tread)
-           | (np.abs(a[:, col("model_x")] - a[:, col("true_x")]) > MODEL_TOLERANCE * tread))
-    valid = turning & np.isfinite(tread)
     dt = np.gradient(t)
+    mx, mt = a[:, col("model_x")], a[:, col("model_tread")]
     out = []
     ends = [*changes[1:], len(t)]
     for k, end in zip(changes, ends, strict=True):
-        span = slice(k, end)
-        out_of_band = np.flatnonzero(valid[span] & bad[span])
-        if out_of_band.size == 0:
-            reconv: float | None = 0.0
-        elif out_of_band[-1] + k >= end - 1 or not valid[k + out_of_band[-1] + 1:end].any():
-            reconv = None
-        else:
-            last = k + out_of_band[-1]
-            reconv = float(np.sum(dt[k:last + 1][valid[k:last + 1]]))
+        reconv: float | None = None
+        model_error: float | None = None
+        # the span ends GUARD_S before the next change: the track's front reaches the next
+        # soil before the centre does
+        stop = k + int(np.searchsorted(t[k:end], t[end - 1] - GUARD_S))
+        index = np.arange(len(t))
+        tail = np.flatnonzero((t >= t[stop - 1] - STEADY_S) & (index >= k) & (index < stop)
+                              & turning) if stop > k else np.array([], dtype=int)
+        if t[stop - 1] - t[k] >= 2 * STEADY_S and tail.size:
+            xs, ts = float(np.median(mx[tail])), float(np.median(mt[tail]))
+            end = stop
+            span = np.arange(k, end)
+            bad = ((np.abs(mt[span] - ts) > MODEL_TOLERANCE * ts)
+                   | (np.abs(mx[span] - xs) > max(MODEL_TOLERANCE * abs(xs), OFFSET_FLOOR_M)))
+            out_of_band = span[bad & turning[span]]
+            if out_of_band.size == 0:
+                reconv = 0.0
+            elif turning[out_of_band[-1] + 1:end].any():
+                last = out_of_band[-1]
+                reconv = float(np.sum(dt[k:last + 1][turning[k:last + 1]]))
+            tx, tt = a[tail, col("true_x")], a[tail, col("true_tread")]
+            if np.isfinite(tt).any():
+                model_error = float(max(abs(xs - np.nanmedian(tx)), abs(ts - np.nanmedian(tt))))
         window = (t >= t[k]) & (t <= t[k] + WINDOW_S)
         out.append({"t_s": float(t[k] - t[0]), "from_soil": int(soil[k - 1]),
                     "to_soil": int(soil[k]), "reconvergence_s": reconv,
+                    "model_error_after_m": model_error,
                     "peak_error_3s_m": float(np.max(e[window])),
                     "rms_error_3s_m": float(np.sqrt(np.mean(e[window] ** 2)))})
     return out
