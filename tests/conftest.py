@@ -24,7 +24,8 @@ LOCKSTEP_FILES = frozenset({
     "test_kinematics.py", "test_logs.py", "test_path.py", "test_scenario_config.py",
     "test_scenario_sensors.py", "test_sensor_realism.py", "test_sensors.py",
     "test_sim_config.py", "test_simulator.py", "test_supervisor.py", "test_sweep.py",
-    "test_law_ff.py", "test_paper_table.py", "test_recovery.py", "test_terrain.py",
+    "test_estimator_terrain.py", "test_law_ff.py", "test_paper_table.py", "test_recovery.py",
+    "test_terrain.py",
     "test_trajectory.py", "test_truth_trace.py",
 })
 
