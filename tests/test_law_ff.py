@@ -88,3 +88,13 @@ def test_small_errors_get_kanayamas_law():
     b, _ = VirtualRobotLaw(g).command(pose, MODEL, d)
     assert a.left_mps == pytest.approx(b.left_mps, abs=2e-6)
     assert a.right_mps == pytest.approx(b.right_mps, abs=2e-6)
+
+
+def test_check_config_shows_the_designed_gains_and_their_dynamics(capsys):
+    from daemon.cli import main
+
+    assert main(["check-config", str(config_dir() / "default.yaml")]) == 0
+    out = capsys.readouterr().out
+    assert "proposed_ff_gains_kx_ky_ktheta: (2.0, 9.0, 6.0)" in out
+    assert ("proposed_ff_at_design_speed: {'speed_mps': 0.5, 'time_constant_s': 0.5, "
+            "'damping': 1.0, 'natural_frequency_radps': 1.5}") in out
