@@ -68,7 +68,7 @@ def test_evaluate_writes_metrics_and_a_figure(tmp_path: Path, capsys):
     out = tmp_path / "out"
     assert main(["evaluate", "--scenario", str(scenario), "--out", str(out), "--quiet"]) == 0
     records = json.loads((out / "metrics.json").read_text())
-    assert [r["controller"] for r in records] == ["proposed", "conventional"]
+    assert [r["controller"] for r in records] == ["proposed", "proposed-ff", "conventional"]
     for r in records:
         assert set(r) == {"scenario", "controller", "rms_position_error_m",
                           "max_position_error_m", "rms_heading_error_rad",

@@ -81,7 +81,8 @@ def register_evaluate(sub: Subparsers) -> None:
     ev.add_argument("--scenario", action="append", type=Path, metavar="FILE",
                     help="scenario YAML (repeatable; default: every config/scenarios/*.yaml)")
     ev.add_argument("--controller", action="append", choices=CONTROLLER_NAMES,
-                    help="controller to run (repeatable; default: proposed and conventional)")
+                    help="controller to run (repeatable; default: proposed, proposed-ff and "
+                         "conventional)")
     ev.add_argument("--config", type=Path, metavar="FILE",
                     help="daemon config: gains, filter, limits (default: config/default.yaml)")
     ev.add_argument("--state", choices=("truth", "estimated"), default="truth",
