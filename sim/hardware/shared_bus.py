@@ -38,6 +38,15 @@ class SharedBusView(can.BusABC):
             self._pump()
         return (self._queue.popleft() if self._queue else None), False
 
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """Never blocks (the views are read by process() at recv(0.0)); without filters,
+        straight off the queue, skipping BusABC.recv's filter loop and its log call."""
+        if self._filters is not None:
+            return super().recv(timeout)
+        if self._reads and not self._queue:
+            self._pump()
+        return self._queue.popleft() if self._queue else None
+
     def _pump(self) -> None:
         while (msg := self._bus.recv(0.0)) is not None:
             for peer in self._peers:
