@@ -6,6 +6,16 @@ on the node id). canopen supplies the SDO server, the NMT slave and the EMCY pro
 module adds what LocalNode leaves out: PDOs (it does not apply received RPDOs, nor send
 TPDOs on SYNC), the 402 state machine, profile ramps, and the consumer heartbeat.
 
+The cyclic path is raw frames (what runs every millisecond in the demo, beside the daemon's
+loop under one GIL): an RPDO is cut by its mapping and each object goes through the same
+write handler and into the same data store as an SDO download; a TPDO is packed with one
+precompiled struct from the live values and the stored objects its mapping names; the
+stored parameters a step reads (ramps, option codes) come straight from the data store.
+LocalNode's get_data/set_data (object lookup, read callbacks, encode per object) stay for
+SDO. `od_pdos=True` runs the PDOs through get_data/set_data instead, as this module did
+before: the reference that tests/test_drive_emulator_raw.py holds the raw path to, frame for
+frame, and the "before" of tests/bench_sim_vehicle.py.
+
 No threads. process(now) drains the bus, runs the timers and sends what is due, so a test
 can run it in lockstep with the daemon on an injected clock. canopen's NMT slave produces
 its heartbeat through Network.send_periodic, which would start a python-can sender thread;
@@ -236,7 +246,8 @@ class _LoopNetwork(canopen.Network):
 
 @dataclass(frozen=True, slots=True)
 class _Pdo:
-    """One PDO as configured: enabled COB-ID (or None), type, timer, mapped objects."""
+    """One PDO as configured: enabled COB-ID (or None), type, timer, mapped objects, and
+    for a TPDO the struct and value getters that pack its payload (the raw path)."""
 
     cob_id: int | None
     transmission: int
@@ -244,6 +255,8 @@ class _Pdo:
     event_timer_s: float
     entries: tuple[tuple[int, int, int], ...]  # (index, subindex, bytes)
     size: int
+    codec: struct.Struct
+    values: tuple[Callable[[], int], ...]
 
 
 class DriveEmulator:
@@ -259,8 +272,9 @@ class DriveEmulator:
     """
 
     def __init__(self, bus: can.BusABC, node_id: int, units: cia402.DriveUnits,
-                 clock: Callable[[], float] | None = None) -> None:
+                 clock: Callable[[], float] | None = None, *, od_pdos: bool = False) -> None:
         self.units = units
+        self._od_pdos = od_pdos
         self.refuse_enable = False
         self.rejected = 0
         self.heartbeat_timeouts = 0
@@ -288,6 +302,7 @@ class DriveEmulator:
         self._sync_count: dict[int, int] = {}
         self._event_sent: dict[int, tuple[bytes, float]] = {}
         self._live = self._live_objects()
+        self._defaults: dict[tuple[int, int], bytes] = {}
         self._boot()
 
     # ---- simulator / test API -----------------------------------------------------------
@@ -383,14 +398,24 @@ class DriveEmulator:
         return now if self._now_s is None else max(now, self._now_s)
 
     def _on_rpdo(self, data: bytearray) -> None:
+        """Each mapped object in turn, as set_data would: the write handler (which may
+        refuse it, and the rest of the frame with it), then the data store. The mapping was
+        checked when written (_mapped_size): each object exists, is mappable and is as long
+        as its slice, and none is 0x1017 (canopen's NMT slave's write callback)."""
         pdo = self._pdo(Od.RPDO1_COMM)
         if len(data) != pdo.size:
             self.rejected += 1
             return
         offset = 0
+        store = self._node.data_store
         try:
             for index, subindex, size in pdo.entries:
-                self._node.set_data(index, subindex, bytes(data[offset:offset + size]))
+                chunk = bytes(data[offset:offset + size])
+                if self._od_pdos:
+                    self._node.set_data(index, subindex, chunk)
+                else:
+                    self._written(index, subindex, chunk)
+                    store.setdefault(index, {})[subindex] = chunk
                 offset += size
         except SdoAbortedError:
             self.rejected += 1
@@ -430,7 +455,9 @@ class DriveEmulator:
                 self._event_sent[comm] = (payload, now_s)
 
     def _payload(self, pdo: _Pdo) -> bytes:
-        return b"".join(self._node.get_data(index, sub) for index, sub, _ in pdo.entries)
+        if self._od_pdos:
+            return b"".join(self._node.get_data(index, sub) for index, sub, _ in pdo.entries)
+        return pdo.codec.pack(*[value() for value in pdo.values])
 
     def _on_nmt_change(self) -> None:
         if self.nmt_state == "INITIALISING":  # reset node / communication
@@ -450,7 +477,34 @@ class DriveEmulator:
     # ---- object dictionary --------------------------------------------------------------
 
     def _stored(self, index: int, subindex: int, fmt: str) -> int:
-        return struct.unpack(fmt, self._node.get_data(index, subindex))[0]
+        """A stored object's value, as get_data gives it for an object that is not live:
+        the data store, else the dictionary's default (cached: defaults never change)."""
+        if self._od_pdos:
+            return struct.unpack(fmt, self._node.get_data(index, subindex))[0]
+        raw = self._node.data_store.get(index, {}).get(subindex)
+        if raw is None:
+            raw = self._defaults.get((index, subindex))
+            if raw is None:
+                raw = self._defaults[index, subindex] = self._node.get_data(index, subindex)
+        return struct.unpack(fmt, raw)[0]
+
+    def _value(self, index: int, subindex: int) -> Callable[[], int]:
+        """What a TPDO maps at index:subindex, as an int: live, or stored."""
+        live = self._live.get(index)
+        if live is not None:
+            return live
+        var = self._node.object_dictionary.get_variable(index, subindex)
+        fmt = var.STRUCT_TYPES[var.data_type].format
+        return lambda: self._stored(index, subindex, fmt)
+
+    def _codec(self, entries: Iterable[tuple[int, int, int]]) -> struct.Struct:
+        """One struct for a PDO's mapped objects, little-endian, in mapping order."""
+        dictionary = self._node.object_dictionary
+        parts = []
+        for index, subindex, _ in entries:
+            var = dictionary.get_variable(index, subindex)
+            parts.append(var.STRUCT_TYPES[var.data_type].format.lstrip("<"))
+        return struct.Struct("<" + "".join(parts))
 
     def _live_objects(self) -> dict[int, Callable[[], int]]:
         """Objects the drive computes rather than stores, read by SDO and TPDOs alike."""
@@ -468,8 +522,18 @@ class DriveEmulator:
         return getter() if getter is not None else None
 
     def _on_write(self, index: int, subindex: int, od: cod.ODVariable, data: bytes) -> None:
-        """Side effects of a write (SDO or RPDO); raising SdoAbortedError refuses it."""
-        if 0x1400 <= index <= 0x1BFF:
+        self._written(index, subindex, data)
+
+    def _written(self, index: int, subindex: int, data: bytes) -> None:
+        """Side effects of a write (SDO or RPDO); raising SdoAbortedError refuses it. The
+        two objects of every RPDO first (the conditions are disjoint, so order is free)."""
+        if index == Od.CONTROLWORD:
+            self._apply_controlword(struct.unpack("<H", data)[0])
+        elif index == Od.TARGET_VELOCITY:
+            self.target_velocity_counts = struct.unpack("<l", data)[0]
+            self.peak_target_counts = max(self.peak_target_counts,
+                                          abs(self.target_velocity_counts))
+        elif 0x1400 <= index <= 0x1BFF:
             self._check_pdo_write(index, subindex, data)
             self._pdos.clear()
         elif index == Od.CONSUMER_HEARTBEAT and subindex == 1:
@@ -483,12 +547,6 @@ class DriveEmulator:
                 raise SdoAbortedError(SDO_ABORT_VALUE_RANGE)
         elif index == Od.MODES and struct.unpack("<b", data)[0] != cia402.MODE_PROFILE_VELOCITY:
             raise SdoAbortedError(SDO_ABORT_VALUE_RANGE)
-        elif index == Od.CONTROLWORD:
-            self._apply_controlword(struct.unpack("<H", data)[0])
-        elif index == Od.TARGET_VELOCITY:
-            self.target_velocity_counts = struct.unpack("<l", data)[0]
-            self.peak_target_counts = max(self.peak_target_counts,
-                                          abs(self.target_velocity_counts))
 
     def _check_pdo_write(self, index: int, subindex: int, data: bytes) -> None:
         """CiA 301: PDO parameters change only in pre-operational, mapping only while the
@@ -534,7 +592,9 @@ class DriveEmulator:
                        transmission=self._stored(comm, 2, "<B"),
                        inhibit_s=self._stored(comm, 3, "<H") / 10_000.0,
                        event_timer_s=self._stored(comm, 5, "<H") / 1000.0,
-                       entries=tuple(entries), size=sum(e[2] for e in entries))
+                       entries=tuple(entries), size=sum(e[2] for e in entries),
+                       codec=self._codec(entries),
+                       values=tuple(self._value(index, sub) for index, sub, _ in entries))
             self._pdos[comm] = pdo
         return pdo
 
