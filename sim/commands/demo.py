@@ -1,10 +1,12 @@
 """`crawlerd demo`: the daemon and the simulated vehicle in one process, in real time.
 
 The daemon speaks CANopen to the vehicle's emulated drives over a python-can `virtual` bus
-(in-process) and hears its GPS/IMU as MAVLink over UDP on 127.0.0.1; the vehicle moves by
-the track–soil model in its own thread. The vehicle's truth is sampled in its own thread, so
-scoring never takes a lock on the daemon's loop. SIGHUP re-reads the config file, as under
-`crawlerd run` (live tuning: `kill -HUP <pid>` while the demo drives).
+channel (in-process; both ends on InProcessBus handles, sim/hardware/inprocess_bus.py, which
+skip the virtual bus's deep copy of every frame) and hears its GPS/IMU as MAVLink over UDP
+on 127.0.0.1; the vehicle moves by the track–soil model in its own thread. The vehicle's
+truth is sampled in its own thread, so scoring never takes a lock on the daemon's loop.
+SIGHUP re-reads the config file, as under `crawlerd run` (live tuning: `kill -HUP <pid>`
+while the demo drives).
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from daemon.telemetry.writer import open_telemetry
 from sim.commands.sim_process import make_vehicle
 from sim.hardware.autopilot import MavlinkEmitter
 from sim.hardware.bus_monitor import BusMonitor
+from sim.hardware.inprocess_bus import InProcessBus
 from sim.hardware.realtime import run_realtime
 from sim.hardware.shared_bus import split_bus
 from sim.hardware.simulated import SimulatedVehicle, VehicleTruth, compile_plant
@@ -116,7 +119,7 @@ def start_vehicle(config: CrawlerdConfig, scenario: Scenario, port: int,
                   wrap_bus: Callable[[can.BusABC], Any] | None = None) -> DemoVehicle:
     """The simulated vehicle in its real-time thread. `wrap_bus` wraps each drive's bus
     handle (fault injection: sim/hardware/fault_bus.py)."""
-    bus = can.Bus(interface="virtual", channel=config.can.channel)
+    bus = InProcessBus(config.can.channel)
     buses = [*split_bus(bus, 2), bus]  # one handle: both drives see a SYNC in one step
     compile_plant(scenario.vehicle, scenario.soil)
     t0 = time.monotonic()
@@ -166,9 +169,10 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
     floor = measure_floor(config.loop.period_s, FLOOR_S, config.loop.realtime_priority)
     telemetry_path = out_dir / "telemetry.csv"
     can_log = out_dir / "can.log" if config.telemetry.can_log else None
-    daemon = Daemon(config, scenario.trajectory, telemetry=open_telemetry(
-        config.telemetry, telemetry_path, can_log, config.can.bus_kwargs()),
-        config_dir=config_path.parent)
+    telemetry = open_telemetry(config.telemetry, telemetry_path, can_log,
+                               config.can.bus_kwargs())
+    daemon = Daemon(config, scenario.trajectory, bus=InProcessBus(config.can.channel),
+                    telemetry=telemetry, config_dir=config_path.parent)
     vehicle = start_vehicle(config, scenario, daemon.sensors.local_address[1])
     estimates: list[CycleRecord] = []
     reloader = Reloader(config_path, started, daemon.tuning)
