@@ -7,6 +7,11 @@ positions ENU relative to a configured origin, body vectors in our FLU frame; th
 converted to lat/lon (drivers.mavlink.geodesy) and to FRD / NED for the wire. Integer fields are
 rounded and saturated to their wire type, as a real sensor saturates; float fields pass
 through unchanged, NaN included, so a test can inject a faulty sensor.
+
+The cyclic messages (IMU, GPS_RAW_INT, ATTITUDE) are packed by sim/hardware/mavlink_packer.py
+into the bytes pymavlink would send, at a fraction of its cost; `packed=False` sends them
+through pymavlink's `<message>_send` (the reference in tests/test_mavlink_packer.py, and the
+"before" of tests/bench_sim_vehicle.py).
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from drivers.mavlink.decode import STANDARD_GRAVITY_MPS2, ImuMessage
 from drivers.mavlink.geodesy import LocalTangentPlane
 from drivers.mavlink.wire import mavlink, mavutil
 from drivers.ports.geometry import wrap_angle
+from sim.hardware.mavlink_packer import PackedMessage
 
 Autopilot = Literal["ardupilot", "px4"]
 
@@ -28,6 +34,7 @@ _INT32 = (-(2**31), 2**31 - 1)
 _UINT32_NONZERO = (1, 2**32 - 1)  # h_acc, v_acc, vel_acc: 0 means "not sent"
 _UINT16_KNOWN = (0, 65534)  # 65535 means "unknown" in GPS_RAW_INT
 _HIGHRES_ACCEL_GYRO = 0x3F  # fields_updated: xacc yacc zacc xgyro ygyro zgyro
+_CYCLIC = ("highres_imu", "scaled_imu", "raw_imu", "gps_raw_int", "attitude")
 
 
 def _wire_int(value: float, bounds: tuple[int, int]) -> int:
@@ -48,7 +55,8 @@ class MavlinkEmitter:
                  imu_message: ImuMessage = "highres_imu",
                  raw_accel_scale_mps2: float = STANDARD_GRAVITY_MPS2 * 1e-3,
                  raw_gyro_scale_radps: float = 1e-3, uere_m: float = 2.0,
-                 heartbeat_period_s: float = 1.0, armed: bool = True) -> None:
+                 heartbeat_period_s: float = 1.0, armed: bool = True,
+                 packed: bool = True) -> None:
         """``boot_time_s``: the time on the simulator's clock at which this controller booted;
         its timestamps count from there. ``origin``: (lat deg, lon deg, alt m) of ENU (0, 0, 0).
         ``uere_m`` turns σ into the HDOP sent in eph (σ = HDOP × UERE)."""
@@ -67,6 +75,9 @@ class MavlinkEmitter:
         self._next_heartbeat_s: float | None = None
         self._conn = mavutil.mavlink_connection(connection, source_system=system_id,
                                                 source_component=component_id)
+        mav = self._conn.mav
+        self._send = {name: PackedMessage(mav, getattr(mavlink, f"MAVLink_{name}_message")).send
+                      if packed else getattr(mav, f"{name}_send") for name in _CYCLIC}
 
     @property
     def mav(self) -> Any:
@@ -116,13 +127,13 @@ class MavlinkEmitter:
         speed = math.hypot(vel_e, vel_n)
         cog_cdeg = math.degrees(math.atan2(vel_e, vel_n)) * 100.0 % 36000.0
         alt_mm = _wire_int(alt * 1e3, _INT32)
-        self.mav.gps_raw_int_send(
+        self._send["gps_raw_int"](
             self._time_usec(t_valid_s), fix_type, round(lat * 1e7), round(lon * 1e7), alt_mm,
             _wire_int(sigma_m / self.uere_m * 100.0, _UINT16_KNOWN), 65535,
             _wire_int(speed * 100.0, _UINT16_KNOWN), _wire_int(cog_cdeg, (0, 35999)),
-            satellites, alt_ellipsoid=alt_mm, h_acc=_wire_int(sigma_m * 1e3, _UINT32_NONZERO),
-            v_acc=_wire_int(sigma_m * 1.5e3, _UINT32_NONZERO),
-            vel_acc=_wire_int(sigma_vel_mps * 1e3, _UINT32_NONZERO))
+            satellites, alt_mm, _wire_int(sigma_m * 1e3, _UINT32_NONZERO),  # alt_ellipsoid, h_acc
+            _wire_int(sigma_m * 1.5e3, _UINT32_NONZERO),  # v_acc
+            _wire_int(sigma_vel_mps * 1e3, _UINT32_NONZERO))  # vel_acc
 
     def send_global_position(self, t_s: float, east_m: float, north_m: float, vel_e: float,
                              vel_n: float, *, up_m: float = 0.0, vel_up: float = 0.0,
@@ -149,15 +160,15 @@ class MavlinkEmitter:
         gyro = (gyro_x, -gyro_y, -gyro_z)
         accel = (accel_x, -accel_y, -accel_z)
         if self.imu_message == "highres_imu":
-            self.mav.highres_imu_send(self._time_usec(t_s), *accel, *gyro, 0.0, 0.0, 0.0,
+            self._send["highres_imu"](self._time_usec(t_s), *accel, *gyro, 0.0, 0.0, 0.0,
                                       0.0, 0.0, 0.0, 0.0, fields_updated)
         elif self.imu_message == "scaled_imu":
-            self.mav.scaled_imu_send(
+            self._send["scaled_imu"](
                 self._time_boot_ms(t_s),
                 *(_wire_int(a / STANDARD_GRAVITY_MPS2 * 1e3, _INT16) for a in accel),
                 *(_wire_int(w * 1e3, _INT16) for w in gyro), 0, 0, 0)
         else:
-            self.mav.raw_imu_send(
+            self._send["raw_imu"](
                 self._time_usec(t_s),
                 *(_wire_int(a / self.raw_accel_scale_mps2, _INT16) for a in accel),
                 *(_wire_int(w / self.raw_gyro_scale_radps, _INT16) for w in gyro), 0, 0, 0)
@@ -167,5 +178,5 @@ class MavlinkEmitter:
                       yaw_rate: float = 0.0) -> None:
         """ATTITUDE from ENU / FLU angles (yaw CCW from east, pitch + nose down) and rates."""
         yaw_ned = wrap_angle(math.pi / 2 - yaw_rad)
-        self.mav.attitude_send(self._time_boot_ms(t_s), roll_rad, -pitch_rad, yaw_ned,
+        self._send["attitude"](self._time_boot_ms(t_s), roll_rad, -pitch_rad, yaw_ned,
                                roll_rate, -pitch_rate, -yaw_rate)
