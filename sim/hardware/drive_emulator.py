@@ -304,6 +304,7 @@ class DriveEmulator:
         self._live = self._live_objects()
         self._defaults: dict[tuple[int, int], bytes] = {}
         self._boot()
+        self._operational = False  # nmt_state == "OPERATIONAL", kept by _on_nmt_change
 
     # ---- simulator / test API -----------------------------------------------------------
 
@@ -386,7 +387,7 @@ class DriveEmulator:
                 self._network.notify(cob, msg.data, msg.timestamp)
                 if self.nmt_state != before:
                     self._on_nmt_change()
-            elif self.nmt_state == "OPERATIONAL" and cob == self._pdo(Od.RPDO1_COMM).cob_id:
+            elif self._operational and cob == self._pdo(Od.RPDO1_COMM).cob_id:
                 self._on_rpdo(msg.data)
         except struct.error:  # canopen's NMT/SDO decoders on a short frame
             self.rejected += 1
@@ -421,7 +422,7 @@ class DriveEmulator:
             self.rejected += 1
 
     def _on_sync(self) -> None:
-        if self.nmt_state != "OPERATIONAL":
+        if not self._operational:
             return
         for comm in _TPDO_COMM:
             pdo = self._pdo(comm)
@@ -437,7 +438,7 @@ class DriveEmulator:
     def _send_event_pdos(self, now_s: float) -> None:
         """Event-driven TPDOs (type 254/255): on change of the mapped data and on the event
         timer, never twice within the inhibit time (a change waits for it to pass)."""
-        if self.nmt_state != "OPERATIONAL":
+        if not self._operational:
             return
         for comm in _TPDO_COMM:
             pdo = self._pdo(comm)
@@ -467,6 +468,7 @@ class DriveEmulator:
             self._boot()
         self._sync_count.clear()
         self._event_sent.clear()  # entering operational sends the event TPDOs at once
+        self._operational = self.nmt_state == "OPERATIONAL"
 
     def _boot(self) -> None:
         """Boot-up frame, then pre-operational; canopen's NMT slave starts the heartbeat
