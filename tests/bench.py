@@ -24,6 +24,7 @@ from sim.lockstep.run import run
 from sim.plant.params import VehicleParams
 from sim.scenario.files import Scenario, load_soils
 from tests.bench_estimator import estimator_step_cost
+from tests.bench_sim_vehicle import compare as sim_vehicle_cost
 from tests.bench_telemetry import telemetry_cost
 from tests.netns import NetnsUnavailable, in_netns, private_netns
 from tests.reload_load import run as run_reloads
@@ -241,6 +242,8 @@ def main() -> None:
     results.update(path_plan_200_ms())
     results["estimator_step_p99_us"] = estimator_step_cost()["estimator_step_p99_us"]
     results.update(telemetry_cost())
+    # the in-process vehicle's CPU per simulated ms, the old path (its baseline) beside the new
+    results.update(sim_vehicle_cost())
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         config_path = sixty_second_config(folder)
