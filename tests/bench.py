@@ -160,6 +160,8 @@ def loop_in_process(config_path: Path, folder: Path) -> dict[str, object]:
         **beside_floor(config, s, "loop"),
         "loop_floor_idle_jitter_p99_us": s["loop_floor_jitter_p99_us"],
         "demo_60s_rms_position_error_m": round(s["rms_position_error_m"], 5),
+        "demo_sim_vehicle_cpu_us_per_step": s.get("sim_vehicle_cpu_us_per_step"),
+        "demo_process_cpu_us_per_cycle": s["process_cpu_us_per_cycle"],
         "can_bus_load_pct": m["can_bus_load_pct"],
         "encoder_to_setpoint_p99_us": m["encoder_to_setpoint_p99_us"],
     }

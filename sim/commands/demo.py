@@ -104,6 +104,15 @@ class DemoVehicle:
     thread: threading.Thread
     stop: threading.Event
     closers: list[Callable[[], None]]
+    cpu_s: list[float] = field(default_factory=list)  # its thread's CPU time, once stopped
+
+    def cpu_figures(self) -> dict[str, float]:
+        """The vehicle thread's CPU time per step (1 ms): what it takes from the loop's
+        interpreter, independent of how busy the machine is."""
+        steps = self.recorder.steps
+        if not self.cpu_s or not steps:
+            return {}
+        return {"sim_vehicle_cpu_us_per_step": round(self.cpu_s[0] / steps * 1e6, 1)}
 
     def close_with(self, daemon: Daemon) -> None:
         """The end of a run: the vehicle's thread stops, the daemon closes (its last frames
@@ -134,14 +143,20 @@ def start_vehicle(config: CrawlerdConfig, scenario: Scenario, port: int,
     recorder = TruthRecorder(vehicle)
     priority = max(0, config.loop.realtime_priority - 1)  # the hardware, just below the loop
     stop = threading.Event()
+    cpu_s: list[float] = []
 
     def pace() -> None:
-        with realtime(priority, lock_memory=False):
-            run_realtime(recorder, stop, 1000.0)
+        started = time.thread_time()
+        try:
+            with realtime(priority, lock_memory=False):
+                run_realtime(recorder, stop, 1000.0)
+        finally:
+            cpu_s.append(time.thread_time() - started)
 
     thread = threading.Thread(target=pace, name="simulated-vehicle", daemon=True)
     thread.start()
-    return DemoVehicle(recorder, thread, stop, [emitter.close, *(b.shutdown for b in buses)])
+    return DemoVehicle(recorder, thread, stop, [emitter.close, *(b.shutdown for b in buses)],
+                       cpu_s)
 
 
 def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None,
@@ -196,7 +211,9 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
             if daemon.stats.cycles % SAMPLE_EVERY == 0:
                 estimates.append(record)
 
+        cpu_started = time.process_time()
         daemon.run(on_cycle)
+        process_cpu_s = time.process_time() - cpu_started
         timer.cancel()
     finally:
         signal.signal(signal.SIGHUP, old_hup)
@@ -208,7 +225,10 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
     summary = {"scenario": scenario.name, "duration_s": round(duration, 3),
                **score(estimates, vehicle.recorder.samples, until), **daemon.summary(),
                "reloads_applied": reloader.accepted, "reloads_refused": reloader.refused,
-               **newton_figures(vehicle.recorder.vehicle.plant),
+               **newton_figures(vehicle.recorder.vehicle.plant), **vehicle.cpu_figures(),
+               # every thread of the process, per loop cycle: the loop, the vehicle, the rest
+               "process_cpu_us_per_cycle": round(
+                   process_cpu_s / max(1, daemon.stats.cycles) * 1e6, 1),
                "failure": daemon.failure, "telemetry": str(telemetry_path)}
     summary.update(floor.beside(summary["period_jitter_p99_us"],
                                 summary["deadline_misses"] / max(1, summary["cycles"]), "loop"))
