@@ -299,6 +299,8 @@ class DriveEmulator:
         self._consumer_timeout_s = 0.0
         self._consumer_seen_s: float | None = None
         self._pdos: dict[int, _Pdo] = {}
+        self._cyclic: tuple[int | None, tuple[tuple[int, _Pdo], ...],
+                            tuple[tuple[int, _Pdo], ...]] | None = None
         self._sync_count: dict[int, int] = {}
         self._event_sent: dict[int, tuple[bytes, float]] = {}
         self._live = self._live_objects()
@@ -387,7 +389,7 @@ class DriveEmulator:
                 self._network.notify(cob, msg.data, msg.timestamp)
                 if self.nmt_state != before:
                     self._on_nmt_change()
-            elif self._operational and cob == self._pdo(Od.RPDO1_COMM).cob_id:
+            elif self._operational and cob == self._plan()[0]:
                 self._on_rpdo(msg.data)
         except struct.error:  # canopen's NMT/SDO decoders on a short frame
             self.rejected += 1
@@ -424,10 +426,7 @@ class DriveEmulator:
     def _on_sync(self) -> None:
         if not self._operational:
             return
-        for comm in _TPDO_COMM:
-            pdo = self._pdo(comm)
-            if pdo.cob_id is None or not 1 <= pdo.transmission <= 240:
-                continue
+        for comm, pdo in self._plan()[1]:
             count = self._sync_count.get(comm, 0) + 1
             if count >= pdo.transmission:
                 count = 0
@@ -440,14 +439,11 @@ class DriveEmulator:
         timer, never twice within the inhibit time (a change waits for it to pass)."""
         if not self._operational:
             return
-        for comm in _TPDO_COMM:
-            pdo = self._pdo(comm)
-            if pdo.cob_id is None or pdo.transmission < 254:
-                continue
-            payload = self._payload(pdo)
+        for comm, pdo in self._plan()[2]:
             last = self._event_sent.get(comm)
             if last is not None and now_s - last[1] < pdo.inhibit_s:
                 continue
+            payload = self._payload(pdo)
             timer_due = last is not None and pdo.event_timer_s > 0 \
                 and now_s - last[1] >= pdo.event_timer_s
             if last is None or payload != last[0] or timer_due:
@@ -464,6 +460,7 @@ class DriveEmulator:
         if self.nmt_state == "INITIALISING":  # reset node / communication
             self._node.data_store.clear()
             self._pdos.clear()
+            self._cyclic = None
             self.state = State.SWITCH_ON_DISABLED
             self._boot()
         self._sync_count.clear()
@@ -538,6 +535,7 @@ class DriveEmulator:
         elif 0x1400 <= index <= 0x1BFF:
             self._check_pdo_write(index, subindex, data)
             self._pdos.clear()
+            self._cyclic = None
         elif index == Od.CONSUMER_HEARTBEAT and subindex == 1:
             value = struct.unpack("<L", data)[0]
             producer, time_ms = value >> 16 & 0xFF, value & 0xFFFF
@@ -579,6 +577,20 @@ class DriveEmulator:
         if var is None or not var.pdo_mappable or len(var) != bits:
             raise SdoAbortedError(SDO_ABORT_CANNOT_MAP)
         return bits // 8
+
+    def _plan(self) -> tuple[int | None, tuple[tuple[int, _Pdo], ...],
+                             tuple[tuple[int, _Pdo], ...]]:
+        """What the cyclic path needs of the PDOs, cached with them until a PDO write or a
+        reset: RPDO1's COB-ID, the enabled SYNC TPDOs and the enabled event TPDOs."""
+        plan = self._cyclic
+        if plan is None:
+            tpdos = [(comm, self._pdo(comm)) for comm in _TPDO_COMM]
+            plan = self._cyclic = (
+                self._pdo(Od.RPDO1_COMM).cob_id,
+                tuple((c, p) for c, p in tpdos
+                      if p.cob_id is not None and 1 <= p.transmission <= 240),
+                tuple((c, p) for c, p in tpdos if p.cob_id is not None and p.transmission >= 254))
+        return plan
 
     def _pdo(self, comm: int) -> _Pdo:
         """The PDO at `comm` (0x14xx / 0x18xx) as currently configured, cached until a write."""
