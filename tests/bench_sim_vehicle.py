@@ -18,8 +18,10 @@ disturbed) mean.
 - after: InProcessBus handles (sim/hardware/inprocess_bus.py), the raw-frame PDO path, and
   the sensor messages packed by sim/hardware/mavlink_packer.py.
 
-`daemon_drives_*` is the same run's CPU time of the driver's calls, on the daemon's side:
-the deep copies of the frames the daemon sends are paid there.
+`daemon_drives_*` is the same run's CPU time of the CAN driver's calls (poll, heartbeat,
+send, sync), on the daemon's side: the deep copies of the frames the daemon sends are paid
+there; `daemon_mavlink_poll_*` that of MavlinkSensors.poll (the bus makes no difference to
+it; the packed and the pymavlink-built datagrams are the same bytes).
 """
 
 from __future__ import annotations
@@ -106,9 +108,10 @@ class Rig:
             pacer.join()
         self.t = self.vehicle.t_s
 
-    def cycles(self, n: int) -> tuple[float, float]:
-        """n lockstep cycles on a clock advanced 1 ms each: CPU s of (vehicle, driver)."""
-        vehicle = daemon = 0.0
+    def cycles(self, n: int) -> tuple[float, float, float]:
+        """n lockstep cycles on a clock advanced 1 ms each: CPU s of the vehicle, of the
+        CAN driver's calls and of the MAVLink source's poll."""
+        vehicle = can_driver = mavlink = 0.0
         drives, sensors, clock = self.drives, self.sensors, time.thread_time
         for _ in range(n):
             self.t += 0.001
@@ -117,12 +120,14 @@ class Rig:
             drives.heartbeat(self.t)
             drives.send(TURN)
             drives.sync()
+            polled = clock()
             sensors.poll()
             middle = clock()
             self.vehicle.step(self.t)
             vehicle += clock() - middle
-            daemon += middle - started
-        return vehicle, daemon
+            can_driver += polled - started
+            mavlink += middle - polled
+        return vehicle, can_driver, mavlink
 
     def close(self) -> None:
         for bus in (self.daemon_bus, *self.views, self.sim_bus):
@@ -134,21 +139,23 @@ class Rig:
 def compare(cycles: int = 3000, repeats: int = 3) -> dict[str, float]:
     """The figures of both paths, measured in this process, interleaved."""
     rigs = {path.name: Rig(path) for path in (BEFORE, AFTER)}
-    best = {name: (float("inf"), float("inf")) for name in rigs}
+    best = {name: [float("inf")] * 3 for name in rigs}
     try:
         for rig in rigs.values():
             rig.cycles(500)  # warm-up: caches, the plant's first steps
         for _ in range(repeats):
             for name, rig in rigs.items():
-                vehicle, daemon = rig.cycles(cycles)
-                best[name] = (min(best[name][0], vehicle), min(best[name][1], daemon))
+                best[name] = [min(b, s) for b, s in zip(best[name], rig.cycles(cycles),
+                                                         strict=True)]
     finally:
         for rig in rigs.values():
             rig.close()
     figures: dict[str, float] = {}
-    for name, (vehicle, daemon) in best.items():
+    for name, (vehicle, can_driver, mavlink) in best.items():
         figures[f"sim_vehicle_cpu_us_per_ms_{name}"] = round(vehicle / cycles * 1e6, 1)
-        figures[f"daemon_drives_cpu_us_per_ms_{name}"] = round(daemon / cycles * 1e6, 1)
+        figures[f"daemon_drives_cpu_us_per_ms_{name}"] = round(can_driver / cycles * 1e6, 1)
+        figures[f"daemon_mavlink_poll_cpu_us_per_ms_{name}"] = round(
+            mavlink / cycles * 1e6, 1)
     figures["sim_vehicle_cpu_us_per_ms"] = figures["sim_vehicle_cpu_us_per_ms_after"]
     figures["sim_vehicle_cpu_ratio"] = round(
         figures["sim_vehicle_cpu_us_per_ms_after"] / figures["sim_vehicle_cpu_us_per_ms_before"],
