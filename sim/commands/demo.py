@@ -1,10 +1,12 @@
 """`crawlerd demo`: the daemon and the simulated vehicle in one process, in real time.
 
 The daemon speaks CANopen to the vehicle's emulated drives over a python-can `virtual` bus
-(in-process) and hears its GPS/IMU as MAVLink over UDP on 127.0.0.1; the vehicle moves by
-the track–soil model in its own thread. The vehicle's truth is sampled in its own thread, so
-scoring never takes a lock on the daemon's loop. SIGHUP re-reads the config file, as under
-`crawlerd run` (live tuning: `kill -HUP <pid>` while the demo drives).
+channel (in-process; both ends on InProcessBus handles, sim/hardware/inprocess_bus.py, which
+skip the virtual bus's deep copy of every frame) and hears its GPS/IMU as MAVLink over UDP
+on 127.0.0.1; the vehicle moves by the track–soil model in its own thread. The vehicle's
+truth is sampled in its own thread, so scoring never takes a lock on the daemon's loop.
+SIGHUP re-reads the config file, as under `crawlerd run` (live tuning: `kill -HUP <pid>`
+while the demo drives).
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from daemon.telemetry.writer import open_telemetry
 from sim.commands.sim_process import make_vehicle
 from sim.hardware.autopilot import MavlinkEmitter
 from sim.hardware.bus_monitor import BusMonitor
+from sim.hardware.inprocess_bus import InProcessBus
 from sim.hardware.realtime import run_realtime
 from sim.hardware.shared_bus import split_bus
 from sim.hardware.simulated import SimulatedVehicle, VehicleTruth, compile_plant
@@ -101,6 +104,15 @@ class DemoVehicle:
     thread: threading.Thread
     stop: threading.Event
     closers: list[Callable[[], None]]
+    cpu_s: list[float] = field(default_factory=list)  # its thread's CPU time, once stopped
+
+    def cpu_figures(self) -> dict[str, float]:
+        """The vehicle thread's CPU time per step (1 ms): what it takes from the loop's
+        interpreter, independent of how busy the machine is."""
+        steps = self.recorder.steps
+        if not self.cpu_s or not steps:
+            return {}
+        return {"sim_vehicle_cpu_us_per_step": round(self.cpu_s[0] / steps * 1e6, 1)}
 
     def close_with(self, daemon: Daemon) -> None:
         """The end of a run: the vehicle's thread stops, the daemon closes (its last frames
@@ -116,7 +128,7 @@ def start_vehicle(config: CrawlerdConfig, scenario: Scenario, port: int,
                   wrap_bus: Callable[[can.BusABC], Any] | None = None) -> DemoVehicle:
     """The simulated vehicle in its real-time thread. `wrap_bus` wraps each drive's bus
     handle (fault injection: sim/hardware/fault_bus.py)."""
-    bus = can.Bus(interface="virtual", channel=config.can.channel)
+    bus = InProcessBus(config.can.channel)
     buses = [*split_bus(bus, 2), bus]  # one handle: both drives see a SYNC in one step
     compile_plant(scenario.vehicle, scenario.soil)
     t0 = time.monotonic()
@@ -131,14 +143,20 @@ def start_vehicle(config: CrawlerdConfig, scenario: Scenario, port: int,
     recorder = TruthRecorder(vehicle)
     priority = max(0, config.loop.realtime_priority - 1)  # the hardware, just below the loop
     stop = threading.Event()
+    cpu_s: list[float] = []
 
     def pace() -> None:
-        with realtime(priority, lock_memory=False):
-            run_realtime(recorder, stop, 1000.0)
+        started = time.thread_time()
+        try:
+            with realtime(priority, lock_memory=False):
+                run_realtime(recorder, stop, 1000.0)
+        finally:
+            cpu_s.append(time.thread_time() - started)
 
     thread = threading.Thread(target=pace, name="simulated-vehicle", daemon=True)
     thread.start()
-    return DemoVehicle(recorder, thread, stop, [emitter.close, *(b.shutdown for b in buses)])
+    return DemoVehicle(recorder, thread, stop, [emitter.close, *(b.shutdown for b in buses)],
+                       cpu_s)
 
 
 def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None,
@@ -166,9 +184,10 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
     floor = measure_floor(config.loop.period_s, FLOOR_S, config.loop.realtime_priority)
     telemetry_path = out_dir / "telemetry.csv"
     can_log = out_dir / "can.log" if config.telemetry.can_log else None
-    daemon = Daemon(config, scenario.trajectory, telemetry=open_telemetry(
-        config.telemetry, telemetry_path, can_log, config.can.bus_kwargs()),
-        config_dir=config_path.parent)
+    telemetry = open_telemetry(config.telemetry, telemetry_path, can_log,
+                               config.can.bus_kwargs())
+    daemon = Daemon(config, scenario.trajectory, bus=InProcessBus(config.can.channel),
+                    telemetry=telemetry, config_dir=config_path.parent)
     vehicle = start_vehicle(config, scenario, daemon.sensors.local_address[1])
     estimates: list[CycleRecord] = []
     reloader = Reloader(config_path, started, daemon.tuning)
@@ -192,7 +211,9 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
             if daemon.stats.cycles % SAMPLE_EVERY == 0:
                 estimates.append(record)
 
+        cpu_started = time.process_time()
         daemon.run(on_cycle)
+        process_cpu_s = time.process_time() - cpu_started
         timer.cancel()
     finally:
         signal.signal(signal.SIGHUP, old_hup)
@@ -204,7 +225,10 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
     summary = {"scenario": scenario.name, "duration_s": round(duration, 3),
                **score(estimates, vehicle.recorder.samples, until), **daemon.summary(),
                "reloads_applied": reloader.accepted, "reloads_refused": reloader.refused,
-               **newton_figures(vehicle.recorder.vehicle.plant),
+               **newton_figures(vehicle.recorder.vehicle.plant), **vehicle.cpu_figures(),
+               # every thread of the process, per loop cycle: the loop, the vehicle, the rest
+               "process_cpu_us_per_cycle": round(
+                   process_cpu_s / max(1, daemon.stats.cycles) * 1e6, 1),
                "failure": daemon.failure, "telemetry": str(telemetry_path)}
     summary.update(floor.beside(summary["period_jitter_p99_us"],
                                 summary["deadline_misses"] / max(1, summary["cycles"]), "loop"))
