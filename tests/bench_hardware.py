@@ -37,11 +37,31 @@ from sim.hardware.realtime import run_realtime
 from sim.hardware.simulated import SimulatedVehicle, drive_units
 from sim.plant.vehicle import TrackedVehicle
 from sim.scenario.files import load_scenario
+from sim.scenario.sensors import SensorSuite
 from tests.netns import MULTICAST_GROUP
 
 ENCODER = type("Encoder", (), {"counts_per_rev": 4096, "gear_ratio": 20.0,
                                "sprocket_radius_m": 0.06})
 TURN = CrawlerSetpoint(right_mps=0.5, left_mps=0.3)
+
+
+def brought_up_drives(bus: can.BusABC, units, vehicle: SimulatedVehicle) -> CanopenTrackDrives:
+    """The daemon's CAN driver on `bus`, brought up against `vehicle` paced in real time;
+    the benchmarks then step both in lockstep."""
+    drives = CanopenTrackDrives(
+        bus, 1, 2, units, units, time.monotonic,
+        heartbeat=HeartbeatSection(consumer_timeout_s=1.0).resolve(),
+        ramps=DrivesSection().ramps.resolve(), sdo_timeout_s=1.0,
+        step_timeout_s=DrivesSection().step_timeout_s)
+    stop = threading.Event()
+    pacer = threading.Thread(target=run_realtime, args=(vehicle, stop))
+    pacer.start()
+    try:
+        drives.bring_up(timeout_s=10.0)
+    finally:
+        stop.set()
+        pacer.join()
+    return drives
 
 
 class Setup:
@@ -54,14 +74,8 @@ class Setup:
                           for _ in range(3)]
         self.now = time.monotonic()
         scenario = load_scenario(config_dir() / "scenarios" / "s_curve.yaml")
-        imu = gnss = None
-        try:
-            from sim.scenario.sensors import SensorSuite
-
-            suite = SensorSuite(scenario.sensors, 0.001, self.now)
-            imu, gnss = suite.imu, suite.gnss
-        except ImportError:
-            print("(sim.scenario.sensors not on this branch: no IMU/GNSS traffic)")
+        suite = SensorSuite(scenario.sensors, 0.001, self.now)
+        imu, gnss = suite.imu, suite.gnss
         self.sensors = MavlinkSensors("udpin:127.0.0.1:0", time.monotonic)
         self.emitter = MavlinkEmitter(f"udpout:127.0.0.1:{self.sensors.local_address[1]}",
                                       boot_time_s=self.now)
@@ -70,19 +84,7 @@ class Setup:
             DriveEmulator(self.buses[0], 1, drive_units(ENCODER)),
             DriveEmulator(self.buses[1], 2, drive_units(ENCODER)), self.now,
             emitter=self.emitter, imu=imu, gnss=gnss)
-        self.drives = CanopenTrackDrives(
-            self.buses[2], 1, 2, drive_units(ENCODER), drive_units(ENCODER), time.monotonic,
-            heartbeat=HeartbeatSection(consumer_timeout_s=1.0).resolve(),
-            ramps=DrivesSection().ramps.resolve(), sdo_timeout_s=1.0,
-            step_timeout_s=DrivesSection().step_timeout_s)
-        stop = threading.Event()
-        pacer = threading.Thread(target=run_realtime, args=(self.vehicle, stop))
-        pacer.start()
-        try:
-            self.drives.bring_up(timeout_s=10.0)
-        finally:
-            stop.set()
-            pacer.join()
+        self.drives = brought_up_drives(self.buses[2], drive_units(ENCODER), self.vehicle)
 
     def daemon_cycle(self, now: float) -> None:
         self.drives.poll()

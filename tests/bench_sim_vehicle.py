@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import threading
 import time
 import uuid
 from collections.abc import Callable
@@ -37,19 +36,17 @@ from dataclasses import dataclass
 import can
 
 from daemon.config.paths import config_dir
-from daemon.config.schema import DrivesSection, HeartbeatSection
-from drivers.canopen.drives import CanopenTrackDrives
 from drivers.mavlink.source import MavlinkSensors
 from drivers.ports.samples import CrawlerSetpoint
 from sim.hardware.autopilot import MavlinkEmitter
 from sim.hardware.drive_emulator import DriveEmulator
 from sim.hardware.inprocess_bus import InProcessBus
-from sim.hardware.realtime import run_realtime
 from sim.hardware.shared_bus import split_bus
 from sim.hardware.simulated import SimulatedVehicle, drive_units
 from sim.plant.vehicle import TrackedVehicle
 from sim.scenario.files import load_scenario
 from sim.scenario.sensors import SensorSuite
+from tests.bench_hardware import brought_up_drives
 
 TURN = CrawlerSetpoint(right_mps=0.5, left_mps=0.3)
 
@@ -93,19 +90,7 @@ class Rig:
             DriveEmulator(views[0], 1, units, od_pdos=path.od_pdos),
             DriveEmulator(views[1], 2, units, od_pdos=path.od_pdos), self.now,
             emitter=self.emitter, imu=suite.imu, gnss=suite.gnss)
-        self.drives = CanopenTrackDrives(
-            self.daemon_bus, 1, 2, units, units, time.monotonic,
-            heartbeat=HeartbeatSection(consumer_timeout_s=1.0).resolve(),
-            ramps=DrivesSection().ramps.resolve(), sdo_timeout_s=1.0,
-            step_timeout_s=DrivesSection().step_timeout_s)
-        stop = threading.Event()
-        pacer = threading.Thread(target=run_realtime, args=(self.vehicle, stop))
-        pacer.start()
-        try:
-            self.drives.bring_up(timeout_s=10.0)
-        finally:
-            stop.set()
-            pacer.join()
+        self.drives = brought_up_drives(self.daemon_bus, units, self.vehicle)
         self.t = self.vehicle.t_s
 
     def cycles(self, n: int) -> tuple[float, float, float]:

@@ -67,7 +67,8 @@ def replay(frames) -> dict:
     return change
 
 
-@pytest.mark.xfail(strict=True, reason="x_ō re-converges in 2.3 s of turning (module doc)")
+@pytest.mark.xfail(strict=True, reason="reconvergence_s 2.9 s of turning, target 1.5 s: "
+                   "x_ō is slow (module doc)")
 def test_the_model_reconverges_within_1_5s_of_turning_after_sand_to_clay(frames):
     change = replay(frames)
     assert change["to_soil"] == 1
