@@ -42,3 +42,17 @@ def test_one_row_per_period_slot_with_pose_speeds_states_and_frozen_time(vehicle
     assert (rows[0].x_m, rows[0].y_m, rows[0].left_mps) == (0.0, 0.0, 0.0)  # nothing commands
     assert rows[-2].frozen_s == 0.0
     assert rows[-1].frozen_s == pytest.approx(2.0 - 0.045 - MAX_CATCH_UP_S, abs=1e-3)
+
+
+def test_the_real_time_vehicle_drives_on_the_scenario_s_soil_regions():
+    """`crawlerd sim` and `demo` build their vehicle here: a terrain scenario's regions
+    (sand, a clay strip, sand) are under it, not the default soil alone."""
+    channel = f"truth-{uuid.uuid4()}"
+    buses = [can.Bus(interface="virtual", channel=channel) for _ in range(2)]
+    scenario = load_scenario(config_dir() / "scenarios" / "sand_clay_sand_slow.yaml")
+    try:
+        vehicle = make_vehicle(scenario, scenario.sensors, buses[0], buses[1], T0)
+        assert scenario.regions and vehicle.plant.regions == scenario.regions
+    finally:
+        for bus in buses:
+            bus.shutdown()

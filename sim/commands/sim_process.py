@@ -49,12 +49,16 @@ def make_vehicle(scenario: Scenario, sensors: SensorSetup, left_bus: can.BusABC,
                  invert_right: bool = False, emitter: MavlinkEmitter | None = None,
                  seed: int | None = None, attitude_rate_hz: float = 0.0,
                  clock: Callable[[], float] | None = None) -> SimulatedVehicle:
-    """The scenario's vehicle on its soil at the origin, its drives' encoders those of the
+    """The scenario's vehicle on its ground (soil and `soil_regions`) at the origin, its
+    drives' encoders those of the
     sensor setup, noise from `seed` (default: the setup's own seed), the scenario's GNSS
     outages counted from t0_s (the vehicle's start) as lockstep counts them from the
     trajectory's start. `clock`: the real-time
     clock the vehicle is stepped on, read by the drives when they take a frame off the bus
     (None in lockstep, where a step takes no time on its clock)."""
+    if scenario.start is not None or scenario.pushes:
+        log.warning("%s: start and pushes are lockstep events (crawlerd evaluate); the "
+                    "real-time vehicle starts at rest at the origin, unpushed", scenario.name)
     rng = np.random.default_rng(sensors.seed if seed is None else seed)
     # the scenario's outages are in its trajectory's time (lockstep); here, from t0_s on
     shift = t0_s - scenario.trajectory.start_s
@@ -66,7 +70,8 @@ def make_vehicle(scenario: Scenario, sensors: SensorSetup, left_bus: can.BusABC,
     right = DriveEmulator(right_bus, right_node_id,
                           drive_units(sensors.encoders, invert_right), clock)
     return SimulatedVehicle(
-        TrackedVehicle(scenario.vehicle, scenario.soil), left, right, t0_s, emitter=emitter,
+        TrackedVehicle(scenario.vehicle, scenario.soil, regions=scenario.regions), left,
+        right, t0_s, emitter=emitter,
         imu=suite.imu, gnss=suite.gnss,
         attitude_period_s=1.0 / attitude_rate_hz if attitude_rate_hz > 0 else None)
 
