@@ -1,7 +1,8 @@
 # Tune the law's gains K_x, K_y, K_θ for the lowest p90 RMS position error over the shipped
 # paths x 4 soils (truth through the 10 Hz filter, the paper's setting), holding out two paths
-# and one soil to report the tuned and the paper's gains on runs no trial saw. Each shipped
-# path once: the missions' `*_sandy_loam` files are the same paths on a soil this spec sweeps.
+# and one soil to report the tuned and the paper's gains on runs no trial saw. The paper's five
+# paths and the four missions, each once (the `*_sandy_loam` missions are the same paths on a
+# soil this spec sweeps); the terrain and recovery scenarios test other things.
 #   crawlerd tune config/sweeps/tune_gains.yaml --out out/tune
 scenarios: [scenarios/fast_s_curve.yaml, scenarios/figure_eight.yaml, scenarios/lane_change.yaml,
             scenarios/s_curve.yaml, scenarios/tight_turn.yaml, scenarios/out_and_back.yaml,
