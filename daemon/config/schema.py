@@ -22,13 +22,13 @@ from pydantic import Discriminator, Field, Tag, field_validator, model_validator
 
 from daemon.config.paths import config_dir
 from daemon.config.settings import setting
+from daemon.config.trajectory_file import PathLimitsSpec
 from daemon.config.yamlconf import TAG_PREFIX, Strict, load
 from daemon.core.controllers import ControllerTuning
 from daemon.core.kinematics import VirtualModel
 from daemon.core.law import Gains, RestSettings
 from daemon.core.law_ff import FeedForwardSettings
 from daemon.core.limiter import SetpointLimits
-from daemon.core.path import PathLimits
 from daemon.core.pursuit import PurePursuitSettings
 from daemon.core.rover_pivot import RoverPivotSettings
 from daemon.estimation.tuning import (
@@ -411,25 +411,6 @@ class MavlinkSection(Strict):
         return self.origin_lat_deg, self.origin_lon_deg, self.origin_alt_m
 
 
-class GcsPathSection(Strict):
-    """The limits of the paths crawlerd plans for AUTO, RTL and GUIDED (daemon/core/path),
-    as a scenario's `path.limits`."""
-
-    accel_mps2: Positive = setting(0.5, "along the path", locked=_GCS)
-    decel_mps2: Positive = setting(0.5, "along the path (HOLD's stop: safety.stop_decel_mps2)",
-                                   locked=_GCS)
-    lateral_accel_mps2: Positive = setting(0.3, "in blended corners", locked=_GCS)
-    turn_rate_radps: Positive = setting(1.0, "in pivots and corners", locked=_GCS)
-    turn_accel_radps2: Positive = setting(2.0, "in pivots and corners", locked=_GCS)
-    pivot_angle_deg: Annotated[float, Field(gt=0, le=180, allow_inf_nan=False)] = setting(
-        60.0, "sharper corners are stop, pivot, go (ArduPilot's WP_PIVOT_ANGLE)", locked=_GCS)
-
-    def resolve(self) -> PathLimits:
-        return PathLimits(self.accel_mps2, self.decel_mps2, self.lateral_accel_mps2,
-                          self.turn_rate_radps, self.turn_accel_radps2,
-                          math.radians(self.pivot_angle_deg))
-
-
 class GcsSection(Strict):
     """The ground-control link (daemon/gcs/): null connection, no link. Heartbeats from
     `gcs_system_ids` (empty: any MAV_TYPE_GCS) feed the failsafe; the signing key file holds
@@ -457,7 +438,8 @@ class GcsSection(Strict):
                                          locked=_GCS)
     poll_period_s: Annotated[float, Field(ge=0.001, le=0.1, allow_inf_nan=False)] = setting(
         0.01, "the GCS thread's poll period when the link is quiet", locked=_GCS)
-    path: GcsPathSection = GcsPathSection()
+    path: PathLimitsSpec = PathLimitsSpec()
+    """The limits of the paths crawlerd plans for AUTO, RTL and GUIDED."""
 
     @field_validator("connection", "signing_key_file")
     @classmethod

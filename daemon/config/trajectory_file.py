@@ -16,6 +16,7 @@ from typing import Annotated
 
 from pydantic import Discriminator, Field, Tag, field_validator
 
+from daemon.config.settings import setting
 from daemon.config.yamlconf import TAG_PREFIX, ConfigError, Strict, parse_yaml, validate
 from daemon.core.path import Mission, PathError, PathLimits, PathTrajectory, Waypoint
 from daemon.core.trajectory import SplineTrajectory, TrajectoryError
@@ -50,15 +51,22 @@ class WaypointSpec(Strict):
                         self.speed_mps)
 
 
-class PathLimitsSpec(Strict):
-    """`path.limits`: what the ground and the vehicle allow along the path."""
+_PLANNED = "a path keeps the limits it was planned with"
 
-    accel_mps2: Positive = 0.5
-    decel_mps2: Positive = 0.5
-    lateral_accel_mps2: Positive = 0.3
-    turn_rate_radps: Positive = 1.0
-    turn_accel_radps2: Positive = 2.0
-    pivot_angle_deg: Annotated[float, Field(gt=0, le=180, allow_inf_nan=False)] = 60.0
+
+class PathLimitsSpec(Strict):
+    """`path.limits`: what the ground and the vehicle allow along the path (a scenario's
+    path, and the paths crawlerd plans for a ground station: config `gcs.path`)."""
+
+    accel_mps2: Positive = setting(0.5, "along the path", locked=_PLANNED)
+    decel_mps2: Positive = setting(
+        0.5, "along the path (a GCS HOLD stops at safety.stop_decel_mps2)", locked=_PLANNED)
+    lateral_accel_mps2: Positive = setting(0.3, "in blended corners", locked=_PLANNED)
+    turn_rate_radps: Positive = setting(1.0, "in pivots and corners", locked=_PLANNED)
+    turn_accel_radps2: Positive = setting(2.0, "in pivots and corners", locked=_PLANNED)
+    pivot_angle_deg: Annotated[float, Field(gt=0, le=180, allow_inf_nan=False)] = setting(
+        60.0, "sharper corners are stop, pivot, go (ArduPilot's WP_PIVOT_ANGLE)",
+        locked=_PLANNED)
 
     def resolve(self) -> PathLimits:
         return PathLimits(self.accel_mps2, self.decel_mps2, self.lateral_accel_mps2,
