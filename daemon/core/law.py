@@ -102,6 +102,15 @@ def virtual_desired(model: VirtualModel,
     return x, y, theta, desired.speed_mps - model.y_m * desired.omega_radps
 
 
+def tracking_error(pose: Pose, model: VirtualModel, xd: float, yd: float,
+                   theta_d: float) -> tuple[float, float, float]:
+    """Eq. 14: (x_e, y_e, θ_e), the virtual desired pose p_ōd, θ_ōd in the frame of the
+    virtual robot Ō of `pose` (eq. 13)."""
+    xo, yo = virtual_centre(pose.x_m, pose.y_m, pose.theta_rad, model)
+    x_e, y_e = to_body(xd - xo, yd - yo, pose.theta_rad)
+    return x_e, y_e, wrap_angle(theta_d - pose.theta_rad)
+
+
 @dataclass(frozen=True, slots=True)
 class RestSettings:
     """K_ψ [1/s] and τ_a [s] of eq. 15r (`controller.at_rest`)."""
@@ -130,9 +139,7 @@ class VirtualRobotLaw:
         if desired.speed_mps <= 0.0:
             model = at_rest(model)
         xd, yd, theta_d, v_d = virtual_desired(model, desired)
-        xo, yo = virtual_centre(pose.x_m, pose.y_m, pose.theta_rad, model)
-        x_e, y_e = to_body(xd - xo, yd - yo, pose.theta_rad)
-        theta_e = wrap_angle(theta_d - pose.theta_rad)
+        x_e, y_e, theta_e = tracking_error(pose, model, xd, yd, theta_d)
         v_ref = v_d * math.cos(theta_e) + g.kx * x_e
         if desired.speed_mps > 0.0:
             omega_ref = desired.omega_radps + v_d * (g.ky * y_e + g.ktheta * math.sin(theta_e))

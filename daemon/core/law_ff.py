@@ -45,9 +45,15 @@ import math
 from dataclasses import dataclass
 
 from daemon.core.kinematics import VirtualModel, crawler_speeds, virtual_centre
-from daemon.core.law import Gains, RestSettings, TrackingErrors, at_rest
+from daemon.core.law import (
+    Gains,
+    RestSettings,
+    TrackingErrors,
+    at_rest,
+    posture_alteration,
+    tracking_error,
+)
 from daemon.core.trajectory import DesiredState
-from drivers.ports.geometry import to_body, wrap_angle
 from drivers.ports.samples import CrawlerSetpoint, Pose
 
 MIN_COS_ALPHA = 0.2  # eq. 10d's 1/cos α is held below 5 (α near ±90° is a clamped eq. 10)
@@ -64,12 +70,9 @@ class FeedForwardSettings:
 def alteration_and_rate(model: VirtualModel, desired: DesiredState) -> tuple[float, float]:
     """α of eq. 10 and α̇ of eq. 10d; (0, 0) at rest."""
     v = desired.speed_mps
-    if v <= 0.0:
-        return 0.0, 0.0
-    arg = model.x_m * desired.omega_radps / v
-    if abs(arg) >= 1.0:
-        return math.copysign(math.pi / 2, arg), 0.0
-    alpha = math.asin(arg)
+    alpha = posture_alteration(model, desired)
+    if v <= 0.0 or abs(model.x_m * desired.omega_radps / v) >= 1.0:
+        return alpha, 0.0  # at rest, or eq. 10 clamped
     rate = model.x_m * (desired.omega_dot_radps2 * v - desired.omega_radps * desired.accel_mps2)
     return alpha, rate / (v * v * max(math.cos(alpha), MIN_COS_ALPHA))
 
@@ -99,9 +102,7 @@ class FeedForwardLaw:
         theta_d = desired.theta_rad + alpha
         v_d = desired.speed_mps * math.cos(alpha) - omega_d * model.y_m
         xd, yd = virtual_centre(desired.x_m, desired.y_m, theta_d, model)
-        xo, yo = virtual_centre(pose.x_m, pose.y_m, pose.theta_rad, model)
-        x_e, y_e = to_body(xd - xo, yd - yo, pose.theta_rad)
-        theta_e = wrap_angle(theta_d - pose.theta_rad)
+        x_e, y_e, theta_e = tracking_error(pose, model, xd, yd, theta_d)
         v_ref = v_d * math.cos(theta_e) + g.kx * x_e
         if moving:
             c_max = math.sin(self.settings.max_approach_rad)
