@@ -58,12 +58,7 @@ class VirtualRobotController:
     def retune(self, tuning: ControllerTuning) -> None:
         """A live reload: eq. 15's gains (15a/b's design) and eq. 15r's from the next cycle
         on."""
-        if isinstance(self.law, FeedForwardLaw):
-            if tuning.feed_forward is not None:
-                self.law.settings = tuning.feed_forward
-        else:
-            self.law.gains = tuning.gains
-        self.law.rest = tuning.rest
+        self.law.retune(tuning.gains, tuning.rest, tuning.feed_forward)
 
 
 @dataclass(frozen=True, slots=True)

@@ -132,6 +132,11 @@ class VirtualRobotLaw:
         self.gains = gains
         self.rest = rest or RestSettings()
 
+    def retune(self, gains: Gains, rest: RestSettings, _feed_forward: object = None) -> None:
+        """A live reload: eq. 15's gains and eq. 15r's (`proposed-ff`'s design is not ours)."""
+        self.gains = gains
+        self.rest = rest
+
     def command(self, pose: Pose, model: VirtualModel,
                 desired: DesiredState) -> tuple[CrawlerSetpoint, TrackingErrors]:
         """Crawler speed setpoints that drive the virtual robot onto the virtual trajectory."""

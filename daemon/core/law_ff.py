@@ -84,6 +84,13 @@ class FeedForwardLaw:
         self.settings = settings
         self.rest = rest or RestSettings()
 
+    def retune(self, _gains: Gains, rest: RestSettings,
+               feed_forward: FeedForwardSettings | None) -> None:
+        """A live reload: the designed gains (not eq. 15's `controller.gains`) and eq. 15r's."""
+        if feed_forward is not None:
+            self.settings = feed_forward
+        self.rest = rest
+
     @property
     def gains(self) -> Gains:
         return self.settings.gains
