@@ -23,8 +23,8 @@ from daemon.runtime.loop import CycleRecord
 from daemon.telemetry.plot import draw_telemetry
 from daemon.telemetry.reader import read_log
 from daemon.telemetry.writer import (
-    BLOCK_ROWS,
     COLUMNS,
+    DRAIN_ROWS,
     HEADER,
     TYPICAL_ROW_BYTES,
     RotatingCsv,
@@ -151,7 +151,7 @@ def test_a_hung_disk_never_blocks_the_loop_rows_are_dropped_and_counted(tmp_path
     assert sink.entered.wait(10)  # the writer is stuck in a write
     fill(log, 5000, first=11)  # the loop goes on: were it waiting for the disk, this would hang
     stuck = log.counters()
-    assert 5010 - 256 - BLOCK_ROWS <= stuck["telemetry_dropped"] <= 5010 - 256
+    assert 5010 - 256 - DRAIN_ROWS <= stuck["telemetry_dropped"] <= 5010 - 256
     sink.release.set()
     log.close()
     c = log.counters()

@@ -1,11 +1,16 @@
 """Per-cycle telemetry: every cycle's record into CSV files of bounded size, off the loop thread.
 
 The loop thread only stores a reference to the cycle's record (and its timing) in a
-preallocated ring of `buffer_rows` slots: no formatting, no lock, no I/O. A writer thread
-drains the ring every `FLUSH_INTERVAL_S`, formats the rows in blocks of `BLOCK_ROWS` (sleeping
-briefly between blocks so the loop thread gets the GIL back within a block's time) and writes
-them to a `RotatingCsv`. When the disk is slow or hangs and the ring fills, the loop drops
-the row and counts it (`telemetry_dropped`): the loop never waits for the disk.
+preallocated ring of `buffer_rows` slots: no formatting, no I/O. A writer thread formats the
+rows and writes them to a `RotatingCsv`. It formats while the loop sleeps: the loop wakes it
+at the end of a cycle every `WAKE_ROWS` rows (an Event, a few µs), and it formats for at most
+`DRAIN_BUDGET_S` (and `DRAIN_ROWS` rows), then waits again, so it has let go of the GIL long
+before the loop's next deadline. (Woken on a timer instead, it held the GIL at whatever
+moment the loop woke: with the simulated vehicle elsewhere, the demo's jitter p99 was 0.5 ms
+with a row every cycle and 0.07 ms with one every 100, against a floor of 0.05 ms.) It also
+drains every `FLUSH_INTERVAL_S` when no wake-up came (rows every n cycles, a stalled loop).
+When the disk is slow or hangs and the ring fills, the loop drops the row and counts it
+(`telemetry_dropped`): the loop never waits for the disk.
 
 Single producer (the loop thread), single consumer (the writer): the producer writes a slot,
 then advances `_head`; the consumer reads slots up to `_head`, then advances `_tail`. Each
@@ -21,6 +26,7 @@ when the log opens (a previous run's, e.g. before a watchdog restart) is rotated
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from pathlib import Path
@@ -34,9 +40,10 @@ from drivers.ports.geometry import position_error_m, to_body, wrap_angle
 
 log = logging.getLogger("crawlerd.telemetry")
 
-FLUSH_INTERVAL_S = 0.05  # the writer's period: at most this much telemetry is lost in a crash
-BLOCK_ROWS = 16          # rows formatted per GIL hold of the writer: 0.1–0.3 ms (6–19 µs a row)
-YIELD_S = 0.0001         # writer's pause between blocks: the loop thread takes the GIL
+FLUSH_INTERVAL_S = 0.05  # the writer's longest wait: about this much telemetry is lost in a crash
+WAKE_ROWS = 2            # rows between the loop's wake-ups of the writer (5× its pace)
+DRAIN_BUDGET_S = 0.0002  # the writer's longest GIL hold per wake-up (6–19 µs a row) ...
+DRAIN_ROWS = 32          # ... and its most rows: the rows it holds when a write hangs
 
 COLUMNS = (
     "unix_time_s", "t_s", "cycle", "state", "t_traj_s",
@@ -162,6 +169,7 @@ class TelemetryLog:
         self.rows_written = 0
         self.write_errors = 0
         self._stop = threading.Event()
+        self._wake = threading.Event()
         self._thread = threading.Thread(target=self._run, name="telemetry-writer", daemon=True)
         self._thread.start()
 
@@ -176,25 +184,34 @@ class TelemetryLog:
             return
         self._slots[head % self._size] = (record, cycle, lateness_s, compute_s, missed)
         self._head = head + 1
+        if self._head % WAKE_ROWS == 0:
+            self._wake.set()
 
     def _run(self) -> None:
-        while not self._stop.wait(FLUSH_INTERVAL_S):
-            self._drain()
-        self._drain()
+        while not self._stop.is_set():
+            self._wake.wait(FLUSH_INTERVAL_S)
+            self._wake.clear()
+            self._drain(DRAIN_BUDGET_S, DRAIN_ROWS)
+        while self._drain(math.inf, DRAIN_ROWS):
+            pass
 
-    def _drain(self) -> None:
-        head = self._head
-        while self._tail < head:
-            end = min(head, self._tail + BLOCK_ROWS)
-            lines = []
-            for i in range(self._tail, end):
-                k = i % self._size
-                lines.append(format_row(*self._slots[k], self.unix_offset_s))
-                self._slots[k] = None
-            self._tail = end
+    def _drain(self, budget_s: float, max_rows: int) -> bool:
+        """Format and write what the loop has stored, for at most budget_s and max_rows;
+        whether rows are left."""
+        head, tail = self._head, self._tail
+        end = min(head, tail + max_rows)
+        until = time.perf_counter() + budget_s
+        lines = []
+        while tail < end and time.perf_counter() < until:
+            k = tail % self._size
+            lines.append(format_row(*self._slots[k], self.unix_offset_s))
+            self._slots[k] = None
+            tail += 1
+        self._tail = tail
+        if lines:
             self._write(lines)
-            time.sleep(YIELD_S)
         self._write(None)
+        return tail < head
 
     def _write(self, lines: list[str] | None) -> None:
         """Write a block (None: flush); a failing disk loses the block, counted and logged."""
@@ -216,6 +233,7 @@ class TelemetryLog:
         if self.can_log is not None:
             self.can_log.close()
         self._stop.set()
+        self._wake.set()
         self._thread.join(timeout_s)
         if self._thread.is_alive():
             log.error("telemetry writer still blocked after %.1f s: %d rows not written",
