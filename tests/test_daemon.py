@@ -20,12 +20,13 @@ CONFIG_PATH = config_dir() / "default.yaml"
 SCENARIO = load_scenario(config_dir() / "scenarios" / "s_curve.yaml")
 
 
-def test_demo_tracks_the_scenario_and_stops(tmp_path):
+@pytest.mark.parametrize("vehicle", ["thread", "process"])
+def test_demo_tracks_the_scenario_and_stops(tmp_path, vehicle):
     out = tmp_path / "summary.json"
     assert main(["demo", "--duration", "6", "--json", str(out), "--out", str(tmp_path),
-                 "--quiet"]) == 0
+                 "--quiet", "--vehicle", vehicle]) == 0
     s = json.loads(out.read_text())
-    assert s["failure"] is None
+    assert s["failure"] is None and s["vehicle"] == vehicle
     assert s["rms_position_error_m"] < 0.03
     # The summary's loop figures are the loop's: every telemetry row is one of its cycles, and
     # between the first and the last, every 1 ms deadline was run or counted as missed, to
@@ -43,6 +44,8 @@ def test_demo_tracks_the_scenario_and_stops(tmp_path):
     assert deadlines >= 5900  # the 6 s tracked, then the stop ramp
     assert s["rejected_frames"] == 0
     assert s["newton_unconverged_steps"] == 0  # the plant solved every step it took
+    if vehicle == "process":  # the child's own account: it stepped through the whole run
+        assert s["sim_steps"] >= 6000
     # a clean run refuses nothing: every rejection counter is in the summary, and at zero
     assert s["setpoints_rejected"] == s["estimator_inputs_rejected"] == 0
     assert not {k: v for k, v in s.items() if k.startswith("mavlink_") and v}

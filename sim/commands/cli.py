@@ -65,7 +65,8 @@ def _demo(args: argparse.Namespace) -> int:
 
     setup_logging("WARNING" if args.quiet else "INFO")
     path = args.config or config_dir() / "default.yaml"
-    run_demo(load_config(path), path, args.duration, args.json, args.out, args.monitor_bus)
+    run_demo(load_config(path), path, args.duration, args.json, args.out, args.monitor_bus,
+             separate=args.vehicle == "process")
     return 0
 
 
@@ -119,9 +120,10 @@ def register_sim(sub: Subparsers) -> None:
 def register_demo(sub: Subparsers) -> None:
     demo = sub.add_parser(
         "demo", help="the daemon and the simulated vehicle together, in real time",
-        description="Run the daemon against the simulated vehicle in one process: CANopen "
-                    "over a python-can virtual bus, MAVLink over UDP on 127.0.0.1, the "
-                    "config's scenario in real time; print and write a summary and a plot.")
+        description="Run the daemon against the simulated vehicle, the config's scenario "
+                    "in real time: CANopen over a python-can virtual bus (or udp_multicast "
+                    "confined to this host, --vehicle process), MAVLink over UDP on "
+                    "127.0.0.1; print and write a summary and a plot.")
     demo.add_argument("--config", type=Path, metavar="FILE",
                       help="daemon config (default: config/default.yaml)")
     demo.add_argument("--duration", type=float, metavar="S",
@@ -132,4 +134,9 @@ def register_demo(sub: Subparsers) -> None:
     demo.add_argument("--quiet", action="store_true", help="warnings and errors only")
     demo.add_argument("--monitor-bus", action="store_true",
                       help="measure bus load and feedback-to-setpoint latency on the wire")
+    demo.add_argument("--vehicle", choices=("thread", "process"), default="thread",
+                      help="the simulated vehicle in a thread of the daemon's process "
+                           "(default), or in its own process, CAN over python-can "
+                           "udp_multicast confined to this host (the loop keeps its "
+                           "interpreter, and pays about 0.2 ms a cycle for the sockets)")
     demo.set_defaults(func=_demo)

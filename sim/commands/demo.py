@@ -1,10 +1,18 @@
-"""`crawlerd demo`: the daemon and the simulated vehicle in one process, in real time.
+"""`crawlerd demo`: the daemon and the simulated vehicle on one machine, in real time.
 
 The daemon speaks CANopen to the vehicle's emulated drives over a python-can `virtual` bus
 channel (in-process; both ends on InProcessBus handles, sim/hardware/inprocess_bus.py, which
 skip the virtual bus's deep copy of every frame) and hears its GPS/IMU as MAVLink over UDP
 on 127.0.0.1; the vehicle moves by the track–soil model in its own thread. The vehicle's
 truth is sampled in its own thread, so scoring never takes a lock on the daemon's loop.
+
+`--vehicle process` runs the vehicle in a process of its own
+(sim/commands/vehicle_process.py), CAN over python-can's `udp_multicast` confined to this
+host, its truth read back from the trace it writes (sim/hardware/truth_trace.py). The loop
+then has its interpreter to itself but pays for the sockets: measured side by side on this
+2-core machine (20 s, s_curve), cycle compute p50 274 µs in a thread against 539 µs in a
+process, jitter p99 107 against 142 µs. So the thread is the default.
+
 SIGHUP re-reads the config file, as under `crawlerd run` (live tuning: `kill -HUP <pid>`
 while the demo drives).
 """
@@ -35,15 +43,23 @@ from daemon.runtime.loop import CycleRecord
 from daemon.runtime.scheduling import GIL_SWITCH_S, realtime
 from daemon.service.daemon import Daemon
 from daemon.telemetry.writer import open_telemetry
-from sim.commands.sim_process import make_vehicle
+from sim.commands.sim_process import make_vehicle, newton_figures
+from sim.commands.vehicle_process import (
+    GROUP,
+    VehicleProcess,
+    free_udp_port,
+    host_bus,
+    host_bus_kwargs,
+    section_for,
+    start_vehicle_process,
+)
 from sim.hardware.autopilot import MavlinkEmitter
 from sim.hardware.bus_monitor import BusMonitor
 from sim.hardware.inprocess_bus import InProcessBus
 from sim.hardware.realtime import run_realtime
 from sim.hardware.shared_bus import split_bus
 from sim.hardware.simulated import SimulatedVehicle, VehicleTruth, compile_plant
-from sim.hardware.truth_trace import true_errors
-from sim.plant.vehicle import TrackedVehicle
+from sim.hardware.truth_trace import TruthRow, true_errors
 from sim.scenario.files import Scenario, load_scenario
 
 log = logging.getLogger("crawlerd.demo")
@@ -80,19 +96,34 @@ def score(records: list[CycleRecord], truth: list[VehicleTruth], until_s: float
             "max_position_error_m": max(errors)}
 
 
-def newton_figures(plant: TrackedVehicle) -> dict[str, float]:
-    """Whether the plant's implicit steps converged: a step accepted above the Newton
-    tolerance is a simulation that no longer solves its own equations."""
-    return {"newton_unconverged_steps": plant.unconverged_steps,
-            "newton_worst_residual": plant.worst_residual}
-
-
-def demo_config(config: CrawlerdConfig) -> CrawlerdConfig:
-    """The config on a fresh in-process bus and a kernel-chosen UDP port."""
+def demo_config(config: CrawlerdConfig, separate: bool = False) -> CrawlerdConfig:
+    """The config on a fresh in-process bus (`separate`: the host's multicast bus of
+    sim/commands/vehicle_process.py) and a kernel-chosen UDP port."""
+    can_bus = {"interface": "udp_multicast", "channel": GROUP} if separate else \
+        {"interface": "virtual", "channel": f"crawlerd-demo-{uuid.uuid4()}"}
     return config.model_copy(update={
-        "can": config.can.model_copy(update={"interface": "virtual",
-                                             "channel": f"crawlerd-demo-{uuid.uuid4()}"}),
+        "can": config.can.model_copy(update=can_bus),
         "mavlink": config.mavlink.model_copy(update={"connection": "udpin:127.0.0.1:0"})})
+
+
+@dataclass
+class ChildVehicle:
+    """The simulated vehicle in its own process (sim/commands/vehicle_process.py)."""
+
+    child: VehicleProcess
+
+    def truth(self) -> list[TruthRow]:
+        return self.child.truth()
+
+    def figures(self) -> dict[str, float]:
+        return self.child.summary()
+
+    def close_with(self, daemon: Daemon) -> None:
+        """The vehicle stops (its truth and summary written), then the daemon closes."""
+        status = self.child.stop()
+        if status != 0:
+            log.error("the simulated vehicle exited %d", status)
+        daemon.close()
 
 
 @dataclass
@@ -106,13 +137,17 @@ class DemoVehicle:
     closers: list[Callable[[], None]]
     cpu_s: list[float] = field(default_factory=list)  # its thread's CPU time, once stopped
 
-    def cpu_figures(self) -> dict[str, float]:
-        """The vehicle thread's CPU time per step (1 ms): what it takes from the loop's
-        interpreter, independent of how busy the machine is."""
+    def truth(self) -> list[VehicleTruth]:
+        return self.recorder.samples
+
+    def figures(self) -> dict[str, float]:
+        """The plant's convergence, and the vehicle thread's CPU time per step (1 ms): what
+        it takes from the loop's interpreter, independent of how busy the machine is."""
         steps = self.recorder.steps
-        if not self.cpu_s or not steps:
-            return {}
-        return {"sim_vehicle_cpu_us_per_step": round(self.cpu_s[0] / steps * 1e6, 1)}
+        figures = newton_figures(self.recorder.vehicle.plant)
+        if self.cpu_s and steps:
+            figures["sim_vehicle_cpu_us_per_step"] = round(self.cpu_s[0] / steps * 1e6, 1)
+        return figures
 
     def close_with(self, daemon: Daemon) -> None:
         """The end of a run: the vehicle's thread stops, the daemon closes (its last frames
@@ -161,21 +196,29 @@ def start_vehicle(config: CrawlerdConfig, scenario: Scenario, port: int,
 
 def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None,
              json_path: Path | None, out_dir: Path, monitor_bus: bool = False,
-             quiet: bool = False) -> dict:
+             quiet: bool = False, separate: bool = False) -> dict:
     """Follow the config's scenario for `duration_s` (default: all of it); the summary.
 
     Writes the per-cycle telemetry to out_dir/telemetry.csv (the config's telemetry settings
     but for the paths), the CAN traffic to out_dir/can.log if the config logs it, and the
     run's plot beside them.
 
-    `monitor_bus`: a listening node measures bus load and feedback-to-setpoint latency on
-    the wire (it costs the process a thread, so it is for benchmarks).
+    `separate`: the simulated vehicle in its own process (sim/commands/vehicle_process.py),
+    else in a thread of this one. `monitor_bus`: a listening node measures bus load and
+    feedback-to-setpoint latency on the wire (it costs the process a thread, so it is for
+    benchmarks).
     """
-    scenario = load_scenario(resolve_config_path(config.trajectory.scenario, config_path))
-    started, config = config, demo_config(config)
+    scenario_path = resolve_config_path(config.trajectory.scenario, config_path)
+    scenario = load_scenario(scenario_path)
+    started, config = config, demo_config(config, separate)
+    can_port = free_udp_port()
+
+    def bus_handle() -> can.BusABC:
+        return host_bus(can_port) if separate else InProcessBus(config.can.channel)
+
     monitor = notifier = None
     if monitor_bus:
-        monitor_handle = can.Bus(interface="virtual", channel=config.can.channel)
+        monitor_handle = bus_handle()
         monitor = BusMonitor((config.drives.left_node_id, config.drives.right_node_id))
         notifier = can.Notifier(monitor_handle, [monitor], timeout=0.1)
     # two busy threads from the bring-up on (the loop's own hand-over: daemon/runtime/scheduling.py)
@@ -185,10 +228,13 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
     telemetry_path = out_dir / "telemetry.csv"
     can_log = out_dir / "can.log" if config.telemetry.can_log else None
     telemetry = open_telemetry(config.telemetry, telemetry_path, can_log,
-                               config.can.bus_kwargs())
-    daemon = Daemon(config, scenario.trajectory, bus=InProcessBus(config.can.channel),
-                    telemetry=telemetry, config_dir=config_path.parent)
-    vehicle = start_vehicle(config, scenario, daemon.sensors.local_address[1])
+                               host_bus_kwargs(can_port) if separate else config.can.bus_kwargs())
+    daemon = Daemon(config, scenario.trajectory, bus=bus_handle(), telemetry=telemetry,
+                    config_dir=config_path.parent)
+    mavlink_port = daemon.sensors.local_address[1]
+    vehicle: ChildVehicle | DemoVehicle = ChildVehicle(start_vehicle_process(
+        section_for(config, scenario_path, mavlink_port), can_port, out_dir)) if separate \
+        else start_vehicle(config, scenario, mavlink_port)
     estimates: list[CycleRecord] = []
     reloader = Reloader(config_path, started, daemon.tuning)
     reloader.start()
@@ -222,18 +268,20 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
         if notifier is not None:
             notifier.stop()
             monitor_handle.shutdown()
+    truth = vehicle.truth()
     summary = {"scenario": scenario.name, "duration_s": round(duration, 3),
-               **score(estimates, vehicle.recorder.samples, until), **daemon.summary(),
+               **score(estimates, truth, until), **daemon.summary(),
                "reloads_applied": reloader.accepted, "reloads_refused": reloader.refused,
-               **newton_figures(vehicle.recorder.vehicle.plant), **vehicle.cpu_figures(),
-               # every thread of the process, per loop cycle: the loop, the vehicle, the rest
+               "vehicle": "process" if separate else "thread", **vehicle.figures(),
+               # every thread of the process, per loop cycle: the loop, the vehicle if it is
+               # a thread, the rest
                "process_cpu_us_per_cycle": round(
                    process_cpu_s / max(1, daemon.stats.cycles) * 1e6, 1),
                "failure": daemon.failure, "telemetry": str(telemetry_path)}
     summary.update(floor.beside(summary["period_jitter_p99_us"],
                                 summary["deadline_misses"] / max(1, summary["cycles"]), "loop"))
-    if isinstance(scenario.trajectory, PathTrajectory) and vehicle.recorder.samples:
-        end, last = scenario.trajectory.at(scenario.trajectory.end_s), vehicle.recorder.samples[-1]
+    if isinstance(scenario.trajectory, PathTrajectory) and truth:
+        end, last = scenario.trajectory.at(scenario.trajectory.end_s), truth[-1]
         # a mission ends at rest on its last waypoint: where the true vehicle came to rest
         summary["stop_position_error_m"] = math.hypot(last.pose.x_m - end.x_m,
                                                       last.pose.y_m - end.y_m)
@@ -242,7 +290,7 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
     out_dir.mkdir(parents=True, exist_ok=True)
     from sim.plots import plot_demo
 
-    plot_demo(daemon, vehicle.recorder.samples, estimates, out_dir / f"demo-{scenario.name}.png")
+    plot_demo(daemon, truth, estimates, out_dir / f"demo-{scenario.name}.png")
     text = json.dumps(summary, indent=2) + "\n"
     if json_path is not None:
         json_path.write_text(text)

@@ -11,6 +11,7 @@ true pose, belt speeds and drive states go there as CSV (sim/hardware/truth_trac
 
 from __future__ import annotations
 
+import json
 import logging
 import signal
 import threading
@@ -90,14 +91,20 @@ def status_line(vehicle: SimulatedVehicle, stats: LoopStats) -> str:
 
 
 def run_sim(section: SimSection, scenario_path: Path | None = None,
-            clock: Callable[[], float] = time.monotonic, truth_path: Path | None = None) -> int:
+            clock: Callable[[], float] = time.monotonic, truth_path: Path | None = None, *,
+            bus: can.BusABC | None = None, ready: Callable[[], None] | None = None,
+            summary_path: Path | None = None) -> int:
     """Run until SIGTERM / SIGINT; 0 on a clean stop, 1 if a bus could not be opened.
-    `truth_path`: write the vehicle's truth there every 10 ms (sim/hardware/truth_trace.py)."""
+    `truth_path`: write the vehicle's truth there every 10 ms (sim/hardware/truth_trace.py).
+    `bus`: a bus already open (the demo's own, sim/commands/vehicle_process.py) instead of
+    the section's; `ready` is called once the vehicle steps; `summary_path` gets, at the
+    end, what only this process knows (vehicle_summary)."""
     path = scenario_path or section.scenario or config_dir() / DEFAULT_SCENARIO
     scenario = load_scenario(path)
     bus_settings = section.can
     try:
-        bus = open_can_bus(bus_settings.interface, bus_settings.channel, bus_settings.bitrate)
+        bus = bus or open_can_bus(bus_settings.interface, bus_settings.channel,
+                                  bus_settings.bitrate)
     except UnconfinedTransportError as exc:
         raise ConfigError(f"sim.can.interface: {exc}") from None
     except (can.CanError, OSError, ValueError, ImportError) as exc:
@@ -126,7 +133,10 @@ def run_sim(section: SimSection, scenario_path: Path | None = None,
     truth_file = truth_path.open("w", encoding="utf-8") if truth_path else None
     stepped = TruthTrace(vehicle, truth_file) if truth_file else vehicle
 
+    cpu_s: list[float] = []
+
     def pace() -> None:
+        started = time.thread_time()
         try:
             with realtime(section.realtime_priority, lock_memory=False):
                 run_realtime(stepped, stop, section.rate_hz, clock, stats=stats)
@@ -134,6 +144,7 @@ def run_sim(section: SimSection, scenario_path: Path | None = None,
             failed.append(exc)
             log.exception("simulation stopped by an error")
         finally:
+            cpu_s.append(time.thread_time() - started)
             stop.set()
 
     previous = {sig: signal.signal(sig, lambda *_: stop.set())
@@ -142,6 +153,8 @@ def run_sim(section: SimSection, scenario_path: Path | None = None,
     try:
         worker.start()
         log.info("running")
+        if ready is not None:
+            ready()
         while not stop.wait(section.status_period_s):
             log.info(status_line(vehicle, stats))
     finally:
@@ -154,9 +167,30 @@ def run_sim(section: SimSection, scenario_path: Path | None = None,
         if truth_file:
             truth_file.close()
     log.info("stopped: %s", status_line(vehicle, stats))
+    if summary_path is not None:
+        summary_path.write_text(json.dumps(vehicle_summary(vehicle, stats, cpu_s)) + "\n")
     return exit_codes.FAILED if failed else exit_codes.OK
+
+
+def vehicle_summary(vehicle: SimulatedVehicle, stats: LoopStats, cpu_s: list[float]
+                    ) -> dict[str, float]:
+    """The plant's convergence (newton_figures), the pacing, and what the vehicle's
+    stepping thread cost per step."""
+    figures = {**newton_figures(vehicle.plant), "sim_steps": stats.cycles,
+               "sim_deadline_misses": stats.deadline_misses,
+               "sim_skipped_s": round(vehicle.counters.skipped_s, 3)}
+    if cpu_s and stats.cycles:
+        figures["sim_vehicle_cpu_us_per_step"] = round(cpu_s[0] / stats.cycles * 1e6, 1)
+    return figures
 
 
 def _shutdown(buses: list[can.BusABC]) -> None:
     for bus in buses:
         bus.shutdown()
+
+
+def newton_figures(plant: TrackedVehicle) -> dict[str, float]:
+    """Whether the plant's implicit steps converged: a step accepted above the Newton
+    tolerance is a simulation that no longer solves its own equations."""
+    return {"newton_unconverged_steps": plant.unconverged_steps,
+            "newton_worst_residual": plant.worst_residual}

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import TextIO
 
 from drivers.ports.geometry import position_error_m
+from drivers.ports.samples import Pose
 from sim.hardware.simulated import SimulatedVehicle
 
 DEFAULT_PERIOD_S = 0.01
@@ -39,6 +40,11 @@ class TruthRow:
     left_state: str
     right_state: str
     frozen_s: float
+
+    @property
+    def pose(self) -> Pose:
+        """As VehicleTruth's, so a trace scores and plots as the in-process truth does."""
+        return Pose(x_m=self.x_m, y_m=self.y_m, theta_rad=self.theta_rad)
 
 
 COLUMNS = tuple(f.name for f in fields(TruthRow))
