@@ -167,6 +167,25 @@ def loop_in_process(config_path: Path, folder: Path) -> dict[str, object]:
     }
 
 
+def loop_vehicle_process(config_path: Path, folder: Path) -> dict[str, object]:
+    """crawlerd demo --vehicle process for 60 s: the vehicle in its own process, CAN over
+    udp_multicast confined to the host (sim/commands/vehicle_process.py), beside the
+    in-process run above."""
+    config = load_config(config_path)
+    s = run_demo(config, config_path, 60.0, None, folder / "process", quiet=True,
+                 separate=True)
+    return {
+        "vehicle_process_loop_period_jitter_p99_us": s["period_jitter_p99_us"],
+        "vehicle_process_loop_deadline_miss_ratio": round(s["deadline_misses"] / s["cycles"],
+                                                          5),
+        "vehicle_process_cycle_compute_p50_us": s["cycle_compute_p50_us"],
+        "vehicle_process_cycle_compute_p99_us": s["cycle_compute_p99_us"],
+        **beside_floor(config, s, "vehicle_process"),
+        "vehicle_process_rms_position_error_m": round(s["rms_position_error_m"], 5),
+        "vehicle_process_sim_cpu_us_per_step": s.get("sim_vehicle_cpu_us_per_step"),
+    }
+
+
 def beside_floor(config: CrawlerdConfig, summary: dict, key: str) -> dict[str, float]:
     """The loop's figures against the Ticker alone in this process, at the loop's rate and
     priority, each cycle busy for the loop's median compute (daemon/runtime/floor.py)."""
@@ -250,6 +269,7 @@ def main() -> None:
         folder = Path(tmp)
         config_path = sixty_second_config(folder)
         results.update(loop_in_process(config_path, folder))
+        results.update(loop_vehicle_process(config_path, folder))
         results.update(loop_cross_process(config_path, folder))
         results.update(sweep_scaling(folder))
     results.update(reload_under_load())
