@@ -7,6 +7,7 @@ import textwrap
 import numpy as np
 import pytest
 
+from daemon.config.paths import config_dir
 from daemon.config.yamlconf import ConfigError
 from drivers.ports.samples import CrawlerSetpoint, Pose
 from sim.plant import terramechanics as tm
@@ -124,3 +125,20 @@ def test_bad_terrain_keys_are_explained(tmp_path, old, new, expected):
     with pytest.raises(ConfigError) as info:
         load_scenario(path)
     assert re.search(expected, str(info.value)), str(info.value)
+
+
+def test_fixed_icr_is_identified_on_the_soil_the_vehicle_starts_on_when_asked():
+    """`identified_on: start` (issue 15: the fixed model identified on the first soil):
+    the soil under the start, whether the default or a region; a soil that is not in
+    config/soils.yaml is an error naming the key."""
+    from sim.lockstep.results import identification_soil
+
+    soils = load_soils()
+    turn = load_scenario(config_dir() / "scenarios" / "firm_to_soft_turn_fast.yaml")
+    assert identification_soil(turn, "start") == soils["dry_clay"]
+    assert identification_soil(turn, "loose_sand") == soils["loose_sand"]
+    square = ((-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0))
+    on_strip = turn._copy(regions=(SoilRegion("under", soils["loose_sand"], square),))
+    assert identification_soil(on_strip, "start") == soils["loose_sand"]
+    with pytest.raises(ConfigError, match="identified_on: 'moon_dust'"):
+        identification_soil(turn, "moon_dust")

@@ -140,7 +140,8 @@ class FixedIcrSection(Strict):
     identified by the simulator on the soil `identified_on`."""
 
     identified_on: str = setting("loose_sand", "the soil (config/soils.yaml) crawlerd "
-                                 "evaluate identifies the model on", locked=_FIXED_ICR)
+                                 "evaluate identifies the model on; start: each scenario's "
+                                 "soil under the vehicle's start", locked=_FIXED_ICR)
     model: FixedModelSection | None = setting(None, "the identified model; null: identify it "
                                               "(crawlerd evaluate only)", locked=_FIXED_ICR)
 

@@ -10,19 +10,21 @@ from functools import lru_cache
 import numpy as np
 
 from daemon.config.schema import CrawlerdConfig
+from daemon.config.yamlconf import ConfigError
 from daemon.core.kinematics import VirtualModel
 from daemon.core.path import PathTrajectory
 from daemon.core.trajectory import DesiredState
 from daemon.service import assembly
 from drivers.ports.geometry import position_error_m, wrap_angle
 from drivers.ports.samples import CrawlerSetpoint, Pose
-from sim.lockstep.events import recoveries, terrain_changes
+from sim.lockstep.events import make_plant, recoveries, terrain_changes
 from sim.lockstep.mission_score import mission_metrics
 from sim.plant.params import VehicleParams
 from sim.plant.soil import Soil
 from sim.plant.vehicle import TrackedVehicle
 from sim.scenario.files import Scenario, load_soils
 
+IDENTIFIED_ON_START = "start"  # controller.fixed_icr.identified_on: the soil at the start
 RECORD_EVERY = 10  # steps between recorded samples (10 ms at 1 kHz) for plots and logs
 
 
@@ -137,13 +139,28 @@ def identify_fixed_model(soil: Soil, vehicle: VehicleParams, speed_mps: float = 
                           for a in ("x_m", "y_m", "tread_m")))
 
 
+def identification_soil(scenario: Scenario, identified_on: str) -> Soil:
+    """The soil named (config/soils.yaml), or `start`: the one under the vehicle's centre
+    where the scenario starts, as a user identifies the model on the ground the vehicle
+    sets off on (issue 15: a fixed model identified on the first soil)."""
+    if identified_on != IDENTIFIED_ON_START:
+        soils = load_soils()
+        if identified_on not in soils:
+            raise ConfigError(f"controller.fixed_icr.identified_on: {identified_on!r} is "
+                              f"not a soil of config/soils.yaml ({', '.join(sorted(soils))}) "
+                              f"nor {IDENTIFIED_ON_START!r}")
+        return soils[identified_on]
+    region = make_plant(scenario).soil_region
+    return scenario.soil if region == 0 else scenario.regions[region - 1].soil
+
+
 def make_controller(name: str, scenario: Scenario, config: CrawlerdConfig):
     """The named controller on this scenario's trajectory, with the config's settings."""
     c = config.controller
     fixed = c.fixed_icr.resolve()
     if name == "fixed-icr" and fixed is None:
-        soil = load_soils()[c.fixed_icr.identified_on]
-        fixed = identify_fixed_model(soil, scenario.vehicle)
+        fixed = identify_fixed_model(identification_soil(scenario, c.fixed_icr.identified_on),
+                                     scenario.vehicle)
     return assembly.build_control(config, scenario.trajectory, kind=name,
                                   tread_m=scenario.vehicle.tread_m, fixed_model=fixed)
 
