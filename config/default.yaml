@@ -9,7 +9,7 @@ loop:
   realtime_priority: 50   # SCHED_FIFO for the loop thread (0: normal); the unit allows it
   lock_memory: false      # mlockall: no page faults inside a cycle
 controller:
-  kind: proposed          # proposed | conventional | fixed-icr | pure-pursuit
+  kind: proposed          # proposed | proposed-ff | conventional | fixed-icr | pure-pursuit | rover-pivot
   gains:                  # eq. 15; or {time_constant_s, damping, natural_frequency_radps,
     kx: 1.0               #            nominal_speed_mps}
     ky: 1.0
@@ -18,7 +18,7 @@ controller:
   hold_min_omega_radps: 0.01       # below this yaw rate eq. 6 is not evaluated: model held
   hold_min_curvature_per_m: 0.02   # ... nor below this yaw rate per m/s of track speed
   fixed_icr:
-    identified_on: loose_sand      # soil the fixed-icr baseline's model was identified on
+    identified_on: loose_sand      # soil the fixed-icr baseline's model is identified on (start: the scenario's soil at its start)
 limits:
   max_speed_mps: 1.5      # belt speed
   max_accel_mps2: 3.0     # belt acceleration

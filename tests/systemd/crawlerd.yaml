@@ -9,7 +9,7 @@ loop:
   rate_hz: 1000           # the paper's 1 ms control period
   realtime_priority: 50   # SCHED_FIFO for the loop thread, as the shipped default.yaml
 controller:
-  kind: proposed          # proposed | conventional | fixed-icr | pure-pursuit
+  kind: proposed          # proposed | proposed-ff | conventional | fixed-icr | pure-pursuit | rover-pivot
   gains:                  # eq. 15; or {time_constant_s, damping, natural_frequency_radps,
     kx: 1.0               #            nominal_speed_mps}
     ky: 1.0
