@@ -27,6 +27,7 @@ imu:
     gyro_bias_step_sigma_radps: 2.0e-3
 gnss:
   rtk:                        # RTK fixed, an F9P-class receiver
+    rtk: true                 # it reports fix type 6 (RTK fixed), 5 in a float spell; else 3 (3D)
     rate_hz: 5
     sigma_m: 0.02
     sigma_vel_mps: 0.03
@@ -39,6 +40,7 @@ gnss:
     latency_s: 0.2
     dropout_probability: 0.02
   realistic_rtk:              # RTK as it is: correlated error, multipath, spells of float
+    rtk: true
     rate_hz: 5
     sigma_m: 0.015            # white, and the σ reported while fixed
     sigma_vel_mps: 0.03

@@ -139,6 +139,14 @@ def test_a_fix_without_3d_fix_is_rejected_and_does_not_anchor(link):
     assert (fix.east_m, fix.north_m) == (0.0, 0.0)
 
 
+def test_the_fix_type_reaches_the_estimator_rtk_float_as_float(link):
+    """GPS_RAW_INT's fix_type passes through: the EKF trusts an RTK float less than a fixed."""
+    lk = link()
+    for i, fix_type in enumerate((3, 6, 5, 6)):
+        lk.emitter.send_gnss(T0 + 0.2 * i, 1.0, 2.0, 0.0, 0.0, 0.02, fix_type=fix_type)
+    assert [f.fix_type for f in lk.receive(4)] == [3, 6, 5, 6]
+
+
 def test_a_configured_origin_anchors_enu_at_that_point(link):
     lk = link(config=DecoderConfig(origin=ORIGIN))
     lk.emitter.send_gnss(T0, 30.0, 40.0, 0.0, 0.0, 1.0, up_m=12.0)

@@ -66,6 +66,14 @@ def test_rtk_float_spells_offset_the_fix_and_report_a_wrong_sigma():
     error = np.std([f.east_m for f in floating])
     assert error == pytest.approx(0.2, rel=0.35)  # the true error: 3 × what it reports
     assert np.std([f.east_m for f in fixed]) == pytest.approx(spec.sigma_m, rel=0.1)
+    assert {f.fix_type for f in floating} == {5} and {f.fix_type for f in fixed} == {6}
+
+
+def test_a_receiver_without_rtk_reports_a_3d_fix_and_has_no_float_spells():
+    plain = PRESETS.gnss["standard"]
+    assert not plain.rtk and {f.fix_type for f in fixes(plain, 20.0)} == {3}
+    with pytest.raises(ValueError, match="rtk: true"):
+        type(plain).model_validate(plain.model_dump() | {"float_rate_per_s": 0.1})
 
 
 def test_multipath_excursions_shift_the_fix_by_their_size():

@@ -14,7 +14,9 @@ Frames and units (MAVLink common.xml):
   is nose down about y-left), yaw_enu = π/2 − yaw_ned (CCW from east); rates (p, −q, −r).
 - GPS_RAW_INT: lat/lon degE7, alt mm (MSL; alt_ellipsoid preferred when sent), vel cm/s,
   cog cdeg clockwise from north, so v_e = v sin(cog), v_n = v cos(cog); accuracy from h_acc
-  (mm), else HDOP (eph/100) × UERE. GLOBAL_POSITION_INT: vx north, vy east, cm/s.
+  (mm), else HDOP (eph/100) × UERE; fix_type passes through (5 RTK float, 6 RTK fixed: the
+  estimator trusts a float less), below a 3D fix the message is refused.
+  GLOBAL_POSITION_INT: vx north, vy east, cm/s; a fused estimate, taken as a 3D fix.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from drivers.mavlink.geodesy import LocalTangentPlane
 from drivers.mavlink.sender_clock import Rejected, SenderClock
 from drivers.mavlink.wire import mavlink
 from drivers.ports.geometry import wrap_angle
-from drivers.ports.samples import GnssFix, ImuSample
+from drivers.ports.samples import FIX_3D, GnssFix, ImuSample
 
 STANDARD_GRAVITY_MPS2 = 9.80665
 UINT16_UNKNOWN = 65535
@@ -347,7 +349,7 @@ class MavlinkDecoder:
         vel_e, vel_n, sigma_vel = self._course_velocity(msg.vel, msg.cog, msg.vel_acc)
         sigma = self._position_sigma(msg.h_acc, msg.eph)
         t_s = self._local_time(msg, msg.time_usec, arrival_s)
-        return self._fix(t_s, lat, lon, alt_m, vel_e, vel_n, sigma, sigma_vel)
+        return self._fix(t_s, lat, lon, alt_m, vel_e, vel_n, sigma, sigma_vel, msg.fix_type)
 
     def _course_velocity(self, vel_cms: int, cog_cdeg: int, vel_acc_mms: int
                          ) -> tuple[float, float, float]:
@@ -385,13 +387,15 @@ class MavlinkDecoder:
                          self.config.fused_sigma_m, self.config.fused_sigma_vel_mps)
 
     def _fix(self, t_s: float, lat: float, lon: float, alt_m: float, vel_e: float,
-             vel_n: float, sigma_m: float, sigma_vel_mps: float) -> GnssFix:
+             vel_n: float, sigma_m: float, sigma_vel_mps: float,
+             fix_type: int = FIX_3D) -> GnssFix:
         if self.frame is None:
             self.frame = LocalTangentPlane.at(lat, lon, alt_m)
         east, north, _ = self.frame.to_enu(lat, lon, alt_m)
         self.stats["gnss"] += 1
         return GnssFix(t_s=t_s, east_m=east, north_m=north, vel_east_mps=vel_e,
-                       vel_north_mps=vel_n, sigma_m=sigma_m, sigma_vel_mps=sigma_vel_mps)
+                       vel_north_mps=vel_n, sigma_m=sigma_m, sigma_vel_mps=sigma_vel_mps,
+                       fix_type=fix_type)
 
     def _highres_imu(self, msg: Any, arrival_s: float) -> ImuSample:
         """HIGHRES_IMU, SI floats; fields not flagged in fields_updated keep their last value."""

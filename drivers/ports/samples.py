@@ -10,6 +10,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+# MAVLink GPS_FIX_TYPE (common.xml), as GPS_RAW_INT.fix_type carries it.
+FIX_3D = 3
+FIX_RTK_FLOAT = 5
+FIX_RTK_FIXED = 6
+
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Pose:
@@ -52,7 +57,11 @@ class ImuSample:
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class GnssFix:
-    """A GNSS fix in the local ENU frame, stamped with its time of validity (not arrival)."""
+    """A GNSS fix in the local ENU frame, stamped with its time of validity (not arrival).
+
+    `fix_type`: the receiver's solution, a MAVLink GPS_FIX_TYPE value (3 a 3D fix, 5 RTK
+    float, 6 RTK fixed): the σ a receiver reports for a float solution is often wrong by a
+    factor, so the estimator needs to know which it is."""
 
     t_s: float
     east_m: float
@@ -61,6 +70,7 @@ class GnssFix:
     vel_north_mps: float
     sigma_m: float
     sigma_vel_mps: float = 0.1
+    fix_type: int = FIX_3D
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

@@ -221,7 +221,7 @@ class SimulatedVehicle:
                 de, dn = self._gnss_offset
                 emitter.send_gnss(fix.t_s, fix.east_m + de, fix.north_m + dn, fix.vel_east_mps,
                                   fix.vel_north_mps, fix.sigma_m,
-                                  sigma_vel_mps=fix.sigma_vel_mps)
+                                  sigma_vel_mps=fix.sigma_vel_mps, fix_type=fix.fix_type)
                 self.counters.gnss_sent += 1
         period = self._attitude_period_s
         if period is not None and emitter is not None and t + 1e-9 >= self._next_attitude_s:

@@ -20,6 +20,8 @@ without them draws the same noise as before):
   direction for a set time); RTK fixed → float → fixed (float begins at a rate and lasts an
   exponential time of the given mean; in float the fix carries an offset drawn at its start
   and reports σ = float_sigma_m × float_reported_sigma_ratio, wrong by that factor).
+  A receiver with `rtk: true` says which it has, as GPS_RAW_INT does: fix type 6 (RTK fixed)
+  and 5 in a float spell; one without reports a 3D fix (3). Float spells need `rtk`.
 - IMU: a gyro scale-factor error (ω(1 + s)) and bias steps (at a rate, of the given σ).
 - Encoders: a track that spins on a stone: at a rate per metre of belt travel the encoder
   counts `stone_slip_m` of travel the ground did not see, spread over `stone_duration_s`.
@@ -38,7 +40,14 @@ from pydantic import Field, model_validator
 from daemon.config.paths import config_dir
 from daemon.config.yamlconf import Strict, load
 from drivers.ports.geometry import to_ground
-from drivers.ports.samples import GnssFix, ImuSample, TrackSample
+from drivers.ports.samples import (
+    FIX_3D,
+    FIX_RTK_FIXED,
+    FIX_RTK_FLOAT,
+    GnssFix,
+    ImuSample,
+    TrackSample,
+)
 from sim.plant.vehicle import TrackPair
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -87,6 +96,13 @@ class GnssSpec(Strict):
     float_duration_s: Positive = 10.0
     float_sigma_m: NonNegative = 0.0
     float_reported_sigma_ratio: Positive = 1.0
+    rtk: bool = False
+
+    @model_validator(mode="after")
+    def _float_needs_rtk(self) -> GnssSpec:
+        if self.float_rate_per_s and not self.rtk:
+            raise ValueError("float_rate_per_s: RTK float spells need an RTK receiver (rtk: true)")
+        return self
 
 
 class SensorSetup(Strict):
@@ -302,7 +318,7 @@ class Gnss:
 
     def _measure(self, t: float, x: float, y: float, theta: float, vx: float, vy: float) -> None:
         spec = self.spec
-        ex, ey, sigma = self._receiver_error(t)
+        ex, ey, sigma, fix_type = self._receiver_error(t)
         if self.in_outage(t):
             return
         if spec.dropout_probability and self.uniform.random() < spec.dropout_probability:
@@ -314,12 +330,12 @@ class Gnss:
         fix = GnssFix(t_s=t, east_m=x + spec.sigma_m * n() + ex,
                       north_m=y + spec.sigma_m * n() + ey,
                       vel_east_mps=ve + sv * n(), vel_north_mps=vn + sv * n(),
-                      sigma_m=sigma, sigma_vel_mps=sv)
+                      sigma_m=sigma, sigma_vel_mps=sv, fix_type=fix_type)
         self.pending.append((t + spec.latency_s, fix))
 
-    def _receiver_error(self, t: float) -> tuple[float, float, float]:
-        """The error beyond white noise at this epoch (east, north) and the σ reported;
-        advances the correlated error, the multipath and the RTK state once per epoch."""
+    def _receiver_error(self, t: float) -> tuple[float, float, float, int]:
+        """The error beyond white noise at this epoch (east, north), the σ reported and the
+        fix type; advances the correlated error, the multipath and the RTK state once per epoch."""
         spec, n, u = self.spec, self.normal, self.uniform
         e = self.correlated
         if spec.correlated_sigma_m:
@@ -342,10 +358,10 @@ class Gnss:
                     u.random() < self.interval_s / spec.float_duration_s:
                 self.float_offset = None
         if self.float_offset is None:
-            return e[0] + mx, e[1] + my, spec.sigma_m
+            return e[0] + mx, e[1] + my, spec.sigma_m, FIX_RTK_FIXED if spec.rtk else FIX_3D
         fx, fy = self.float_offset
         return e[0] + mx + fx, e[1] + my + fy, \
-            spec.float_sigma_m * spec.float_reported_sigma_ratio
+            spec.float_sigma_m * spec.float_reported_sigma_ratio, FIX_RTK_FLOAT
 
 
 class SensorSuite:
