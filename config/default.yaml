@@ -74,6 +74,7 @@ estimator:                # when the state is estimated, not given (crawlerd eva
     gyro_inflation_probability: 1.0e-6      # a gyro innovation this unlikely grows the slip variance
     yaw_model_sigma_ratio: 0.01             # ω = aΔ holds to this fraction (drive/soil lag)
     track_spin_max_s: 0.3                   # gyro and belts disagree this long: a spin, not a new slip
+    float_sigma_scale: 1.0                  # RTK float after fixed, less its offset: position σ times this
     max_consecutive_rejections: 5           # then the GNSS solution moved: re-anchor on it
     history_s: 0.6                          # longest GNSS latency handled
     flush_every_steps: 10                   # covariance propagation at least this often

@@ -336,3 +336,39 @@ def test_a_track_spinning_on_stones_turns_neither_the_heading_nor_the_model(turn
     assert spins > 0
     assert heading_deg <= 2.0 and tread_p95 <= 0.05, figures
     assert off_heading > 2.0 and off_tread > 0.05, figures  # the stones do bite without it
+
+
+def _float_spell(frames: list[SensorFrame], start_s: float, end_s: float,
+                 offset_m: tuple[float, float], said: bool = True) -> list[SensorFrame]:
+    """An RTK receiver (fix type 6) in float (5) for fixes valid in [start_s, end_s): each
+    carries `offset_m` and reports σ = 6 cm, as `realistic_rtk`'s float does (20 cm true).
+    `said=False`: the receiver does not say so (every fix type 3, as before fix types)."""
+    out = []
+    for f in frames:
+        fix = f.fix
+        if fix is not None:
+            floating = start_s <= fix.t_s < end_s
+            fix_type = (5 if floating else 6) if said else 3
+            if floating:
+                fix = dataclasses.replace(fix, east_m=fix.east_m + offset_m[0],
+                                          north_m=fix.north_m + offset_m[1], sigma_m=0.06)
+            f = dataclasses.replace(f, fix=dataclasses.replace(fix, fix_type=fix_type))
+        out.append(f)
+    return out
+
+
+def test_an_rtk_float_spell_does_not_drag_the_estimate_onto_its_offset(turning_truth):
+    """Fixed, then 8 s of float 32 cm off reporting 6 cm, then fixed again: told the fix
+    types, the filter re-anchors the float's frame on its estimate and the position error
+    stays within 4 cm (2.6 cm without the spell) with no re-anchor of the state. Not told
+    (the fixes as they reached it before fix types), the step is gated, then re-anchored
+    on: the estimate sat on the offset (30 cm) until the fixes came back."""
+    clean = draw(turning_truth[:24_000])
+    figures = {}
+    for said in (True, False):
+        errors, est = replay(_float_spell(clean, 8.0, 16.0, (0.25, -0.2), said))
+        figures[said] = (float(np.max(errors[8000:])), est.gnss_resets, est.gnss_downgraded)
+    (worst, resets, downgraded), (old_worst, _, old_downgraded) = figures.values()
+    assert downgraded >= 35 and old_downgraded == 0, figures  # 8 s of 5 Hz float, all seen
+    assert worst <= 0.04 and resets == 0, figures
+    assert old_worst > 0.15, figures  # the float does bite without the rule

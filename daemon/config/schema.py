@@ -490,6 +490,10 @@ class FilterSection(Strict):
     track_spin_max_s: Annotated[float, Field(ge=0, le=5, allow_inf_nan=False)] = setting(
         0.3, "gyro and belts disagreeing this long at most: a track spun on a stone (heading "
         "from the gyro); longer, the slip changed (0: never a spin)", live=_FILTER)
+    float_sigma_scale: Annotated[float, Field(ge=1, le=100, allow_inf_nan=False)] = setting(
+        1.0, "in a spell of a lower solution than the best seen (RTK float after fixed), "
+        "fused less its first fix's offset, a fix's position σ times this (1: as reported; "
+        "more for a float that wanders within its spell)", live=_FILTER)
     max_consecutive_rejections: Annotated[int, Field(ge=1)] = setting(
         5, "then the GNSS solution moved: re-anchor on it", live=_FILTER)
     history_s: Annotated[float, Field(gt=0, le=5, allow_inf_nan=False)] = setting(

@@ -37,6 +37,22 @@ parameters kept (gyrodometry, Borenstein & Feng 1996). Growing a's variance ther
 2 cm spin pull T̄ half a metre off and the tracking error to 15–27 cm on `realistic_rtk`.
 Without fixes the filter dead-reckons with the learned parameters.
 
+A fix of a lower solution than the best the receiver has given (RTK float after RTK fixed:
+MAVLink fix types 5 and 6) opens a spell of that solution. A float's error is a bias the
+whole spell shares (its ambiguities are not resolved), several times the σ the receiver
+reports (F9P-class: 6 cm reported, 20 cm per axis true), so fusing it as it comes pulled the
+estimate onto the bias: on `realistic_rtk`'s square_pivots a 40 cm float step was gated five
+times, then re-anchored on, and the mission stopped 28.6 cm off. So the spell's frame is
+re-anchored on the estimate instead: the first fix's position innovation is taken as the
+spell's offset (only its velocity is fused: Doppler needs no ambiguities), and the spell's
+later fixes are fused less that offset, their σ × `float_sigma_scale`. The float then holds
+the estimate where the fixed solution left it, as a relative position, and the step back at
+the spell's end is no step. Of inflate, gate or re-anchor this was measured best: σ inflated
+alone (× 3.3, the true error) left the odometry alone for the spell and drifted up to 12 cm
+on 8 s spells (two re-anchors at the return to fixed), re-anchored it kept within 8.4 cm
+with none (14 closed-loop runs with a float every 33 s). Before any fixed solution the
+estimate shares the float's bias, so such fixes are fused as they come.
+
 Outputs: the body velocity follows from the state and this cycle's track speeds; the model
 is (x_ō, y_ō, T̄) = (−c, b, 1)/a within the §4.3 limits, with its first-order covariance.
 y_ō leaves out eq. 6's straight-slip term (k − 1) V̄/ω, which divides the small, poorly known
@@ -59,7 +75,15 @@ import numpy as np
 from daemon.core.kinematics import ModelLimits, VirtualModel
 from daemon.estimation.interface import Estimate
 from daemon.estimation.tuning import EstimatorTuning, FilterSettings, FilterTuning, ImuNoise
-from drivers.ports.samples import BodyVelocity, GnssFix, ImuSample, Pose, TrackSample
+from drivers.ports.samples import (
+    FIX_RTK_FIXED,
+    FIX_RTK_FLOAT,
+    BodyVelocity,
+    GnssFix,
+    ImuSample,
+    Pose,
+    TrackSample,
+)
 
 X, Y, TH, K, A, B, C, BG = range(8)
 N = 8
@@ -78,6 +102,9 @@ MAX_INPUT_SPEED_MPS = 100.0
 MAX_INPUT_RATE_RADPS = 100.0
 MAX_INPUT_ACCEL_MPS2 = 1000.0
 MAX_INPUT_DISTANCE_M = 1e9
+# A GNSS solution's rank, by its MAVLink fix type: RTK fixed over float over the rest (3D,
+# DGPS, PPP: single-receiver solutions whose error the reported σ is meant to cover).
+_FIX_RANK = {FIX_RTK_FIXED: 2, FIX_RTK_FLOAT: 1}
 
 
 class VirtualModelFilter:
@@ -133,6 +160,10 @@ class VirtualModelFilter:
         self.gnss_velocity_rejected = 0
         self.gnss_stale = 0
         self.gnss_resets = 0
+        self.gnss_downgraded = 0  # fixes of a lower solution than the best seen: σ inflated
+        self._best_rank = 0
+        self._spell_type: int | None = None
+        self._spell_offset = (0.0, 0.0)
         self.gyro_rejected = 0
         self.gyro_inflations = 0
         self.gyro_repeats = 0
@@ -419,9 +450,12 @@ class VirtualModelFilter:
         resets = self.gnss_resets
         HP = H @ P_s
         S = HP @ H.T
-        sp, sv = fix.sigma_m ** 2, fix.sigma_vel_mps ** 2
+        sigma, onset = self._position_sigma(fix, y)
+        sp, sv = sigma ** 2, fix.sigma_vel_mps ** 2
         S.reshape(-1)[::5] += (sp, sp, sv, sv)
-        keep = self._gate(S, y, fix)
+        keep = self._gate(S, y, sigma)
+        if onset and keep is not None:  # its position went into the offset, not the state
+            keep = slice(2, 4) if keep.stop == 4 else None
         if keep is None:
             return self.gnss_resets > resets
         y, S = y[keep], S[keep, keep]
@@ -439,6 +473,24 @@ class VirtualModelFilter:
         self.P = 0.5 * (P + P.T)
         self._bound()
         return True
+
+    def _position_sigma(self, fix: GnssFix, y: np.ndarray) -> tuple[float, bool]:
+        """The fix's position σ and whether it opens a spell of a solution ranked below the
+        best seen; in such a spell, y's position is taken less the offset of its first fix
+        (see the module docstring), and σ × `float_sigma_scale`."""
+        rank = _FIX_RANK.get(fix.fix_type, 0)
+        if rank >= self._best_rank:
+            self._best_rank = rank
+            self._spell_type = None
+            return fix.sigma_m, False
+        self.gnss_downgraded += 1
+        onset = self._spell_type != fix.fix_type
+        if onset:
+            self._spell_type = fix.fix_type
+            self._spell_offset = (float(y[0]), float(y[1]))
+        y[0] -= self._spell_offset[0]
+        y[1] -= self._spell_offset[1]
+        return fix.sigma_m * self.settings.float_sigma_scale, onset
 
     def _row_at(self, t_v: float) -> tuple[float, ...] | None:
         """The last history row at or before t_v (rows are one loop period apart)."""
@@ -474,7 +526,7 @@ class VirtualModelFilter:
                       fix.vel_north_mps - vy])
         return H, y
 
-    def _gate(self, S: np.ndarray, y: np.ndarray, fix: GnssFix) -> slice | None:
+    def _gate(self, S: np.ndarray, y: np.ndarray, sigma_m: float) -> slice | None:
         """χ² gates on the position and the velocity innovation; the rows kept, if any."""
         position = _nis2(S[:2, :2], y[:2]) <= self._gate2
         velocity = _nis2(S[2:, 2:], y[2:]) <= self._gate2
@@ -486,7 +538,7 @@ class VirtualModelFilter:
             self.gnss_rejected_offset_m = math.hypot(float(y[0]), float(y[1]))
             self._consecutive += 1
             if self._consecutive >= self.settings.max_consecutive_rejections:
-                self._reanchor(fix, y)
+                self._reanchor(sigma_m, y)
                 return None
         if not velocity:
             self.gnss_velocity_rejected += 1
@@ -494,7 +546,7 @@ class VirtualModelFilter:
             return slice(0, 4) if velocity else slice(0, 2)
         return slice(2, 4) if velocity else None
 
-    def _reanchor(self, fix: GnssFix, y: np.ndarray) -> None:
+    def _reanchor(self, sigma_m: float, y: np.ndarray) -> None:
         """The GNSS solution moved for good: take its position, forget the old one's certainty."""
         x = self.x
         x[X] += float(y[0])
@@ -504,7 +556,7 @@ class VirtualModelFilter:
         P = self.P.copy()
         P[:2, :] = 0.0
         P[:, :2] = 0.0
-        P[X, X] = P[Y, Y] = fix.sigma_m ** 2
+        P[X, X] = P[Y, Y] = sigma_m ** 2
         self.P = P
         self._consecutive = 0
         self.gnss_resets += 1

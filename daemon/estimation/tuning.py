@@ -56,6 +56,7 @@ class FilterSettings:
     gyro_inflation_probability: float
     yaw_model_sigma_ratio: float
     track_spin_max_s: float
+    float_sigma_scale: float
     max_consecutive_rejections: int
     history_s: float
     flush_every_steps: int
