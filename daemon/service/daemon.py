@@ -351,7 +351,8 @@ class Daemon:
         """What the daemon refused from outside, by where, besides the drives' frames: MAVLink
         bytes and messages (by reason, drivers/mavlink/decode.py), samples the estimator
         would not take, GNSS fixes its gate rejected, gyro samples whose interval's belt
-        travel it did not believe (a track spinning), and controller outputs the limiter
+        travel it did not believe (a track spinning), fixes whose position it took only
+        relative to their float spell's start, and controller outputs the limiter
         replaced by a stop (non-finite)."""
         mavlink = self.sensors.stats
         out = {f"mavlink_{k}": mavlink.get(k, 0) for k in REJECTION_KEYS}
@@ -361,6 +362,8 @@ class Daemon:
             out["gnss_rejected"] = estimator.gnss_rejected
             out["imu_repeats"] = getattr(estimator, "gyro_repeats", 0)  # not fused: frozen IMU?
             out["track_spins"] = getattr(estimator, "gyro_spins", 0)  # heading from the gyro
+            # fused less their spell's offset: an RTK float after a fixed solution
+            out["gnss_downgraded"] = getattr(estimator, "gnss_downgraded", 0)
             out["setpoints_rejected"] = self.loop.limiter.rejected
         return out
 

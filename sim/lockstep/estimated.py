@@ -8,8 +8,10 @@ on the truth. Besides the tracking metrics of the truth loop, the record scores 
 - rms_virtual_model_error {x_m, y_m, tread_m}: against eq. 6 on the true motion, over the cycles
   the vehicle is turning (|ω| ≥ 0.02 rad/s and a radius under 20 m: elsewhere eq. 6 is
   singular and no model is "true");
-- gnss_rejected: fixes the χ² gate refused; nees_pose_mean: the normalised estimation error
-  squared of (x, y, θ), sampled once a second (3 for a consistent filter; filter only);
+- gnss_rejected: fixes the χ² gate refused; gnss_downgraded: fixes of an RTK float after a
+  fixed solution, fused relative to their spell's start (filter only); nees_pose_mean: the
+  normalised estimation error squared of (x, y, θ), sampled once a second (3 for a
+  consistent filter; filter only);
 - with scheduled GNSS outages, the worst one's outage_drift_m = |e(t_end) − e(t_start)|, e the
   estimate's position error, and the true distance travelled in it, outage_distance_m.
 """
@@ -142,6 +144,7 @@ class _Scores:
             key: math.sqrt(e2 / self.model_n) if self.model_n else None
             for key, e2 in zip(("x_m", "y_m", "tread_m"), self.model_e2, strict=True)}
         out["gnss_rejected"] = estimator.gnss_rejected
+        out["gnss_downgraded"] = getattr(estimator, "gnss_downgraded", 0)
         if self.nees:
             out["nees_pose_mean"] = float(np.mean(self.nees))
         if self.finished:
