@@ -47,11 +47,15 @@ re-anchored on the estimate instead: the first fix's position innovation is take
 spell's offset (only its velocity is fused: Doppler needs no ambiguities), and the spell's
 later fixes are fused less that offset, their σ × `float_sigma_scale`. The float then holds
 the estimate where the fixed solution left it, as a relative position, and the step back at
-the spell's end is no step. Of inflate, gate or re-anchor this was measured best: σ inflated
-alone (× 3.3, the true error) left the odometry alone for the spell and drifted up to 12 cm
-on 8 s spells (two re-anchors at the return to fixed), re-anchored it kept within 8.4 cm
-with none (14 closed-loop runs with a float every 33 s). Before any fixed solution the
-estimate shares the float's bias, so such fixes are fused as they come.
+the spell's end is only what the estimate drifted in it. Of inflate, gate or re-anchor this
+was measured best (the 7 paths of `crawlerd evaluate` × 2 seeds, a float every 33 s): σ
+inflated alone (× 3.3, the true error) left the spell to the odometry, which drifted up to
+12 cm in 8 s, and was re-anchored on twice at the return to fixed; re-anchored, the estimate
+kept within 8.4 cm with no re-anchor of the state. Inflating the relative fixes too only
+threw information away there (worst 9.9 cm at × 1.5, 12.2 cm at × 3.3), so the scale is 1;
+it is for a receiver whose float wanders within a spell. The best solution seen is not
+forgotten; before any fixed one the estimate shares the float's bias, so such fixes are
+fused as they come.
 
 Outputs: the body velocity follows from the state and this cycle's track speeds; the model
 is (x_ō, y_ō, T̄) = (−c, b, 1)/a within the §4.3 limits, with its first-order covariance.

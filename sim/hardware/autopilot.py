@@ -122,7 +122,8 @@ class MavlinkEmitter:
                   vel_n: float, sigma_m: float, *, up_m: float = 0.0,
                   sigma_vel_mps: float = 0.1, fix_type: int = mavlink.GPS_FIX_TYPE_3D_FIX,
                   satellites: int = 12) -> None:
-        """GPS_RAW_INT for a fix valid at ``t_valid_s``, with h_acc = σ and eph = σ / UERE."""
+        """GPS_RAW_INT for a fix valid at ``t_valid_s``, with h_acc = σ and eph = σ / UERE;
+        ``fix_type`` a GPS_FIX_TYPE (the simulated receiver's: 6 RTK fixed, 5 float, 3 3D)."""
         lat, lon, alt = self.frame.to_geodetic(east_m, north_m, up_m)
         speed = math.hypot(vel_e, vel_n)
         cog_cdeg = math.degrees(math.atan2(vel_e, vel_n)) * 100.0 % 36000.0
