@@ -53,7 +53,9 @@ inflated alone (× 3.3, the true error) left the spell to the odometry, which dr
 12 cm in 8 s, and was re-anchored on twice at the return to fixed; re-anchored, the estimate
 kept within 8.4 cm with no re-anchor of the state. Inflating the relative fixes too only
 threw information away there (worst 9.9 cm at × 1.5, 12.2 cm at × 3.3), so the scale is 1;
-it is for a receiver whose float wanders within a spell. The best solution seen is not
+it is for a receiver whose float wanders within a spell. Nor did widening the position's
+variance at a spell's end by its first fix's σ² (the offset's error, which the relative
+fixes share unseen) pay: worst 9.0 cm against 8.4 cm. The best solution seen is not
 forgotten; before any fixed one the estimate shares the float's bias, so such fixes are
 fused as they come.
 

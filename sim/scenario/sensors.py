@@ -361,7 +361,8 @@ class Gnss:
             return e[0] + mx, e[1] + my, spec.sigma_m, FIX_RTK_FIXED if spec.rtk else FIX_3D
         fx, fy = self.float_offset
         return e[0] + mx + fx, e[1] + my + fy, \
-            spec.float_sigma_m * spec.float_reported_sigma_ratio, FIX_RTK_FLOAT
+            spec.float_sigma_m * spec.float_reported_sigma_ratio, \
+            FIX_RTK_FLOAT if spec.rtk else FIX_3D  # (a spec built around the validator)
 
 
 class SensorSuite:
