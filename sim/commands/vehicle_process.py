@@ -43,7 +43,7 @@ from sim.hardware.truth_trace import TruthRow, read_truth
 
 GROUP = "239.74.163.2"  # python-can's UdpMulticastBus.DEFAULT_GROUP_IPv4
 READY = "ready"
-START_TIMEOUT_S = 60.0  # a cold numba cache compiles the plant first
+START_TIMEOUT_S = 120.0  # a cold numba cache compiles the plant first (17 s of CPU)
 STOP_TIMEOUT_S = 30.0
 STATUS_PERIOD_S = 3600.0  # the child's status lines: its summary says it at the end
 
