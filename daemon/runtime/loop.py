@@ -196,17 +196,21 @@ class ControlLoop:
 def run_fixed_rate(loop: ControlLoop, ticker: Ticker, should_stop: Callable[[], bool],
                    on_cycle: Callable[[CycleRecord], None] | None = None,
                    clock: Callable[[], float] = time.monotonic,
-                   gc_slack: SlackCollector | None = None) -> None:
+                   gc_slack: SlackCollector | None = None,
+                   cpu_clock: Callable[[], float] = time.thread_time) -> None:
     """Run cycles on the ticker's deadlines until `should_stop()`; statistics into loop.stats.
 
     After `should_stop()` turns true the loop keeps cycling, commanding zero through the
     limiter's deceleration, until both tracks' setpoints are zero. With `gc_slack` (its
     block entered before the ticker was made), Python's garbage collector runs between
-    cycles only.
+    cycles only. stats.work_cpu_s sums `cpu_clock` (the thread's CPU time) from each
+    deadline to the next wait: the work of the cycles without the ticker's sleep and spin,
+    and without the time the thread waited for the GIL or was preempted.
     """
     stats = loop.stats
     while True:
         now, late, missed = ticker.wait()
+        cpu_s = cpu_clock()
         record = loop.cycle(now)
         stats.record_cycle(late, clock() - now, missed)
         if on_cycle is not None:
@@ -215,6 +219,8 @@ def run_fixed_rate(loop: ControlLoop, ticker: Ticker, should_stop: Callable[[], 
             loop.stopping = True
         sp = record.setpoint
         if loop.stopping and sp.right_mps == 0.0 and sp.left_mps == 0.0:
+            stats.work_cpu_s += cpu_clock() - cpu_s
             return
         if gc_slack is not None:
             gc_slack.after_cycle(now)
+        stats.work_cpu_s += cpu_clock() - cpu_s

@@ -54,6 +54,7 @@ class LoopStats:
     last_lateness_s: float = 0.0  # the last cycle's, for the per-cycle telemetry row
     last_compute_s: float = 0.0
     last_missed: int = 0
+    work_cpu_s: float = 0.0  # the loop thread's CPU time from each deadline to the next wait
 
     def record_cycle(self, lateness_s: float, compute_s: float, missed: int) -> None:
         """One cycle: how late it started, how long its work took, deadlines it skipped."""

@@ -85,6 +85,7 @@ class Daemon:
         self.loop: ControlLoop | None = None
         self.gc_slack: SlackCollector | None = None
         self.resume: tuple[float, Pose] | None = None  # start_point(): trajectory time, pose
+        self.loop_cpu_s: float | None = None  # the loop thread's CPU time over run()'s loop
         self.last_record: CycleRecord | None = None  # the GCS thread's view of the loop
         self.cycle_ends = Boundary()
         self.param_offers: deque[tuple[int, Pending]] = deque(maxlen=16)
@@ -235,12 +236,14 @@ class Daemon:
 
         safety.supervisor.start(self.clock())
         error = None
+        cpu_started = time.thread_time()
         try:
             with realtime(c.loop.realtime_priority, c.loop.lock_memory), \
                     SlackCollector(self.clock()) as self.gc_slack:
                 run_fixed_rate(loop, Ticker(self.config.loop.period_s, self.clock),
                                self.stop_requested.is_set, each_cycle, self.clock,
                                self.gc_slack)
+                self.loop_cpu_s = time.thread_time() - cpu_started
         except Exception as exc:  # a bug must not leave the tracks driving: ramp, disable
             log.critical("the loop raised %s: ramping the tracks to zero and disabling the "
                          "drives", type(exc).__name__, exc_info=True)
@@ -336,11 +339,25 @@ class Daemon:
                 "can_frames_tx": sum(d.frames_tx for d in drives),
                 "rejected_frames": sum(d.rejected for d in drives),
                 "position_jumps": sum(d.position_jumps for d in drives),
+                **self.loop_cpu(),
                 **self.rejections(),
                 **self.gc_counts(),
                 **(self.telemetry.counters() if self.telemetry is not None else {}),
                 **(self.gcs.link.counters() if self.gcs is not None else {}),
                 "start_s": self.start_s}
+
+    def loop_cpu(self) -> dict[str, float | None]:
+        """The loop thread's CPU time (time.thread_time) per cycle, µs, which does not count
+        the time the thread waited for the GIL or was preempted, so a busy machine inflates
+        it far less than cycle_compute_*: `loop_cpu_us_per_cycle` all of it (the ticker's
+        spin before each deadline too), `loop_work_cpu_us_per_cycle` from each deadline to
+        the next wait (the cycle, its telemetry hand-over, a collection between cycles).
+        None before a run ended its loop."""
+        cycles = self.stats.cycles
+        if self.loop_cpu_s is None or cycles == 0:
+            return {"loop_cpu_us_per_cycle": None, "loop_work_cpu_us_per_cycle": None}
+        return {"loop_cpu_us_per_cycle": round(self.loop_cpu_s / cycles * 1e6, 1),
+                "loop_work_cpu_us_per_cycle": round(self.stats.work_cpu_s / cycles * 1e6, 1)}
 
     def gc_counts(self) -> dict[str, int]:
         """Garbage collections the loop ran between its cycles, by generation."""
