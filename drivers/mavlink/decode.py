@@ -97,6 +97,79 @@ class Heartbeat:
 Sample = GnssFix | ImuSample | AttitudeSample
 
 
+class FastHighresImu:
+    """HIGHRES_IMU as the fast path of MavlinkDecoder._single_frame decodes it: the fields the
+    decoder reads, and pymavlink's accessors for the header, with the values pymavlink's
+    MAVLink.decode would give (the same struct, the same zero padding of a payload MAVLink 2
+    trimmed). A field the decoder does not read is not here: reading it raises
+    AttributeError, which _on_message counts as a decode_error."""
+
+    __slots__ = ("fields_updated", "id", "seq", "src_component", "src_system", "time_usec",
+                 "xacc", "yacc", "zgyro")
+
+    def get_type(self) -> str:
+        return "HIGHRES_IMU"
+
+    def get_msgId(self) -> int:  # pymavlink's names
+        return _HIGHRES_IMU_ID
+
+    def get_srcSystem(self) -> int:
+        return self.src_system
+
+    def get_srcComponent(self) -> int:
+        return self.src_component
+
+    def get_seq(self) -> int:
+        return self.seq
+
+
+_HIGHRES_IMU_ID = mavlink.MAVLINK_MSG_ID_HIGHRES_IMU
+_HIGHRES_TYPE = mavlink.mavlink_map[_HIGHRES_IMU_ID]
+_HIGHRES_STRUCT = _HIGHRES_TYPE.unpacker
+_HIGHRES_CRC_EXTRA = bytes([_HIGHRES_TYPE.crc_extra])
+_HIGHRES_FIELDS = _HIGHRES_TYPE.fieldnames
+_HIGHRES_READ = tuple(_HIGHRES_FIELDS.index(name) for name in (
+    "time_usec", "xacc", "yacc", "zgyro", "fields_updated", "id"))
+# The struct's fields in the message's order, no arrays: what pymavlink's reordering of the
+# unpacked tuple then leaves as it is. A dialect where that is not so gets no fast path.
+HIGHRES_FAST_PATH = list(_HIGHRES_TYPE.orders) == list(range(len(_HIGHRES_FIELDS))) \
+    and all(n == 1 for n in _HIGHRES_TYPE.lengths)
+
+
+def decode_highres_imu(data: bytes) -> FastHighresImu | None:
+    """One unsigned MAVLink 2 frame of HIGHRES_IMU (the caller checked the marker, the flags
+    and the length) decoded by the precompiled struct; None if its CRC (X.25 over the frame
+    after the marker, with the message's CRC extra: pymavlink's x25crc, fastcrc when
+    installed) does not match, for pymavlink to refuse it as it does.
+
+    pymavlink's MAVLink.decode spends ~20 µs on this message (the header unpacked into a
+    tuple, the payload copied twice, the fields reordered through a list, a message object
+    of 16 attributes and a header object); this is the same arithmetic in ~3 µs."""
+    if _MCRF4XX is not None and isinstance(data, bytes):  # x25crc's own call, unwrapped
+        crc = _MCRF4XX(_HIGHRES_CRC_EXTRA, _MCRF4XX(data[1:-2], 0xFFFF))
+    else:
+        x25 = mavlink.x25crc(data[1:-2])
+        x25.accumulate(_HIGHRES_CRC_EXTRA)
+        crc = x25.crc
+    if crc != data[-2] | data[-1] << 8:
+        return None
+    size = _HIGHRES_STRUCT.size
+    payload = data[_HEADER_LEN_V2:-2]
+    if len(payload) < size:  # MAVLink 2 trims trailing zero bytes: put them back
+        payload += bytes(size - len(payload))
+    values = _HIGHRES_STRUCT.unpack(payload[:size])
+    msg = FastHighresImu()
+    t, xa, ya, zg, fu, ident = _HIGHRES_READ
+    msg.time_usec, msg.xacc, msg.yacc, msg.zgyro = values[t], values[xa], values[ya], values[zg]
+    msg.fields_updated, msg.id = values[fu], values[ident]
+    msg.seq, msg.src_system, msg.src_component = data[4], data[5], data[6]
+    return msg
+
+
+_HEADER_LEN_V2 = mavlink.HEADER_LEN_V2
+_MCRF4XX = getattr(mavlink, "mcrf4xx", None)  # fastcrc's CRC-16/MCRF4XX, which x25crc calls
+
+
 @dataclass(frozen=True, slots=True)
 class DecoderConfig:
     """Decoder settings; every limit is in SI units."""
@@ -176,6 +249,10 @@ class MavlinkDecoder:
         self._last_seq: dict[tuple[int, int], int] = {}
         self._imu_held: list[float | None] = [None, None, None]  # gyro_z, accel_x, accel_y
         self._rescans_left = cfg.max_rescans_per_feed
+        # Message ids _single_frame decodes without pymavlink (same values, same refusals);
+        # emptied, every frame goes through pymavlink (tests compare the two).
+        self.fast_ids: frozenset[int] = frozenset(
+            {_HIGHRES_IMU_ID} if HIGHRES_FAST_PATH else ())
 
     # ---- framing -----------------------------------------------------------------------
 
@@ -213,12 +290,17 @@ class MavlinkDecoder:
         if len(data) < _FRAME_V2_OVERHEAD or data[0] != mavlink.PROTOCOL_MARKER_V2 \
                 or data[2] != 0 or len(data) != data[1] + _FRAME_V2_OVERHEAD:
             return False
-        try:
-            msg = self._parser.decode(bytearray(data))
-        except mavlink.MAVError:
-            return False
-        if msg.get_type().startswith("UNKNOWN_"):
-            return False
+        msg: Any = None
+        if data[7] | data[8] << 8 | data[9] << 16 in self.fast_ids \
+                and self._parser.signing.secret_key is None:
+            msg = decode_highres_imu(data)  # None: a bad CRC, which pymavlink refuses below
+        if msg is None:
+            try:
+                msg = self._parser.decode(bytearray(data))
+            except mavlink.MAVError:
+                return False
+            if msg.get_type().startswith("UNKNOWN_"):
+                return False
         sample = self._on_message(msg, arrival_s)
         if sample is not None:
             out.append(sample)
