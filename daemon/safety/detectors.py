@@ -118,9 +118,11 @@ class SafetySettings:
         return fault not in NOT_RECOVERABLE
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Observation:
-    """One cycle's inputs to the detectors; times on the loop's injected clock, None = never."""
+    """One cycle's inputs to the detectors; times on the loop's injected clock, None = never.
+    Not frozen: one is built every cycle, and a frozen dataclass's 15 object.__setattr__
+    calls cost 4 times plain stores; nothing changes one after it is built."""
 
     t_s: float
     left: DriveHealth
@@ -202,7 +204,7 @@ class FaultDetectors:
             self._settle_until = obs.t_s + STALL_SETTLE_S
         self._last_t = obs.t_s
         self._drives(obs, engaged, found)
-        if any(d.fault in ODOMETRY_FAULTS for d in found):
+        if found and any(d.fault in ODOMETRY_FAULTS for d in found):
             self._settle_until = obs.t_s + STALL_SETTLE_S
         self._bus(obs, found)
         self._sensors(obs, found)

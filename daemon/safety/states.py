@@ -100,6 +100,9 @@ class Supervisor:
                drives_enabled: bool) -> State:
         """One cycle. A fault first seen while the state does not change (already stopping,
         stopped or degraded) is recorded too, as an event from the state to itself."""
+        if not found:  # the usual cycle: no new fault to record, only the state's own step
+            self._step(t, found, at_zero, drives_enabled)
+            return self.state
         new = [d for d in found if d.fault not in self.latched
                and not (self.state is State.READY and d.fault in DRIVE_STATE)]
         events = len(self.events), self.events[-1] if self.events else None

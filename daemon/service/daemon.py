@@ -116,7 +116,7 @@ class Daemon:
 
     def mavlink_heartbeat_s(self) -> float | None:
         """Arrival of the latest MAVLink HEARTBEAT from any system (None before one)."""
-        return max((b.t_s for b in self.sensors.heartbeats.values()), default=None)
+        return self.sensors.last_heartbeat_s
 
     def bring_up(self) -> None:
         # Everything allocated so far (libraries, config, buffers) lives for the run: out of the

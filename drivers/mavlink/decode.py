@@ -242,6 +242,7 @@ class MavlinkDecoder:
              (mavlink.MAVLINK_MSG_ID_ATTITUDE, self._attitude)])
         self.stats: dict[str, int] = dict.fromkeys(STAT_KEYS, 0)
         self.heartbeats: dict[int, Heartbeat] = {}
+        self.last_heartbeat_s: float | None = None  # the latest of heartbeats' arrivals
         self.frame = LocalTangentPlane.at(*cfg.origin) if cfg.origin is not None else None
         self._parser = mavlink.MAVLink(None)
         self._parser.robust_parsing = True
@@ -417,8 +418,16 @@ class MavlinkDecoder:
     # ---- messages ----------------------------------------------------------------------
 
     def _heartbeat(self, msg: Any, arrival_s: float) -> None:
-        self.heartbeats[msg.get_srcSystem()] = Heartbeat(
+        beats = self.heartbeats
+        system_id = msg.get_srcSystem()
+        replaced = beats.get(system_id)
+        beats[system_id] = Heartbeat(
             arrival_s, msg.get_srcComponent(), msg.type, msg.autopilot, msg.system_status)
+        last = self.last_heartbeat_s
+        if last is None or arrival_s >= last:
+            self.last_heartbeat_s = arrival_s
+        elif replaced is not None and replaced.t_s == last:  # the latest went back in time
+            self.last_heartbeat_s = max(b.t_s for b in beats.values())
         self.stats["heartbeat"] += 1
 
     def _gps_raw_int(self, msg: Any, arrival_s: float) -> GnssFix:

@@ -77,6 +77,13 @@ class MavlinkSensors:
         return self.decoder.heartbeats
 
     @property
+    def last_heartbeat_s(self) -> float | None:
+        """Arrival of the latest HEARTBEAT from any system (None before one): the max over
+        `heartbeats`, kept as they come instead of taken per call (the safety step asks
+        every cycle)."""
+        return self.decoder.last_heartbeat_s
+
+    @property
     def frame(self) -> LocalTangentPlane | None:
         """The ENU anchor: the configured origin or the first good fix (None before it)."""
         return self.decoder.frame

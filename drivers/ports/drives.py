@@ -52,9 +52,12 @@ class DriveStatus:
     last_heartbeat_s: float | None  # injected clock at the drive's last heartbeat
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class DriveHealth:
     """What the safety supervisor reads every cycle: cheap to build, no copies of logs.
+    Not frozen, as BusHealth: built twice per cycle, a frozen dataclass's __init__ (one
+    object.__setattr__ per field) cost 4 times a plain one's, and no reader keeps or
+    changes one past the cycle it was built for.
 
     `emcy_count` counts emergencies received (a repeated code is a new one); `position` is
     the raw feedback position (a frozen encoder repeats it); times are the injected clock.
@@ -69,7 +72,7 @@ class DriveHealth:
     position: int | None
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class BusHealth:
     """Bus-level trouble since start: error frames received and sends python-can refused."""
 
