@@ -265,16 +265,21 @@ class _Drive:
         node.emcy.add_callback(self.on_emcy)
 
     def command(self, speed_mps: float) -> None:
-        """Send RPDO1: limited setpoint, zero unless enabled and reported enabled."""
-        speed, verdict = cia402.limit_speed(speed_mps, self.limit_mps)
-        if verdict is Verdict.CLAMPED:
-            self.clamped += 1
-        elif verdict is Verdict.REJECTED:
-            self.rejected += 1
-        if (self.controlword != cia402.CW_ENABLE_OPERATION
-                or self.state is not State.OPERATION_ENABLED):
+        """Send RPDO1: limited setpoint, zero unless enabled and reported enabled. A setpoint
+        inside the limit (every cycle's, the limiter saw to it) skips limit_speed's verdict,
+        which would keep it as it is."""
+        speed = speed_mps
+        limit = self.limit_mps
+        if not -limit <= speed <= limit:  # also NaN
+            speed, verdict = cia402.limit_speed(speed_mps, limit)
+            if verdict is Verdict.CLAMPED:
+                self.clamped += 1
+            elif verdict is Verdict.REJECTED:
+                self.rejected += 1
+        controlword = self.controlword
+        if controlword != cia402.CW_ENABLE_OPERATION or self.state is not State.OPERATION_ENABLED:
             speed = 0.0
-        self._send(self.controlword, cia402.speed_to_counts(speed, self.units))
+        self._send(controlword, cia402.speed_to_counts(speed, self.units))
 
     def write_controlword(self, controlword: int) -> None:
         """Send RPDO1 with `controlword` and a zero target."""
