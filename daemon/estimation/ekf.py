@@ -538,14 +538,19 @@ def _within(bound: float, *values: float) -> bool:
 
 
 def _usable_track(s: TrackSample) -> bool:
-    return math.isfinite(s.t_s) and _within(MAX_INPUT_SPEED_MPS, s.left_speed_mps,
-                                            s.right_speed_mps) \
-        and _within(MAX_INPUT_DISTANCE_M, s.left_position_m, s.right_position_m)
+    """_within's bounds written out (False for NaN): this runs every cycle, and all() over a
+    generator cost several times the comparisons."""
+    v, p = MAX_INPUT_SPEED_MPS, MAX_INPUT_DISTANCE_M
+    return math.isfinite(s.t_s) and -v <= s.left_speed_mps <= v \
+        and -v <= s.right_speed_mps <= v and -p <= s.left_position_m <= p \
+        and -p <= s.right_position_m <= p
 
 
 def _usable_imu(s: ImuSample) -> bool:
-    return math.isfinite(s.t_s) and _within(MAX_INPUT_RATE_RADPS, s.gyro_z_radps) \
-        and _within(MAX_INPUT_ACCEL_MPS2, s.accel_x_mps2, s.accel_y_mps2)
+    """As _usable_track, _within written out."""
+    w, a = MAX_INPUT_RATE_RADPS, MAX_INPUT_ACCEL_MPS2
+    return math.isfinite(s.t_s) and -w <= s.gyro_z_radps <= w \
+        and -a <= s.accel_x_mps2 <= a and -a <= s.accel_y_mps2 <= a
 
 
 def _usable_fix(fix: GnssFix) -> bool:
