@@ -10,6 +10,7 @@ parser's counters.
 
 from __future__ import annotations
 
+import select
 from collections.abc import Callable
 
 from drivers.mavlink.decode import (
@@ -45,6 +46,14 @@ class MavlinkSensors:
         self._max_bytes = max_bytes_per_poll
         self._conn = mavutil.mavlink_connection(connection)
         self._datagram = isinstance(self._conn, mavutil.mavudp)
+        # UDP: asked first whether a datagram waits. pymavlink's recv on an empty socket
+        # raises and catches EAGAIN, which every poll ended with: ~5 µs, against ~1.5 µs for
+        # poll(0). Anything else than "nothing" (a datagram, an error, a closed socket) still
+        # goes to recv, which reads or raises as before.
+        self._pending: select.poll | None = None
+        if self._datagram:
+            self._pending = select.poll()
+            self._pending.register(self._conn.port.fileno(), select.POLLIN)
 
     def poll(self) -> list[Sample]:
         """Samples decoded from what is pending on the link, up to the per-poll bounds;
@@ -52,7 +61,10 @@ class MavlinkSensors:
         arrival_s = self._clock()
         out: list[Sample] = []
         budget = self._max_bytes
+        pending = self._pending
         for _ in range(self._max_reads):
+            if pending is not None and not pending.poll(0):
+                break  # what recv would have said with "" (nothing pending)
             try:
                 data = self._conn.recv(_READ_SIZE)
             except Exception:  # a dead port or socket error must not reach the loop
