@@ -3,10 +3,10 @@
 The same model and inputs, built here from DESIGN.md §3 rather than from the EKF's code: the
 per-cycle motion model and its Jacobian (the EKF accumulates the product in closed form),
 the process noise per second, per metre and per metre of track speed difference, the
-variance caps, the gyro measurement z = a Δ̄ + b_g with Δ̄ the mean of the drives' speed
-differences in the IMU's interval, its spin and inflation rules (the encoders spin on
-stones in the replay), and the EKF's schedule (a sample's
-covariance flush in the cycle after it came, its update in the one after that). filterpy
+variance caps, the gyro measurement z = (1 + s_g) a Δ̄ + b_g with Δ̄ the mean of the drives'
+speed differences in the IMU's interval (the replayed gyro's scale is 2 % off), its spin and
+inflation rules (the encoders spin on stones in the replay), and the EKF's schedule (a
+sample's covariance flush in the cycle after it came, its update in the one after that). filterpy
 does the covariance propagation P ← F P Fᵀ + Q and the measurement updates (in Joseph form;
 the EKF in the short form). The GNSS fixes are left out of the replay: the EKF fuses them
 at their time of validity by Larsen's method, which filterpy has no counterpart of.
@@ -28,7 +28,8 @@ from drivers.ports.samples import CrawlerSetpoint, TrackSample
 from sim.lockstep.estimated import make_estimator, record_truth, sense
 from sim.scenario.files import load_scenario, shipped_scenarios
 
-X, Y, TH, K, A, B, C, BG = range(8)
+X, Y, TH, K, A, B, C, BG, SG = range(9)
+N = 9
 DURATION_S = 6.0
 
 
@@ -40,7 +41,7 @@ def turning(t: float) -> CrawlerSetpoint:
 
 def motion(x: np.ndarray, dr: float, dl: float) -> tuple[np.ndarray, np.ndarray]:
     """One cycle of belt travel: the next state and ∂/∂x of it (DESIGN.md §3)."""
-    px, py, th, k, a, b, c, _ = x
+    px, py, th, k, a, b, c = x[:BG]
     dv, dd = 0.5 * (dr + dl), dr - dl
     thm = th + 0.5 * a * dd
     cs, sn = math.cos(thm), math.sin(thm)
@@ -48,7 +49,7 @@ def motion(x: np.ndarray, dr: float, dl: float) -> tuple[np.ndarray, np.ndarray]
     wx, wy = cs * bx - sn * by, sn * bx + cs * by
     nxt = x.copy()
     nxt[X], nxt[Y], nxt[TH] = px + wx, py + wy, th + a * dd
-    f = np.eye(8)
+    f = np.eye(N)
     f[X, TH], f[Y, TH] = -wy, wx
     f[X, A], f[Y, A], f[TH, A] = -wy * 0.5 * dd, wx * 0.5 * dd, dd
     f[X, K], f[Y, K] = cs * dv, sn * dv
@@ -62,17 +63,18 @@ class FilterpyMirror:
 
     def __init__(self, ekf, imu) -> None:
         s = ekf.settings
-        self.kf = ExtendedKalmanFilter(dim_x=8, dim_z=1)
+        self.kf = ExtendedKalmanFilter(dim_x=N, dim_z=1)
         self.kf.predict_x = lambda u=0: None  # the mean moves every cycle, in `cycle`
-        self.kf.x = np.array(ekf.x, dtype=float).reshape(8, 1)
+        self.kf.x = np.array(ekf.x, dtype=float).reshape(N, 1)
         self.kf.P = ekf.P.copy()
         prior = np.array([0.0, 0.0, 0.0, s.initial_speed_ratio_sigma,
                           s.initial_inverse_tread_sigma_per_m, s.initial_icr_ratio_sigma,
                           s.initial_icr_ratio_sigma]) ** 2
-        self.cap = np.concatenate([[np.inf] * 3, prior[K:], [imu.gyro_bias_sigma_radps ** 2]])
+        self.cap = np.concatenate([[np.inf] * 3, prior[K:], [imu.gyro_bias_sigma_radps ** 2,
+                                                             s.initial_gyro_scale_sigma ** 2]])
         self.walk = np.array([0.0, 0.0, 0.0, s.speed_ratio_walk_per_rts,
                               s.inverse_tread_walk_per_m_rts, s.icr_ratio_walk_per_rts,
-                              s.icr_ratio_walk_per_rts, 0.0]) ** 2
+                              s.icr_ratio_walk_per_rts, 0.0, 0.0]) ** 2
         self.walk[BG] = imu.gyro_bias_walk_radps_per_rts ** 2  # the fitted gyro's datasheet
         self.q_odo, self.q_head = s.odometry_sigma_m_per_rtm ** 2, s.heading_sigma_rad_per_rtm ** 2
         self.r_gyro = imu.gyro_noise_density_radps_per_rthz ** 2 * imu.rate_hz
@@ -81,7 +83,7 @@ class FilterpyMirror:
         self.spin_max_s, self.disagree_since = s.track_spin_max_s, None
         self.a_bounds, self.flush_every = ekf.a_bounds, s.flush_every_steps
         self.gap_s = MAX_IMU_GAP_INTERVALS / imu.rate_hz
-        self.phi, self.dist, self.turn, self.steps = np.eye(8), 0.0, 0.0, 0
+        self.phi, self.dist, self.turn, self.steps = np.eye(N), 0.0, 0.0, 0
         self.t_flush = self.t_slot = 0.0
         self.last_track: tuple[float, float] | None = None
         self.speeds: list[tuple[float, float, int]] = []
@@ -117,7 +119,7 @@ class FilterpyMirror:
             return
         dr, dl = now[0] - last[0], now[1] - last[1]
         x, f = motion(self.kf.x[:, 0], dr, dl)
-        self.kf.x = x.reshape(8, 1)
+        self.kf.x = x.reshape(N, 1)
         self.phi = f @ self.phi
         self.dist += abs(0.5 * (dr + dl))
         self.turn += abs(dr - dl)
@@ -134,7 +136,7 @@ class FilterpyMirror:
         self.kf.F = self.phi
         self.kf.Q = np.diag(np.minimum(d + q, np.maximum(d, self.cap)) - d)
         self.kf.predict()
-        self.phi, self.dist, self.turn, self.steps, self.t_flush = np.eye(8), 0.0, 0.0, 0, t
+        self.phi, self.dist, self.turn, self.steps, self.t_flush = np.eye(N), 0.0, 0.0, 0, t
 
     def _speed_sum_at(self, t: float) -> tuple[float, int]:
         i = len(self.speeds) - 1
@@ -150,32 +152,35 @@ class FilterpyMirror:
             return
         delta = (total - ref[1]) / (count - ref[2])
         kf, x = self.kf, self.kf.x[:, 0]
-        h = np.zeros((1, 8))
-        h[0, A], h[0, BG] = delta, 1.0
+        scale = 1.0 + x[SG]
+        h = np.zeros((1, N))
+        h[0, A], h[0, SG], h[0, BG] = scale * delta, x[A] * delta, 1.0
         r = self.r_gyro + (self.yaw_ratio * x[A] * delta) ** 2
-        y = imu.gyro_z_radps - (x[A] * delta + x[BG])
+        y = imu.gyro_z_radps - (scale * x[A] * delta + x[BG])
         s = float((h @ kf.P @ h.T)[0, 0]) + r
         if y * y > self.gate * s:
             if self.disagree_since is None:
                 self.disagree_since = ref[0]
             if imu.t_s - self.disagree_since <= self.spin_max_s:  # a spin: heading from the gyro
-                kf.x[TH, 0] += y * (imu.t_s - ref[0])
+                kf.x[TH, 0] += y / scale * (imu.t_s - ref[0])
                 return
             # the slip changed: grow a's (or the bias's) variance
             extra = y * y / self.gate - s
             P = kf.P.copy()
             if abs(delta) >= 0.05:
-                P[A, A] += extra / (delta * delta)
+                P[A, A] += extra / (scale * delta) ** 2
             else:
                 P[BG, BG] += extra
             kf.P = P
         else:
             self.disagree_since = None
         kf.update(np.array([[imu.gyro_z_radps]]), lambda _x: h,
-                  lambda v: np.array([[v[A, 0] * delta + v[BG, 0]]]), R=np.array([[r]]))
+                  lambda v: np.array([[(1.0 + v[SG, 0]) * v[A, 0] * delta + v[BG, 0]]]),
+                  R=np.array([[r]]))
         x = kf.x
         x[A, 0] = min(max(x[A, 0], self.a_bounds[0]), self.a_bounds[1])
         x[K, 0] = min(max(x[K, 0], 0.5), 1.5)
+        x[SG, 0] = min(max(x[SG, 0], -0.5), 0.5)
 
 
 def test_the_hand_written_ekf_steps_as_filterpy_s_on_a_replayed_turning_drive():
@@ -184,7 +189,8 @@ def test_the_hand_written_ekf_steps_as_filterpy_s_on_a_replayed_turning_drive():
     truth = record_truth(scenario, turning, DURATION_S, config.loop.period_s)
     stony = scenario.sensors.encoders.model_copy(update={
         "stone_rate_per_m": 1.0, "stone_slip_m": 0.02, "stone_duration_s": 0.2})  # spins
-    sensors = scenario.sensors.model_copy(update={"encoders": stony})
+    imu = scenario.sensors.imu.model_copy(update={"gyro_scale_factor_error": 0.02})
+    sensors = scenario.sensors.model_copy(update={"encoders": stony, "imu": imu})
     frames = [dataclasses.replace(f, fix=None)
               for f in sense(truth, sensors, config.loop.period_s)]
     ekf = make_estimator("filter", scenario, config, 0.0, truth[0].pose)
@@ -201,6 +207,7 @@ def test_the_hand_written_ekf_steps_as_filterpy_s_on_a_replayed_turning_drive():
             worst_p = max(worst_p, float(np.max(np.abs(ekf.P - mirror.kf.P) / scale)))
     assert updates > 0.9 * DURATION_S * scenario.sensors.imu.rate_hz
     assert ekf.gyro_spins > 0 and ekf.gyro_inflations > 0  # both of the gate's branches ran
+    assert abs(ekf.x[SG]) > 1e-4  # the scale state took part
     assert worst_x <= 1e-9, worst_x
     assert worst_p <= 1e-9, worst_p
     assert ekf.x[A] == pytest.approx(mirror.kf.x[A, 0], abs=1e-12)

@@ -1,14 +1,15 @@
 """Multi-rate EKF for the pose and the virtual model (issue 3, DESIGN.md §3).
 
-State (8): pose p = (x, y, θ) in Σ_U, and the slip parameters of the kinematic track model
+State (9): pose p = (x, y, θ) in Σ_U, and the slip parameters of the kinematic track model
 
     ω = a Δ,    v_ox = k V̄ + b Δ,    v_oy = c Δ,        V̄ = (v_r + v_l)/2,  Δ = v_r − v_l,
 
-plus the gyro bias b_g. (a, b, c) are the virtual model divided through by its tread,
-a = 1/T̄, b = y_ō/T̄, c = −x_ō/T̄ (eq. 6 with ω = Δ/T̄), i.e. the track ICRs of Pentzer et al.
-in a form where the body velocity is linear in the parameters: no division by ω, nothing
-singular in straight driving (there the parameters are unobservable and are simply held
-while their variance grows towards its prior); k carries straight-line longitudinal slip.
+plus the gyro's bias b_g and its scale-factor error s_g. (a, b, c) are the virtual model
+divided through by its tread, a = 1/T̄, b = y_ō/T̄, c = −x_ō/T̄ (eq. 6 with ω = Δ/T̄), i.e.
+the track ICRs of Pentzer et al. in a form where the body velocity is linear in the
+parameters: no division by ω, nothing singular in straight driving (there the parameters
+are unobservable and are simply held while their variance grows towards its prior); k
+carries straight-line longitudinal slip.
 
 Rates:
 - every loop cycle the mean is integrated from the encoders' belt travel increments (so
@@ -16,10 +17,10 @@ Rates:
   closed form (the transition has the block form [[A, B], [0, I]], closed under products);
 - the covariance is propagated with that accumulated transition when a measurement comes or
   every `flush_every_steps` cycles: P ← Φ P Φᵀ + Q;
-- each gyro sample corrects with z = a Δ̄ + b_g, Δ̄ the mean track speed difference over the
-  IMU's own output interval (the IMU averages over that interval too): the mean of the drives'
-  samples whose time of validity lies in it, so a late IMU sample or a late, missing or
-  repeated drive sample does not change which motion it is compared with;
+- each gyro sample corrects with z = (1 + s_g) a Δ̄ + b_g, Δ̄ the mean track speed
+  difference over the IMU's own output interval (the IMU averages over that interval too):
+  the mean of the drives' samples whose time of validity lies in it, so a late IMU sample or
+  a late, missing or repeated drive sample does not change which motion it is compared with;
 - each GNSS fix corrects the state of its time of validity (Larsen et al. 1998): the
   innovation is formed against the estimate stored for that time, and the gain uses the
   cross-covariance M P_s of now and then, M the product of the stored transitions, measurement
@@ -32,9 +33,25 @@ beyond `gyro_inflation_probability` means the slip changed (a turn began), so th
 a (or of the bias, when not turning) grows until it fits; a hard gate there locked the gyro
 out after one confident wrong tread. But for its first `track_spin_max_s` such a disagreement
 is blamed on the belts: a track that spins on a stone counts travel the ground did not see,
-and the interval's heading is taken from the gyro, θ += (z − b_g − a Δ̄) δt, with the slip
-parameters kept (gyrodometry, Borenstein & Feng 1996). Growing a's variance there had a
-2 cm spin pull T̄ half a metre off and the tracking error to 15–27 cm on `realistic_rtk`.
+and the interval's heading is taken from the gyro, θ += ((z − b_g)/(1 + s_g) − a Δ̄) δt,
+with the slip parameters kept (gyrodometry, Borenstein & Feng 1996). Growing a's variance
+there had a 2 cm spin pull T̄ half a metre off and the tracking error to 15–27 cm on
+`realistic_rtk`.
+
+The gyro's scale is a state because a MEMS gyro's is 0.5–2 % off (factory calibration is of
+the bias), and z = a Δ̄ + b_g learns a(1 + s_g) as a: T̄ sits s_g short and the heading,
+integrated from the belts as a Δ, turns s_g too fast against the fixes, which pull it back
+only over seconds (a 30 s turning replay with a 2 % scale: T̄ 1.8 % short, heading 0.9° RMS
+off). The bias cannot take it: s_g ω changes sign with the turn, and b_g walks slowly. On
+the figure of eight that was 3.3 cm RMS tracking on `realistic_rtk` (1 % scale), 1.7 cm with
+none. Gyro and belts alone cannot tell s_g from a; the fixes' heading over turns can (it
+fixes a Δ, the gyro (1 + s_g) a Δ + b_g, and turns of changing rate separate s_g from b_g).
+Its prior σ is `initial_gyro_scale_sigma`, also its variance cap, with no random walk (a
+constant of the part); 0 takes the scale as exact, the filter as it was. The price is in
+turns the fixes have not yet seen: a turn of φ leaves the heading σ_s φ uncertain, so a
+pivot hands the heading to the fixes' noise; where the scale is exact (`rtk`) out_and_back
+tracked 0.93 → 1.15 cm at σ 0.5 %, and 0.1 % already cost 0.1 cm.
+
 Without fixes the filter dead-reckons with the learned parameters.
 
 A fix of a lower solution than the best the receiver has given (RTK float after RTK fixed:
@@ -91,8 +108,8 @@ from drivers.ports.samples import (
     TrackSample,
 )
 
-X, Y, TH, K, A, B, C, BG = range(8)
-N = 8
+X, Y, TH, K, A, B, C, BG, SG = range(9)
+N = 9
 # Flat indices into Φ of the accumulated Jacobian terms, in the order of `_acc[:11]`.
 _PHI_IDX = np.array([X * N + TH, Y * N + TH, X * N + K, Y * N + K, X * N + A, Y * N + A,
                      TH * N + A, X * N + B, Y * N + B, X * N + C, Y * N + C])
@@ -108,6 +125,8 @@ MAX_INPUT_SPEED_MPS = 100.0
 MAX_INPUT_RATE_RADPS = 100.0
 MAX_INPUT_ACCEL_MPS2 = 1000.0
 MAX_INPUT_DISTANCE_M = 1e9
+# |s_g| is kept below this: (1 + s_g) divides the gyro's rate, and no part is 50 % off.
+MAX_GYRO_SCALE_ERROR = 0.5
 # A GNSS solution's rank, by its MAVLink fix type: RTK fixed over float over the rest (3D,
 # DGPS, PPP: single-receiver solutions whose error the reported σ is meant to cover).
 _FIX_RANK = {FIX_RTK_FIXED: 2, FIX_RTK_FLOAT: 1}
@@ -126,7 +145,7 @@ class VirtualModelFilter:
         self.a_bounds = (1.0 / (limits.max_tread_ratio * limits.tread_m),
                          1.0 / (limits.min_tread_ratio * limits.tread_m))
         self.x = [pose.x_m, pose.y_m, pose.theta_rad, 1.0, 1.0 / m.tread_m,
-                  m.y_m / m.tread_m, -m.x_m / m.tread_m, 0.0]
+                  m.y_m / m.tread_m, -m.x_m / m.tread_m, 0.0, 0.0]
         tuning = FilterTuning.of(settings, imu)
         self._tune(tuning)
         pose_prior = np.array([s.initial_position_sigma_m, s.initial_position_sigma_m,
@@ -349,7 +368,7 @@ class VirtualModelFilter:
 
     # -- measurements ---------------------------------------------------------------------
     def _gyro(self, imu: ImuSample) -> None:
-        """z = a Δ̄ + b_g with Δ̄ the mean of the drives' speed differences sampled in the
+        """z = (1 + s_g) a Δ̄ + b_g with Δ̄ the mean of the drives' speed differences sampled in the
         IMU's output interval, by their time of validity.
 
         A sample equal to the last in all three axes is not fused but counted in
@@ -369,20 +388,20 @@ class VirtualModelFilter:
             return
         delta = (total - ref[1]) / (count - ref[2])
         x = self.x
-        P = self.P
-        ph = delta * P[:, A] + P[:, BG]
         w = x[A] * delta
+        h = ((1.0 + x[SG]) * delta, w)  # ∂z/∂a, ∂z/∂s_g (∂z/∂b_g = 1)
+        ph, s = self._gyro_ph(h, self.P)
         r = self._r_gyro + (self.settings.yaw_model_sigma_ratio * w) ** 2
-        s = float(delta * ph[A] + ph[BG]) + r
-        y = imu.gyro_z_radps - (w + x[BG])
+        s += r
+        y = imu.gyro_z_radps - ((1.0 + x[SG]) * w + x[BG])
         if not math.isfinite(y):
             self.gyro_rejected += 1
             return
         if y * y > self._gate_gyro * s:
             if self._spinning(ref[0], imu.t_s):
-                self._heading_from_gyro(y * (imu.t_s - ref[0]))
+                self._heading_from_gyro(y / (1.0 + x[SG]) * (imu.t_s - ref[0]))
                 return
-            ph, s = self._inflate(delta, y * y / self._gate_gyro - s, r)
+            ph, s = self._inflate(delta, h, y * y / self._gate_gyro - s, r)
         else:
             self._disagree_since = None
         gain = ph / s
@@ -390,8 +409,14 @@ class VirtualModelFilter:
             x[i] += g
         self.P = self.P - np.outer(gain, ph)
         T = self._T
-        self._T = T - np.outer(gain, delta * T[A] + T[BG])
+        self._T = T - np.outer(gain, h[0] * T[A] + h[1] * T[SG] + T[BG])
         self._bound()
+
+    @staticmethod
+    def _gyro_ph(h: tuple[float, float], P: np.ndarray) -> tuple[np.ndarray, float]:
+        """P Hᵀ and H P Hᵀ for the gyro row H = (∂z/∂a, ∂z/∂s_g, 1) on (a, s_g, b_g)."""
+        ph = h[0] * P[:, A] + h[1] * P[:, SG] + P[:, BG]
+        return ph, float(h[0] * ph[A] + h[1] * ph[SG] + ph[BG])
 
     def _spinning(self, t0: float, t: float) -> bool:
         """Gyro and belts disagree since t0 or earlier: within `track_spin_max_s` of the
@@ -403,7 +428,8 @@ class VirtualModelFilter:
 
     def _heading_from_gyro(self, dth: float) -> None:
         """The interval's heading from the gyro instead of the belts (gyrodometry,
-        Borenstein & Feng 1996): θ += (z − b_g − a Δ̄) δt; the slip parameters are kept."""
+        Borenstein & Feng 1996): θ += ((z − b_g)/(1 + s_g) − a Δ̄) δt; the slip parameters
+        are kept."""
         self.x[TH] += dth
         self._corr[2] += dth
         self.gyro_spins += 1
@@ -418,19 +444,20 @@ class VirtualModelFilter:
             i -= 1
         return speeds[i][1], speeds[i][2]
 
-    def _inflate(self, delta: float, extra: float, r: float) -> tuple[np.ndarray, float]:
+    def _inflate(self, delta: float, h: tuple[float, float], extra: float, r: float
+                 ) -> tuple[np.ndarray, float]:
         """A gyro innovation beyond the gate: the slip changed (a turn began, the soil
         changed), not the gyro. Grow the variance of what explains it, a while turning and
         the bias when not, until the innovation is at the gate; never lock the gyro out."""
         P = self.P.copy()
         if abs(delta) >= INFLATE_MIN_DELTA_MPS:
-            P[A, A] += extra / (delta * delta)
+            P[A, A] += extra / (h[0] * h[0])
         else:
             P[BG, BG] += extra
         self.P = P
         self.gyro_inflations += 1
-        ph = delta * P[:, A] + P[:, BG]
-        return ph, float(delta * ph[A] + ph[BG]) + r
+        ph, s = self._gyro_ph(h, P)
+        return ph, s + r
 
     def _gnss(self, fix: GnssFix) -> bool:
         """Larsen's delayed update: innovation at the fix's time, gain through M P_s.
@@ -573,6 +600,7 @@ class VirtualModelFilter:
         lo, hi = self.a_bounds
         x[A] = min(max(x[A], lo), hi)
         x[K] = min(max(x[K], 0.5), 1.5)
+        x[SG] = min(max(x[SG], -MAX_GYRO_SCALE_ERROR), MAX_GYRO_SCALE_ERROR)
         self.model = self._model()
 
     def _model(self) -> VirtualModel:

@@ -47,6 +47,7 @@ class FilterSettings:
     initial_speed_ratio_sigma: float
     initial_inverse_tread_sigma_per_m: float
     initial_icr_ratio_sigma: float
+    initial_gyro_scale_sigma: float
     speed_ratio_walk_per_rts: float
     inverse_tread_walk_per_m_rts: float
     icr_ratio_walk_per_rts: float
@@ -68,9 +69,10 @@ class FilterTuning:
     the filter (on the reload thread) so that a live retune, on the loop thread, is
     a few assignments: `VirtualModelFilter.retune`.
 
-    Vectors are over the EKF's state (x, y, θ, k, a, b, c, b_g: daemon/estimation/ekf.py).
-    `cap`: the slip parameters' and the bias's prior variances, which their variance never
-    grows beyond (none for the pose); `qrate`: random-walk variance per second; `q_odo`,
+    Vectors are over the EKF's state (x, y, θ, k, a, b, c, b_g, s_g:
+    daemon/estimation/ekf.py). `cap`: the slip parameters', the bias's and the gyro scale's
+    prior variances, which their variance never grows beyond (none for the pose); `qrate`:
+    random-walk variance per second (none for the scale, a constant of the part); `q_odo`,
     `q_head`: per metre of travel and of track speed difference travelled; `r_gyro`: one
     gyro sample's variance; `gate_gyro`, `gate2`: the χ² thresholds of gyro inflation and
     of the GNSS gates.
@@ -91,12 +93,13 @@ class FilterTuning:
         s = settings
         cap = np.array([np.inf, np.inf, np.inf, s.initial_speed_ratio_sigma,
                         s.initial_inverse_tread_sigma_per_m, s.initial_icr_ratio_sigma,
-                        s.initial_icr_ratio_sigma, imu.gyro_bias_sigma_radps]) ** 2
+                        s.initial_icr_ratio_sigma, imu.gyro_bias_sigma_radps,
+                        s.initial_gyro_scale_sigma]) ** 2
         return FilterTuning(
             s, cap,
             np.array([0.0, 0.0, 0.0, s.speed_ratio_walk_per_rts, s.inverse_tread_walk_per_m_rts,
                       s.icr_ratio_walk_per_rts, s.icr_ratio_walk_per_rts,
-                      imu.gyro_bias_walk_radps_per_rts]) ** 2,
+                      imu.gyro_bias_walk_radps_per_rts, 0.0]) ** 2,
             s.odometry_sigma_m_per_rtm ** 2, s.heading_sigma_rad_per_rtm ** 2,
             imu.gyro_sigma_radps ** 2, chi2_1_isf(s.gyro_inflation_probability),
             chi2_2_ppf(s.gate_probability), MAX_IMU_GAP_INTERVALS / imu.rate_hz)

@@ -49,6 +49,7 @@ PARAMETERS: dict[str, str] = {
     "EKF_YAW_SIG": "estimator.filter.yaw_model_sigma_ratio",
     "EKF_MAX_REJ": "estimator.filter.max_consecutive_rejections",
     "EKF_FLOAT_SCL": "estimator.filter.float_sigma_scale",
+    "EKF_GYR_SCL_SIG": "estimator.filter.initial_gyro_scale_sigma",
     "IMU_GYR_NSD": "estimator.imu.gyro_noise_density_radps_per_rthz",
     "IMU_GYR_BIAS": "estimator.imu.gyro_bias_sigma_radps",
     "IMU_GYR_WALK": "estimator.imu.gyro_bias_walk_radps_per_rts",
