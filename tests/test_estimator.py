@@ -17,6 +17,7 @@ import pytest
 from scipy.stats import chi2
 
 from daemon.config.schema import load_config
+from daemon.estimation.ekf import SG
 from drivers.ports.samples import CrawlerSetpoint, GnssFix, ImuSample, Pose
 from sim.lockstep.estimated import SensorFrame, initial_guess, make_estimator, record_truth, sense
 from sim.scenario.files import load_scenario, shipped_scenarios
@@ -57,7 +58,9 @@ def rms(a: np.ndarray) -> float:
 
 def test_pose_nees_is_within_its_chi2_bounds(turning_truth) -> None:
     """Monte Carlo over sensor draws: the mean of eᵀP⁻¹e over (x, y, θ), sampled once a
-    second, lies in the two-sided 99 % band of χ²(3n)/n."""
+    second, lies in the two-sided 99 % band of χ²(3n)/n. Each draw's gyro scale error comes
+    from the filter's prior, as its bias does: a world whose scale is exact is not the
+    filter's model, and there the mean fell below the band (2.36 at σ 0.5 %)."""
     truth = turning_truth[:12_000]
     nees: list[float] = []
 
@@ -68,8 +71,11 @@ def test_pose_nees_is_within_its_chi2_bounds(turning_truth) -> None:
                             e.pose.theta_rad - p.theta_rad])
             nees.append(float(err @ np.linalg.solve(e.pose_covariance, err)))
 
-    for seed in range(12):
-        replay(draw(truth, seed), seed, sample)
+    sigma = CONFIG.estimator.filter.initial_gyro_scale_sigma
+    for seed in range(12):  # the gyro's scale error drawn from the filter's prior, as its bias
+        scale = float(np.random.default_rng(200 + seed).normal(0.0, sigma))
+        imu = SCENARIO.sensors.imu.model_copy(update={"gyro_scale_factor_error": scale})
+        replay(draw(truth, seed, imu=imu), seed, sample)
     n = len(nees)
     low, high = chi2.ppf([0.005, 0.995], 3 * n) / n
     assert n == 12 * 11
@@ -372,3 +378,41 @@ def test_an_rtk_float_spell_does_not_drag_the_estimate_onto_its_offset(turning_t
     assert downgraded >= 35 and old_downgraded == 0, figures  # 8 s of 5 Hz float, all seen
     assert worst <= 0.04 and resets == 0, figures
     assert old_worst > 0.15, figures  # the float does bite without the rule
+
+
+def _with_scale_sigma(sigma: float):
+    f = CONFIG.estimator.filter.model_copy(update={"initial_gyro_scale_sigma": sigma})
+    return CONFIG.model_copy(update={"estimator": CONFIG.estimator.model_copy(
+        update={"filter": f})})
+
+
+def test_a_gyro_2_percent_off_in_scale_bends_neither_the_heading_nor_the_tread(turning_truth):
+    """The gyro reads (1 + s) ω + b_g with s = 2 % (MEMS parts are 0.5–2 % off): with the
+    scale state s_g the fixes' heading over the turns separates it from a = 1/T̄, so after
+    10 s the heading is within 0.7° RMS, T̄ within 0.8 % on average and s_g within 0.8 % of
+    s (0.55°, −0.5 %, 1.4 % measured). With its prior at 0 (z = a Δ̄ + b_g, as before), a
+    learnt a(1 + s): T̄ sat 1.8 % short, the belts' heading turned 2 % too fast and the
+    heading was 0.9° RMS off."""
+    imu = SCENARIO.sensors.imu.model_copy(update={"gyro_scale_factor_error": 0.02})
+    frames = draw(turning_truth[:24_000], imu=imu)
+    figures = {}
+    for sigma in (CONFIG.estimator.filter.initial_gyro_scale_sigma, 0.0):
+        config = _with_scale_sigma(sigma)
+        est = make_estimator("filter", SCENARIO, config, 0.0,
+                             initial_guess(frames[0].truth.pose, config,
+                                           np.random.default_rng(100)))
+        heading, tread = [], []
+        for f in frames:
+            e = est.step(f.t_s, f.track, f.imu, f.fix)
+            true = f.truth.model
+            if f.t_s > 10.0:
+                heading.append(math.remainder(e.pose.theta_rad - f.truth.pose.theta_rad,
+                                              math.tau))
+                if true is not None:
+                    tread.append((e.model.tread_m - true.tread_m) / true.tread_m)
+        figures[sigma] = (math.degrees(rms(np.asarray(heading))), float(np.mean(tread)),
+                          est.x[SG])
+    (heading_deg, tread_bias, scale), (old_heading, old_tread, _) = figures.values()
+    assert heading_deg <= 0.7 and abs(tread_bias) <= 0.008, figures
+    assert abs(scale - 0.02) <= 0.008, figures
+    assert old_heading > 0.8 and abs(old_tread) > 0.015, figures  # the scale does bite without
