@@ -185,6 +185,9 @@ class FilterpyMirror:
 
 def test_the_hand_written_ekf_steps_as_filterpy_s_on_a_replayed_turning_drive():
     config = load_config()
+    mems = config.estimator.filter.model_copy(update={"initial_gyro_scale_sigma": 0.005})
+    config = config.model_copy(update={"estimator": config.estimator.model_copy(
+        update={"filter": mems})})  # the scale state in play (config/vehicle.example.yaml's)
     scenario = load_scenario(shipped_scenarios()[0])
     truth = record_truth(scenario, turning, DURATION_S, config.loop.period_s)
     stony = scenario.sensors.encoders.model_copy(update={

@@ -386,6 +386,9 @@ def _with_scale_sigma(sigma: float):
         update={"filter": f})})
 
 
+MEMS_SCALE_SIGMA = 0.005  # config/vehicle.example.yaml's: the default (0) takes the scale as exact
+
+
 def test_a_gyro_2_percent_off_in_scale_bends_neither_the_heading_nor_the_tread(turning_truth):
     """The gyro reads (1 + s) ω + b_g with s = 2 % (MEMS parts are 0.5–2 % off): with the
     scale state s_g the fixes' heading over the turns separates it from a = 1/T̄, so after
@@ -396,7 +399,7 @@ def test_a_gyro_2_percent_off_in_scale_bends_neither_the_heading_nor_the_tread(t
     imu = SCENARIO.sensors.imu.model_copy(update={"gyro_scale_factor_error": 0.02})
     frames = draw(turning_truth[:24_000], imu=imu)
     figures = {}
-    for sigma in (CONFIG.estimator.filter.initial_gyro_scale_sigma, 0.0):
+    for sigma in (MEMS_SCALE_SIGMA, 0.0):
         config = _with_scale_sigma(sigma)
         est = make_estimator("filter", SCENARIO, config, 0.0,
                              initial_guess(frames[0].truth.pose, config,

@@ -473,8 +473,8 @@ class FilterSection(Strict):
     initial_icr_ratio_sigma: Positive = setting(
         0.1, "b = y_ō/T̄ and c = −x_ō/T̄, 1σ; their variance cap", live=_FILTER)
     initial_gyro_scale_sigma: Annotated[float, Field(ge=0, le=0.2, allow_inf_nan=False)] = \
-        setting(0.005, "s_g in z = (1 + s_g) ω + b_g (gyro scale-factor error), 1σ; its variance "
-                "cap (0: the gyro's scale taken as exact)", live=_FILTER)
+        setting(0.0, "s_g in z = (1 + s_g) ω + b_g (gyro scale-factor error), 1σ; its variance "
+                "cap (0: the gyro's scale taken as exact; a MEMS part: 0.005)", live=_FILTER)
     speed_ratio_walk_per_rts: NonNegative = setting(1e-4, "random walk of k, per √s",
                                                     live=_FILTER)
     inverse_tread_walk_per_m_rts: NonNegative = setting(0.05, "random walk of a, per √s",
