@@ -32,11 +32,11 @@ def turning_truth():
     return record_truth(SCENARIO, turning_setpoints, 30.0)
 
 
-def replay(frames: list[SensorFrame], seed: int = 0,
-           each: Callable | None = None) -> tuple[np.ndarray, object]:
+def replay(frames: list[SensorFrame], seed: int = 0, each: Callable | None = None,
+           config=CONFIG) -> tuple[np.ndarray, object]:
     """Run the filter over a stream; per cycle |p̂ − p| (and `each(frame, estimate)`)."""
-    est = make_estimator("filter", SCENARIO, CONFIG, 0.0,
-                         initial_guess(frames[0].truth.pose, CONFIG,
+    est = make_estimator("filter", SCENARIO, config, 0.0,
+                         initial_guess(frames[0].truth.pose, config,
                                        np.random.default_rng(100 + seed)))
     errors = []
     for f in frames:
@@ -308,10 +308,20 @@ def test_a_frozen_or_lost_imu_mid_turn_costs_no_fix(turning_truth, kind: str) ->
     assert np.max(errors[8000:]) < np.max(clean_errors[8000:]) + 0.01
 
 
-def _with_spin_window(spin_max_s: float):
-    f = CONFIG.estimator.filter.model_copy(update={"track_spin_max_s": spin_max_s})
+def _with_filter(**changes):
+    """CONFIG with these estimator.filter settings."""
+    f = CONFIG.estimator.filter.model_copy(update=changes)
     return CONFIG.model_copy(update={"estimator": CONFIG.estimator.model_copy(
         update={"filter": f})})
+
+
+def _heading_error(f: SensorFrame, e) -> float:
+    return math.remainder(e.pose.theta_rad - f.truth.pose.theta_rad, math.tau)
+
+
+def _tread_error(f: SensorFrame, e) -> float | None:
+    true = f.truth.model
+    return None if true is None else (e.model.tread_m - true.tread_m) / true.tread_m
 
 
 def test_a_track_spinning_on_stones_turns_neither_the_heading_nor_the_model(turning_truth):
@@ -324,18 +334,14 @@ def test_a_track_spinning_on_stones_turns_neither_the_heading_nor_the_model(turn
     frames = draw(turning_truth, encoders=stony)
     figures = {}
     for window in (CONFIG.estimator.filter.track_spin_max_s, 0.0):
-        config = _with_spin_window(window)
-        est = make_estimator("filter", SCENARIO, config, 0.0,
-                             initial_guess(frames[0].truth.pose, config,
-                                           np.random.default_rng(100)))
         heading, tread = [], []
-        for f in frames:
-            e = est.step(f.t_s, f.track, f.imu, f.fix)
-            heading.append(abs(math.remainder(e.pose.theta_rad - f.truth.pose.theta_rad,
-                                              math.tau)))
-            true = f.truth.model
-            if true is not None and f.t_s > 10.0:
-                tread.append(abs(e.model.tread_m - true.tread_m) / true.tread_m)
+
+        def each(f, e, heading=heading, tread=tread):
+            heading.append(abs(_heading_error(f, e)))
+            if f.t_s > 10.0 and (r := _tread_error(f, e)) is not None:
+                tread.append(abs(r))
+
+        _, est = replay(frames, each=each, config=_with_filter(track_spin_max_s=window))
         figures[window] = (math.degrees(max(heading)), float(np.percentile(tread, 95)),
                            est.gyro_spins)
     (heading_deg, tread_p95, spins), (off_heading, off_tread, _) = figures.values()
@@ -380,12 +386,6 @@ def test_an_rtk_float_spell_does_not_drag_the_estimate_onto_its_offset(turning_t
     assert old_worst > 0.15, figures  # the float does bite without the rule
 
 
-def _with_scale_sigma(sigma: float):
-    f = CONFIG.estimator.filter.model_copy(update={"initial_gyro_scale_sigma": sigma})
-    return CONFIG.model_copy(update={"estimator": CONFIG.estimator.model_copy(
-        update={"filter": f})})
-
-
 MEMS_SCALE_SIGMA = 0.005  # config/vehicle.example.yaml's: the default (0) takes the scale as exact
 
 
@@ -400,19 +400,15 @@ def test_a_gyro_2_percent_off_in_scale_bends_neither_the_heading_nor_the_tread(t
     frames = draw(turning_truth[:24_000], imu=imu)
     figures = {}
     for sigma in (MEMS_SCALE_SIGMA, 0.0):
-        config = _with_scale_sigma(sigma)
-        est = make_estimator("filter", SCENARIO, config, 0.0,
-                             initial_guess(frames[0].truth.pose, config,
-                                           np.random.default_rng(100)))
         heading, tread = [], []
-        for f in frames:
-            e = est.step(f.t_s, f.track, f.imu, f.fix)
-            true = f.truth.model
+
+        def each(f, e, heading=heading, tread=tread):
             if f.t_s > 10.0:
-                heading.append(math.remainder(e.pose.theta_rad - f.truth.pose.theta_rad,
-                                              math.tau))
-                if true is not None:
-                    tread.append((e.model.tread_m - true.tread_m) / true.tread_m)
+                heading.append(_heading_error(f, e))
+                if (r := _tread_error(f, e)) is not None:
+                    tread.append(r)
+
+        _, est = replay(frames, each=each, config=_with_filter(initial_gyro_scale_sigma=sigma))
         figures[sigma] = (math.degrees(rms(np.asarray(heading))), float(np.mean(tread)),
                           est.x[SG])
     (heading_deg, tread_bias, scale), (old_heading, old_tread, _) = figures.values()
