@@ -22,7 +22,8 @@ import pytest
 from daemon import cli
 from daemon.config.yamlconf import ConfigError
 from sim.sweep import job
-from sim.sweep.execute import FAILED, OK, REFUSED, flatten
+from sim.sweep.execute import FAILED, OK, REFUSED, execute, flatten
+from sim.sweep.keys import code_version
 from sim.sweep.runner import dask_client, run_tasks
 from sim.sweep.spec import Metric, load_spec
 from sim.sweep.store import ResultStore
@@ -153,7 +154,7 @@ def test_a_refused_scenario_is_a_row_with_its_reason(tmp_path):
     assert "trajectory.waypoints" in rows.loc["stops", "reason"]
 
 
-def test_a_run_that_raises_is_a_row_with_its_reason(tmp_path):
+def test_an_unknown_identification_soil_is_a_refused_row_naming_the_key(tmp_path):
     path = spec_file(tmp_path, """\
         scenarios: [scenarios/s_curve.yaml]
         controllers: [fixed-icr]
@@ -163,7 +164,21 @@ def test_a_run_that_raises_is_a_row_with_its_reason(tmp_path):
         """)
     outcome = job.sweep(load_spec(path), tmp_path / "out", show_progress=False)
     (row,) = outcome.table.itertuples()
-    assert row.status == FAILED and row.reason.startswith("KeyError: 'moon_dust'")
+    assert row.status == REFUSED
+    assert row.reason.startswith("controller.fixed_icr.identified_on: 'moon_dust'")
+
+
+def test_a_run_that_raises_is_a_row_with_its_reason(tmp_path):
+    """What a worker gets is plain data: a run that raises (here, a controller no spec
+    would pass) is a row with the exception and where it was raised, not a dead worker."""
+    ((_key, task),) = job.plan(load_spec(spec_file(tmp_path, """\
+        scenarios: [scenarios/s_curve.yaml]
+        controllers: [proposed]
+        duration_s: 0.5
+        """)))
+    record = execute(task.inputs() | {"controller": "no-such-law"}, code_version())
+    assert record["status"] == FAILED
+    assert record["reason"].startswith("ValueError: unknown controller 'no-such-law'")
 
 
 @pytest.mark.parametrize(("text", "line", "key"), [

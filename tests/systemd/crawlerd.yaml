@@ -62,7 +62,7 @@ estimator:                # when the state is estimated, not given (crawlerd eva
     initial_speed_ratio_sigma: 0.01         # k in v_ox = k V̄ + b Δ: straight-line slip, 1σ
     initial_inverse_tread_sigma_per_m: 1.0  # a = 1/T̄
     initial_icr_ratio_sigma: 0.1            # b = y_ō/T̄ and c = −x_ō/T̄
-    initial_gyro_scale_sigma: 0.005         # s_g, the gyro scale error in z = (1 + s_g) ω + b_g: a MEMS part is 0.5–2 % off
+    initial_gyro_scale_sigma: 0.0           # s_g, the gyro scale error in z = (1 + s_g) ω + b_g; 0: exact (the test vehicle's IMU is the simulated exact one)
     speed_ratio_walk_per_rts: 1.0e-4        # random walks of the slip parameters (per √s)
     inverse_tread_walk_per_m_rts: 0.05
     icr_ratio_walk_per_rts: 0.005
