@@ -153,12 +153,7 @@ def loop_in_process(config_path: Path, folder: Path) -> dict[str, object]:
     s = run_demo(config, config_path, 60.0, None, folder, quiet=True)
     m = run_demo(config, config_path, 15.0, None, folder, monitor_bus=True, quiet=True)
     return {
-        "loop_period_jitter_p99_us": s["period_jitter_p99_us"],
-        "loop_deadline_miss_ratio": round(s["deadline_misses"] / s["cycles"], 5),
-        "cycle_compute_p50_us": s["cycle_compute_p50_us"],
-        "cycle_compute_p99_us": s["cycle_compute_p99_us"],
-        "loop_work_cpu_us_per_cycle": s["loop_work_cpu_us_per_cycle"],
-        **beside_floor(config, s, "loop"),
+        **loop_figures(config, s, ""),
         "loop_floor_idle_jitter_p99_us": s["loop_floor_jitter_p99_us"],
         "demo_60s_rms_position_error_m": round(s["rms_position_error_m"], 5),
         "demo_sim_vehicle_cpu_us_per_step": s.get("sim_vehicle_cpu_us_per_step"),
@@ -176,16 +171,22 @@ def loop_vehicle_process(config_path: Path, folder: Path) -> dict[str, object]:
     s = run_demo(config, config_path, 60.0, None, folder / "process", quiet=True,
                  separate=True)
     return {
-        "vehicle_process_loop_period_jitter_p99_us": s["period_jitter_p99_us"],
-        "vehicle_process_loop_deadline_miss_ratio": round(s["deadline_misses"] / s["cycles"],
-                                                          5),
-        "vehicle_process_cycle_compute_p50_us": s["cycle_compute_p50_us"],
-        "vehicle_process_cycle_compute_p99_us": s["cycle_compute_p99_us"],
-        "vehicle_process_loop_work_cpu_us_per_cycle": s["loop_work_cpu_us_per_cycle"],
-        **beside_floor(config, s, "vehicle_process"),
+        **loop_figures(config, s, "vehicle_process_"),
         "vehicle_process_rms_position_error_m": round(s["rms_position_error_m"], 5),
         "vehicle_process_sim_cpu_us_per_step": s.get("sim_vehicle_cpu_us_per_step"),
     }
+
+
+def loop_figures(config: CrawlerdConfig, summary: dict, prefix: str) -> dict[str, object]:
+    """A run's loop figures under `prefix` ("": the in-process demo), beside the floor."""
+    return {
+        f"{prefix}loop_period_jitter_p99_us": summary["period_jitter_p99_us"],
+        f"{prefix}loop_deadline_miss_ratio": round(summary["deadline_misses"]
+                                                   / summary["cycles"], 5),
+        f"{prefix}cycle_compute_p50_us": summary["cycle_compute_p50_us"],
+        f"{prefix}cycle_compute_p99_us": summary["cycle_compute_p99_us"],
+        f"{prefix}loop_work_cpu_us_per_cycle": summary["loop_work_cpu_us_per_cycle"],
+        **beside_floor(config, summary, prefix.rstrip("_") or "loop")}
 
 
 def beside_floor(config: CrawlerdConfig, summary: dict, key: str) -> dict[str, float]:
@@ -231,11 +232,7 @@ def loop_cross_process(config_path: Path, folder: Path) -> dict[str, object]:
         tail = run.stderr.strip().splitlines()[-3:]
         return {"cross_process": f"crawlerd run exited {run.returncode}: {' | '.join(tail)}"}
     s = json.loads(stats.read_text())
-    return {"cross_process_loop_period_jitter_p99_us": s["period_jitter_p99_us"],
-            "cross_process_loop_deadline_miss_ratio": round(s["deadline_misses"] / s["cycles"], 5),
-            "cross_process_cycle_compute_p50_us": s["cycle_compute_p50_us"],
-            "cross_process_cycle_compute_p99_us": s["cycle_compute_p99_us"],
-            **beside_floor(load_config(daemon_cfg), s, "cross_process")}
+    return loop_figures(load_config(daemon_cfg), s, "cross_process_")
 
 
 def reload_under_load() -> dict[str, float]:
