@@ -218,9 +218,9 @@ def run_fixed_rate(loop: ControlLoop, ticker: Ticker, should_stop: Callable[[], 
         if should_stop() or loop.finished(now):
             loop.stopping = True
         sp = record.setpoint
-        if loop.stopping and sp.right_mps == 0.0 and sp.left_mps == 0.0:
-            stats.work_cpu_s += cpu_clock() - cpu_s
-            return
-        if gc_slack is not None:
+        done = loop.stopping and sp.right_mps == 0.0 and sp.left_mps == 0.0
+        if gc_slack is not None and not done:
             gc_slack.after_cycle(now)
         stats.work_cpu_s += cpu_clock() - cpu_s
+        if done:
+            return
