@@ -43,7 +43,7 @@ from daemon.runtime.loop import CycleRecord
 from daemon.runtime.scheduling import GIL_SWITCH_S, realtime
 from daemon.service.daemon import Daemon
 from daemon.telemetry.writer import open_telemetry
-from sim.commands.sim_process import make_vehicle, newton_figures
+from sim.commands.sim_process import make_vehicle, newton_figures, step_cpu
 from sim.commands.vehicle_process import (
     GROUP,
     VehicleProcess,
@@ -59,7 +59,7 @@ from sim.hardware.inprocess_bus import InProcessBus
 from sim.hardware.realtime import run_realtime
 from sim.hardware.shared_bus import split_bus
 from sim.hardware.simulated import SimulatedVehicle, VehicleTruth, compile_plant
-from sim.hardware.truth_trace import TruthRow, true_errors
+from sim.hardware.truth_trace import true_errors
 from sim.scenario.files import Scenario, load_scenario
 
 log = logging.getLogger("crawlerd.demo")
@@ -107,26 +107,6 @@ def demo_config(config: CrawlerdConfig, separate: bool = False) -> CrawlerdConfi
 
 
 @dataclass
-class ChildVehicle:
-    """The simulated vehicle in its own process (sim/commands/vehicle_process.py)."""
-
-    child: VehicleProcess
-
-    def truth(self) -> list[TruthRow]:
-        return self.child.truth()
-
-    def figures(self) -> dict[str, float]:
-        return self.child.summary()
-
-    def close_with(self, daemon: Daemon) -> None:
-        """The vehicle stops (its truth and summary written), then the daemon closes."""
-        status = self.child.stop()
-        if status != 0:
-            log.error("the simulated vehicle exited %d", status)
-        daemon.close()
-
-
-@dataclass
 class DemoVehicle:
     """The simulated vehicle of an in-process run: its truth, its real-time thread, and the
     bus handles and MAVLink socket it holds."""
@@ -142,12 +122,9 @@ class DemoVehicle:
 
     def figures(self) -> dict[str, float]:
         """The plant's convergence, and the vehicle thread's CPU time per step (1 ms): what
-        it takes from the loop's interpreter, independent of how busy the machine is."""
-        steps = self.recorder.steps
-        figures = newton_figures(self.recorder.vehicle.plant)
-        if self.cpu_s and steps:
-            figures["sim_vehicle_cpu_us_per_step"] = round(self.cpu_s[0] / steps * 1e6, 1)
-        return figures
+        it takes from the loop's interpreter."""
+        return newton_figures(self.recorder.vehicle.plant) | step_cpu(self.cpu_s,
+                                                                      self.recorder.steps)
 
     def close_with(self, daemon: Daemon) -> None:
         """The end of a run: the vehicle's thread stops, the daemon closes (its last frames
@@ -232,8 +209,8 @@ def run_demo(config: CrawlerdConfig, config_path: Path, duration_s: float | None
     daemon = Daemon(config, scenario.trajectory, bus=bus_handle(), telemetry=telemetry,
                     config_dir=config_path.parent)
     mavlink_port = daemon.sensors.local_address[1]
-    vehicle: ChildVehicle | DemoVehicle = ChildVehicle(start_vehicle_process(
-        section_for(config, scenario_path, mavlink_port), can_port, out_dir)) if separate \
+    vehicle: VehicleProcess | DemoVehicle = start_vehicle_process(
+        section_for(config, scenario_path, mavlink_port), can_port, out_dir) if separate \
         else start_vehicle(config, scenario, mavlink_port)
     estimates: list[CycleRecord] = []
     reloader = Reloader(config_path, started, daemon.tuning)

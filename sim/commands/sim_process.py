@@ -179,9 +179,15 @@ def vehicle_summary(vehicle: SimulatedVehicle, stats: LoopStats, cpu_s: list[flo
     figures = {**newton_figures(vehicle.plant), "sim_steps": stats.cycles,
                "sim_deadline_misses": stats.deadline_misses,
                "sim_skipped_s": round(vehicle.counters.skipped_s, 3)}
-    if cpu_s and stats.cycles:
-        figures["sim_vehicle_cpu_us_per_step"] = round(cpu_s[0] / stats.cycles * 1e6, 1)
-    return figures
+    return figures | step_cpu(cpu_s, stats.cycles)
+
+
+def step_cpu(cpu_s: list[float], steps: int) -> dict[str, float]:
+    """The stepping thread's CPU time per step, once it stopped (`cpu_s` holds it): what
+    the vehicle costs its interpreter, independent of how busy the machine is."""
+    if not cpu_s or not steps:
+        return {}
+    return {"sim_vehicle_cpu_us_per_step": round(cpu_s[0] / steps * 1e6, 1)}
 
 
 def _shutdown(buses: list[can.BusABC]) -> None:

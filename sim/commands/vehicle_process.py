@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import select
 import signal
 import socket
@@ -38,9 +39,11 @@ from pathlib import Path
 import can
 
 from daemon.config.schema import CanSection, CrawlerdConfig
+from daemon.service.daemon import Daemon
 from sim.commands.sim_config import SimSection
 from sim.hardware.truth_trace import TruthRow, read_truth
 
+log = logging.getLogger("crawlerd.demo")
 GROUP = "239.74.163.2"  # python-can's UdpMulticastBus.DEFAULT_GROUP_IPv4
 READY = "ready"
 START_TIMEOUT_S = 120.0  # a cold numba cache compiles the plant first (17 s of CPU)
@@ -87,11 +90,19 @@ class VehicleProcess:
     def truth(self) -> list[TruthRow]:
         return read_truth(self.truth_path) if self.truth_path.exists() else []
 
-    def summary(self) -> dict[str, float]:
+    def figures(self) -> dict[str, float]:
+        """The child's summary (sim_process.vehicle_summary), {} if it wrote none."""
         try:
             return json.loads(self.summary_path.read_text())
         except (OSError, ValueError):
             return {}
+
+    def close_with(self, daemon: Daemon) -> None:
+        """The vehicle stops (its truth and summary written), then the daemon closes."""
+        status = self.stop()
+        if status != 0:
+            log.error("the simulated vehicle exited %d", status)
+        daemon.close()
 
 
 def section_for(config: CrawlerdConfig, scenario_path: Path, mavlink_port: int) -> SimSection:
