@@ -185,7 +185,7 @@ class VirtualModelFilter:
         self.gnss_velocity_rejected = 0
         self.gnss_stale = 0
         self.gnss_resets = 0
-        self.gnss_downgraded = 0  # fixes of a lower solution than the best seen: σ inflated
+        self.gnss_downgraded = 0  # fixes of a lower solution than the best seen: relative
         self._best_rank = 0
         self._spell_type: int | None = None
         self._spell_offset = (0.0, 0.0)
@@ -483,7 +483,7 @@ class VirtualModelFilter:
         resets = self.gnss_resets
         HP = H @ P_s
         S = HP @ H.T
-        sigma, onset = self._position_sigma(fix, y)
+        sigma, onset = self._within_spell(fix, y)
         sp, sv = sigma ** 2, fix.sigma_vel_mps ** 2
         S.reshape(-1)[::5] += (sp, sp, sv, sv)
         keep = self._gate(S, y, sigma)
@@ -507,10 +507,10 @@ class VirtualModelFilter:
         self._bound()
         return True
 
-    def _position_sigma(self, fix: GnssFix, y: np.ndarray) -> tuple[float, bool]:
-        """The fix's position σ and whether it opens a spell of a solution ranked below the
-        best seen; in such a spell, y's position is taken less the offset of its first fix
-        (see the module docstring), and σ × `float_sigma_scale`."""
+    def _within_spell(self, fix: GnssFix, y: np.ndarray) -> tuple[float, bool]:
+        """The fix's position σ, and whether it opens a spell of a solution ranked below the
+        best seen. In such a spell y's position is made relative, in place: less the offset
+        of the spell's first fix (the module docstring), its σ × `float_sigma_scale`."""
         rank = _FIX_RANK.get(fix.fix_type, 0)
         if rank >= self._best_rank:
             self._best_rank = rank
