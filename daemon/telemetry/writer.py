@@ -191,15 +191,15 @@ class TelemetryLog:
         while not self._stop.is_set():
             self._wake.wait(FLUSH_INTERVAL_S)
             self._wake.clear()
-            self._drain(DRAIN_BUDGET_S, DRAIN_ROWS)
-        while self._drain(math.inf, DRAIN_ROWS):
+            self._drain(DRAIN_BUDGET_S)
+        while self._drain(math.inf):
             pass
 
-    def _drain(self, budget_s: float, max_rows: int) -> bool:
-        """Format and write what the loop has stored, for at most budget_s and max_rows;
-        whether rows are left."""
+    def _drain(self, budget_s: float) -> bool:
+        """Format and write what the loop has stored, for at most budget_s and DRAIN_ROWS
+        rows; whether rows are left."""
         head, tail = self._head, self._tail
-        end = min(head, tail + max_rows)
+        end = min(head, tail + DRAIN_ROWS)
         until = time.perf_counter() + budget_s
         lines = []
         while tail < end and time.perf_counter() < until:
