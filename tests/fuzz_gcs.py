@@ -155,7 +155,7 @@ def run(messages: int, seed: int = 1, garbage_every: int = 10, tick_every: int =
                 if out["messages"] % tick_every == 0:
                     replies += vehicle.tick(snap)
                 view = LoopView(CycleRecord(snap.t_s, None, None, ZERO, None), None, FRAME,
-                                True, 0.02, orders[-1] if orders else None, snap.t_s)
+                                True, None, orders[-1] if orders else None, snap.t_s)
                 pilot.step(view, snap)
             except Exception as exc:
                 out["crashes"] += 1

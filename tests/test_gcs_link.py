@@ -118,7 +118,7 @@ def test_every_supervisor_transition_goes_out_once_as_statustext() -> None:
     class Safety:
         supervisor, state, last_fix_s, last_imu_s = sup, sup.state, 0.0, 0.0
 
-    view = LoopView(None, Safety(), None, True, 0.02)  # type: ignore[arg-type]
+    view = LoopView(None, Safety(), None, True, None)  # type: ignore[arg-type]
     b = Bench()
     try:
         b.send(GCS_BEAT)  # a udpin link answers the clients it heard
@@ -143,3 +143,42 @@ def test_fuzzed_messages_neither_crash_the_core_nor_leave_its_limits() -> None:
     result = run(1500, seed=7)
     assert result["messages"] == 1500
     assert result["crashes"] == result["unencodable"] == result["outside_limits"] == 0
+
+
+def test_the_ground_station_sees_the_receivers_solution_rtk_float_or_fixed() -> None:
+    """GPS_RAW_INT's fix_type and h_acc are the last fix's, as the loop took it: an operator
+    watches RTK fixed turn float in QGroundControl's GPS widget, not a 3D fix always."""
+    from daemon.core.kinematics import VirtualModel
+    from daemon.estimation.interface import Estimate
+    from daemon.gcs.telemetry_out import gps_raw_int
+    from daemon.runtime.loop import CycleRecord
+    from drivers.ports.samples import (
+        FIX_RTK_FIXED,
+        FIX_RTK_FLOAT,
+        BodyVelocity,
+        CrawlerSetpoint,
+        GnssFix,
+        Pose,
+    )
+    from tests.gcs_bench import FRAME
+
+    sup = Supervisor(load_config().safety.resolve())
+
+    class Safety:
+        supervisor, state, last_fix_s, last_imu_s = sup, sup.state, 9.9, 9.9
+
+    estimate = Estimate(10.0, Pose(x_m=3.0, y_m=4.0, theta_rad=0.1),
+                        BodyVelocity(vx_mps=0.5, vy_mps=0.0, omega_radps=0.0),
+                        VirtualModel(-0.02, 0.0, 0.5))
+    record = CycleRecord(10.0, None, estimate, CrawlerSetpoint(left_mps=0.5, right_mps=0.5),
+                         None)
+    observer = Observer(0.0)
+    seen = []
+    for fix_type, sigma_m in ((FIX_RTK_FIXED, 0.02), (FIX_RTK_FLOAT, 0.3)):
+        fix = GnssFix(t_s=9.9, east_m=3.0, north_m=4.0, vel_east_mps=0.5, vel_north_mps=0.0,
+                      sigma_m=sigma_m, fix_type=fix_type)
+        view = LoopView(record, Safety(), FRAME, True, fix)  # type: ignore[arg-type]
+        msg = gps_raw_int(observer.snapshot(10.0, view))
+        wire = M.MAVLink(None, 1, 1).decode(bytearray(msg.pack(M.MAVLink(None, 1, 1))))
+        seen.append((wire.fix_type, wire.h_acc))
+    assert seen == [(M.GPS_FIX_TYPE_RTK_FIXED, 20), (M.GPS_FIX_TYPE_RTK_FLOAT, 300)]

@@ -47,7 +47,7 @@ class Piloted:
         self.bench.pump(sim_s=sim_s)
         snap = self.bench.snap
         view = LoopView(CycleRecord(snap.t_s, None, None, ZERO, None), None, snap.frame, True,
-                        0.02, self.orders[-1] if self.orders else None, self.elapsed_s)
+                        None, self.orders[-1] if self.orders else None, self.elapsed_s)
         self.pilot.step(view, snap)
         self.bench.pump(sim_s=0.02)  # what the pilot had the vehicle say goes out
 

@@ -16,6 +16,7 @@ from daemon.safety.monitor import SafetyMonitor
 from daemon.safety.states import State, Transition
 from drivers.mavlink.geodesy import LocalTangentPlane
 from drivers.mavlink.wire import mavlink
+from drivers.ports.samples import GnssFix
 
 GNSS_FRESH_S = 1.0
 FAULTED = frozenset({State.FAULT, State.STOPPING})
@@ -29,7 +30,9 @@ class LoopView:
     safety: SafetyMonitor | None
     frame: LocalTangentPlane | None
     drives_enabled: bool
-    fix_sigma_m: float | None
+    fix: GnssFix | None
+    """The last fix the loop took: its σ and its solution (3D, RTK float or fixed) go on to
+    the ground station's GPS_RAW_INT."""
     order: object | None = None
     """The order the loop follows (daemon/runtime/orders.py), and its trajectory's clock:
     the loop stores the clock first, then the order, so read them the other way round."""
@@ -59,8 +62,9 @@ class Observer:
         gnss = None
         if fresh and frame is not None and pose is not None:
             lat, lon, alt = frame.to_geodetic(pose.x_m, pose.y_m, 0.0)
-            gnss = GnssView(lat, lon, alt, mavlink.GPS_FIX_TYPE_3D_FIX, 0,
-                            view.fix_sigma_m or 0.0)
+            fix = view.fix
+            gnss = GnssView(lat, lon, alt, mavlink.GPS_FIX_TYPE_3D_FIX if fix is None
+                            else fix.fix_type, 0, 0.0 if fix is None else fix.sigma_m)
         if safety is not None:
             self._number(list(safety.supervisor.events))
         return VehicleSnapshot(

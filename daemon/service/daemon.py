@@ -104,7 +104,7 @@ class Daemon:
         order = None if loop is None else loop.order  # before its clock: observe.LoopView
         return LoopView(self.last_record, self.safety, self.sensors.frame,
                         left.enabled and right.enabled and not (left.fault or right.fault),
-                        None if fix is None else fix.sigma_m, order,
+                        fix, order,
                         0.0 if loop is None else loop.elapsed_s)
 
     def _offer_plan(self, plan: Plan) -> None:
