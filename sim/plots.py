@@ -14,6 +14,10 @@ from daemon.telemetry.plot import MODEL_STYLES, finish, path_axes, timing_histog
 from sim.hardware.truth_trace import true_errors
 from sim.lockstep.results import RunResult
 
+#: The controllers that use the online model (fixed-icr's is constant; conventional and the
+#: pursuits have none): the model panel shows the first of them in a figure.
+LEARNING = ("proposed", "proposed-ff")
+
 
 def plot_scenario(results: list[RunResult], path: Path, pivots: Sequence = ()) -> None:
     """One PNG: desired and actual paths, position error vs time, virtual model vs time;
@@ -30,20 +34,22 @@ def plot_scenario(results: list[RunResult], path: Path, pivots: Sequence = ()) -
         ax_path.plot(a[:, ci["x"]], a[:, ci["y"]], lw=1.2, label=r.controller)
         ax_err.plot(a[:, ci["t_s"]], a[:, ci["error_m"]], lw=1.2,
                     label=f"{r.controller} (rms {r.rms_position_error_m * 100:.1f} cm)")
-        if r.controller == "proposed":  # (proposed-ff uses the same model)
-            t = a[:, ci["t_s"]]
-            for name, style in MODEL_STYLES:
-                ax_model.plot(t, a[:, ci[f"model_{name}"]], style, lw=1.2, label=f"{name} used")
-                ax_model.plot(t, a[:, ci[f"true_{name}"]], style, lw=0.6, ls=":",
-                              label=f"{name} true")
+    modelled = next((r for r in results if r.controller in LEARNING), None)
+    if modelled is not None:
+        a = modelled.trace.array()
+        t = a[:, ci["t_s"]]
+        for name, style in MODEL_STYLES:
+            ax_model.plot(t, a[:, ci[f"model_{name}"]], style, lw=1.2, label=f"{name} used")
+            ax_model.plot(t, a[:, ci[f"true_{name}"]], style, lw=0.6, ls=":",
+                          label=f"{name} true")
     for k, p in enumerate(pivots):
         ax_path.plot(p.x_m, p.y_m, "kx", ms=8, label="pivot" if k == 0 else None)
         for ax in (ax_err, ax_model):
             ax.axvspan(p.start_s, p.end_s, color="0.85", lw=0)
     path_axes(ax_path, f"{results[0].scenario}: paths")
     ax_err.set(title="position error |p_o − p_od|", xlabel="t [s]", ylabel="error [m]")
-    ax_model.set(title="virtual model (proposed): x_ō, y_ō, T̄", xlabel="t [s]",
-                 ylabel="[m]")
+    ax_model.set(title=f"virtual model ({modelled.controller if modelled else 'none learnt'}):"
+                       " x_ō, y_ō, T̄", xlabel="t [s]", ylabel="[m]")
     finish(fig, axes, axes)
     write_png(fig, path)
 

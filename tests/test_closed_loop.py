@@ -78,3 +78,27 @@ def test_evaluate_writes_metrics_and_a_figure(tmp_path: Path, capsys):
         assert all(math.isfinite(v) for k, v in r.items() if k not in ("scenario", "controller"))
     assert (out / "s_curve.png").stat().st_size > 10_000
     assert "proposed" in capsys.readouterr().out
+
+
+def test_the_figure_shows_the_model_of_the_law_that_was_run(tmp_path: Path, monkeypatch):
+    """`--controller proposed-ff` alone: its model fills the model panel, and matplotlib has
+    nothing to warn of (an empty panel's legend did, on every such run's stderr)."""
+    import warnings
+
+    import matplotlib.pyplot as plt
+
+    from sim import plots
+
+    path = tmp_path / "short.yaml"
+    path.write_text((config_dir() / "scenarios" / "s_curve.yaml").read_text()
+                    + "duration_s: 3\n")
+    result = run(load_scenario(path), "proposed-ff", load_config())
+    drawn = []
+    monkeypatch.setattr(plots, "write_png", lambda fig, _path: drawn.append(fig))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        plots.plot_scenario([result], tmp_path / "ff.png")
+    model_axes = drawn[0].axes[2]
+    assert "proposed-ff" in model_axes.get_title()
+    assert len(model_axes.get_lines()) == 6  # x_ō, y_ō, T̄: used and true
+    plt.close(drawn[0])

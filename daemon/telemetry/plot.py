@@ -34,10 +34,13 @@ def timing_histogram(ax: Axes, counts: Sequence[int], label: str) -> None:
 
 
 def finish(fig: Figure, axes: Sequence[Axes], legend: Sequence[Axes]) -> None:
+    """Grids on `axes`; a legend on each of `legend` that has a labelled line (a panel can be
+    empty for a run, e.g. the terrain-change panel on uniform ground: matplotlib would warn)."""
     for ax in axes:
         ax.grid(True, alpha=0.3)
     for ax in legend:
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
     fig.tight_layout()
 
 
