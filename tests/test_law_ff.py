@@ -1,6 +1,7 @@
 """`proposed-ff` (daemon/core/law_ff.py): α̇ fed forward tracks a kinematic unicycle with an
 offset virtual centre exactly; the designed gains are the design; `proposed` is the paper's."""
 
+import itertools
 import math
 
 import pytest
@@ -48,14 +49,55 @@ def unicycle_run(name: str, scenario: str = "s_curve", dt: float = 0.002,
 
 
 @pytest.mark.parametrize(("scenario", "gains"), [
-    ("s_curve", PAPER_GAINS), ("fast_s_curve", PAPER_GAINS), ("figure_eight", None)])
+    ("s_curve", PAPER_GAINS), ("fast_s_curve", PAPER_GAINS), ("figure_eight", None),
+    ("tight_turn", None)])
 def test_alpha_rate_fed_forward_tracks_the_kinematic_unicycle_to_a_millimetre(scenario, gains):
+    """tight_turn's ω falls from 0.375 rad/s to 0 within a waypoint at 0.3 m/s: the first-order
+    series (10d, 10') alone left 1.15 mm there, eq. 10e 0.08 mm."""
     from daemon.config.schema import FeedForwardSection
 
     gains = gains or FeedForwardSection().resolve().gains
     assert unicycle_run("proposed-ff", scenario, gains=gains) <= 1e-3
-    # the paper's law leaves α̇ to its feedback: 2.5 mm on s_curve, 7 mm on figure_eight
+    # the paper's law leaves α̇ to its feedback: 2.5 mm on s_curve, 7 mm on figure_eight,
+    # 4.8 mm on tight_turn
     assert unicycle_run("proposed", scenario, gains=gains) > 2e-3
+
+
+def law_alterations(model: VirtualModel, scenario: str, dt: float) -> list[tuple]:
+    """(desired state, α, ω_ōd) of proposed-ff's cycles along a shipped path."""
+    from daemon.config.schema import FeedForwardSection
+
+    traj = load_scenario(config_dir() / "scenarios" / f"{scenario}.yaml").trajectory
+    law = FeedForwardLaw(FeedForwardSettings(FeedForwardSection().resolve().gains))
+    steps = int((traj.end_s - traj.start_s) / dt)
+    return [(d, *law.alteration(model, d))
+            for d in (traj.at(traj.start_s + k * dt) for k in range(steps))]
+
+
+def test_the_heading_offset_keeps_the_virtual_centre_off_sideways_motion():
+    """Eq. 10s along tight_turn: the heading rate the law feeds forward is that of its own α
+    (α̇ + ω_d = ω_ōd, by differences), and is the rate at which Ō has no sideways velocity
+    (x_ō ω_ōd = V_od sin α) where the path's ω̇_d jumps, at its waypoints."""
+    dt = 0.001
+    cycles = law_alterations(MODEL, "tight_turn", dt)
+    worst_rate = worst_slip = 0.0
+    for (d0, a0, w0), (d1, a1, w1) in itertools.pairwise(cycles):
+        rate = (a1 - a0) / dt + 0.5 * (d0.omega_radps + d1.omega_radps)
+        worst_rate = max(worst_rate, abs(rate - 0.5 * (w0 + w1)))
+        worst_slip = max(worst_slip, abs(MODEL.x_m * w1 - d1.speed_mps * math.sin(a1)))
+    assert worst_rate < 2e-3  # rad/s: the discretisation at 1 ms (1e-4 measured)
+    assert worst_slip < 1e-12  # m/s: 10s holds by construction
+    first_order = [abs(a - alteration_and_rate(MODEL, d)[0]) for d, a, _ in cycles]
+    assert max(first_order) > 1e-3  # and that is not eq. 10's α (at the turn's entry)
+
+
+def test_an_offset_ahead_of_the_centre_takes_the_first_order_series():
+    """x_ō > 0: 10s is unstable forward in time, so α is 10' from this cycle's state alone."""
+    ahead = VirtualModel(0.04, -0.01, 0.55)
+    for d, alpha, omega in law_alterations(ahead, "s_curve", 0.01)[::50]:
+        _, rate = alteration_and_rate(ahead, d)
+        assert omega == pytest.approx(d.omega_radps + rate, abs=1e-12)
+        assert alpha == pytest.approx(math.asin(ahead.x_m * omega / d.speed_mps), abs=1e-12)
 
 
 def test_alpha_rate_is_the_derivative_of_eq_10():
