@@ -238,12 +238,21 @@ def loop_cross_process(config_path: Path, folder: Path) -> dict[str, object]:
 def reload_under_load() -> dict[str, float]:
     """Live reloads every 20 ms in 1.5 s blocks between 0.5 s quiet ones, 36 s of the demo
     (tests/reload_load.py): how often the reloading blocks stall (miss one or more
-    deadlines) against the quiet blocks of the same run."""
+    deadlines) against the quiet blocks of the same run. The quiet blocks' stalls are few
+    (a handful in 9,000 cycles), so the ratio's noise is the count's; the lateness p99 of the
+    two, beside it, rests on every cycle."""
     figures = run_reloads(duration_s=36.0, every_s=0.020, block_s=1.5, quiet_s=0.5)
     loud, quiet = figures["stall_rate_reloading_blocks"], figures["stall_rate_quiet_blocks"]
+    late_loud = figures["lateness_p99_us_reloading_blocks"]
+    late_quiet = figures["lateness_p99_us_quiet_blocks"]
     return {"reload_stall_rate_reloading": loud, "reload_stall_rate_quiet": quiet,
             "reload_stall_ratio": round(loud / quiet, 3) if quiet else
             (1.0 if loud == 0 else math.inf),
+            "reload_stalls_quiet_blocks": round(quiet * figures["cycles_quiet_blocks"]),
+            "reload_lateness_p99_us_reloading": late_loud,
+            "reload_lateness_p99_us_quiet": late_quiet,
+            "reload_lateness_p99_ratio": round(late_loud / late_quiet, 3) if late_quiet else
+            math.inf,
             "reload_apply_cpu_max_us": figures["apply_cpu_max_us"],
             "reloads_applied": figures["reloads_applied"]}
 
