@@ -63,3 +63,13 @@ def test_path_that_stops_is_rejected_with_the_time():
 def test_bad_waypoints_are_explained(waypoints, message):
     with pytest.raises(TrajectoryError, match=message):
         SplineTrajectory(waypoints)
+
+
+def test_the_desired_state_is_plain_floats():
+    """numpy scalars from the spline's coefficients would make the pose the estimator starts
+    from, the law's errors and the setpoints numpy scalars too: every operation on them in
+    the 1 kHz path 3–10 × slower (round() 11 ×), with the same values."""
+    d = SplineTrajectory(WAYPOINTS).at(5.5)
+    values = (d.t_s, d.x_m, d.y_m, d.theta_rad, d.speed_mps, d.omega_radps, d.accel_mps2,
+              d.omega_dot_radps2)
+    assert {type(v) for v in values} == {float}

@@ -46,8 +46,11 @@ class SplineTrajectory:
         self._breaks = [float(v) for v in t[:-1]]
         cx = CubicSpline(t, pts[:, 1], bc_type="natural").c
         cy = CubicSpline(t, pts[:, 2], bc_type="natural").c
-        # Per segment: (a3, a2, a1, a0) for x then y, in powers of (t − t_i).
-        self._coef = [tuple(cx[:, i]) + tuple(cy[:, i]) for i in range(cx.shape[1])]
+        # Per segment: (a3, a2, a1, a0) for x then y, in powers of (t − t_i); plain floats:
+        # numpy scalars would make every figure downstream one (the desired state, the pose
+        # the estimator starts from, the setpoints), each operation on them 3–10 × slower
+        self._coef = [tuple(cx[:, i].tolist()) + tuple(cy[:, i].tolist())
+                      for i in range(cx.shape[1])]
         self._check_speed(min_speed_mps)
 
     def _segment(self, t: float) -> tuple[float, tuple[float, ...]]:
