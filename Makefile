@@ -20,7 +20,7 @@ demo: venv
 test: venv hil-setup systemd-setup
 	$(BIN)/ruff check .
 	$(BIN)/lint-imports
-	$(BIN)/pytest -q -n 2 --dist loadgroup  # two workers: tests/conftest.py
+	$(BIN)/pytest -q -n 2 --dist loadgroup --durations=20  # two workers: tests/conftest.py
 
 lint: venv
 	$(BIN)/ruff check .
