@@ -195,14 +195,17 @@ class RoverPivotSection(Strict):
         return RoverPivotSettings(**self.model_dump(), full_scale_mps=full_scale_mps)
 
 
+_REST = RestSettings()  # the laws' own defaults (daemon/core/law.py), where no config is given
+
+
 class RestSection(Strict):
     """Eq. 15r, the law at V_od = 0 (stops, pivots; daemon/core/law.py)."""
 
     heading_gain_per_s: Positive = setting(
-        4.0, "K_ψ, the heading feedback at V_od = 0", live=_AT_REST)
+        _REST.heading_gain_per_s, "K_ψ, the heading feedback at V_od = 0", live=_AT_REST)
     actuator_lag_s: NonNegative = setting(
-        0.02, "τ_a, the drives' velocity-loop lag the pivot's rate ramps are led by",
-        live=_AT_REST)
+        _REST.actuator_lag_s,
+        "τ_a, the drives' velocity-loop lag the pivot's rate ramps are led by", live=_AT_REST)
 
     def resolve(self) -> RestSettings:
         return RestSettings(self.heading_gain_per_s, self.actuator_lag_s)
