@@ -140,3 +140,18 @@ def test_check_config_shows_the_designed_gains_and_their_dynamics(capsys):
     assert "proposed_ff_gains_kx_ky_ktheta: (2.0, 9.0, 6.0)" in out
     assert ("proposed_ff_at_design_speed: {'speed_mps': 0.5, 'time_constant_s': 0.5, "
             "'damping': 1.0, 'natural_frequency_radps': 1.5}") in out
+
+
+def test_one_cycle_with_a_non_finite_model_leaves_no_trace_in_the_heading_offset():
+    """10e carries α from cycle to cycle: a NaN in it would stay there for good. After one
+    cycle with a NaN x_ō, the next cycle's α is the one a fresh start takes (eq. 10's α*)."""
+    from daemon.config.schema import FeedForwardSection
+
+    traj = load_scenario(config_dir() / "scenarios" / "tight_turn.yaml").trajectory
+    law = FeedForwardLaw(FeedForwardSettings(FeedForwardSection().resolve().gains))
+    for k in range(100):
+        law.alteration(MODEL, traj.at(7.0 + 0.001 * k))
+    law.alteration(VirtualModel(math.nan, -0.01, 0.55), traj.at(7.1))
+    d = traj.at(7.101)
+    alpha, omega = law.alteration(MODEL, d)
+    assert (alpha, omega) == (alteration_and_rate(MODEL, d)[0], d.omega_radps)

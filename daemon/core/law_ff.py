@@ -74,7 +74,7 @@ from daemon.core.trajectory import DesiredState
 from drivers.ports.samples import CrawlerSetpoint, Pose
 
 MIN_COS_ALPHA = 0.2  # eq. 10d's 1/cos α is held below 5 (α near ±90° is a clamped eq. 10)
-MAX_STEP_S = 0.1  # a longer gap between two cycles restarts α from 10' (a new run or plan)
+MAX_STEP_S = 0.1  # a longer gap between two cycles restarts α at α* (a new run or plan)
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,7 +137,8 @@ class FeedForwardLaw:
         else:
             relaxed = relaxed_alteration(model, desired, None, 0.0)
         alpha, omega = relaxed or series_alteration(model, desired)
-        self._last = (t, alpha)
+        # a non-finite model (the limiter stops that cycle's setpoint) must not stay in α
+        self._last = (t, alpha) if math.isfinite(alpha) else None
         return alpha, omega
 
     def retune(self, _gains: Gains, rest: RestSettings,
