@@ -146,8 +146,9 @@ def test_fuzzed_messages_neither_crash_the_core_nor_leave_its_limits() -> None:
 
 
 def test_the_ground_station_sees_the_receivers_solution_rtk_float_or_fixed() -> None:
-    """GPS_RAW_INT's fix_type and h_acc are the last fix's, as the loop took it: an operator
-    watches RTK fixed turn float in QGroundControl's GPS widget, not a 3D fix always."""
+    """GPS_RAW_INT's fix_type, h_acc and satellites are the last fix's, as the loop took it:
+    an operator watches RTK fixed turn float in QGroundControl's GPS widget, not a 3D fix
+    with no satellites always."""
     from daemon.core.kinematics import VirtualModel
     from daemon.estimation.interface import Estimate
     from daemon.gcs.telemetry_out import gps_raw_int
@@ -174,11 +175,11 @@ def test_the_ground_station_sees_the_receivers_solution_rtk_float_or_fixed() -> 
                          None)
     observer = Observer(0.0)
     seen = []
-    for fix_type, sigma_m in ((FIX_RTK_FIXED, 0.02), (FIX_RTK_FLOAT, 0.3)):
+    for fix_type, sigma_m, satellites in ((FIX_RTK_FIXED, 0.02, 17), (FIX_RTK_FLOAT, 0.3, 11)):
         fix = GnssFix(t_s=9.9, east_m=3.0, north_m=4.0, vel_east_mps=0.5, vel_north_mps=0.0,
-                      sigma_m=sigma_m, fix_type=fix_type)
+                      sigma_m=sigma_m, fix_type=fix_type, satellites=satellites)
         view = LoopView(record, Safety(), FRAME, True, fix)  # type: ignore[arg-type]
         msg = gps_raw_int(observer.snapshot(10.0, view))
         wire = M.MAVLink(None, 1, 1).decode(bytearray(msg.pack(M.MAVLink(None, 1, 1))))
-        seen.append((wire.fix_type, wire.h_acc))
-    assert seen == [(M.GPS_FIX_TYPE_RTK_FIXED, 20), (M.GPS_FIX_TYPE_RTK_FLOAT, 300)]
+        seen.append((wire.fix_type, wire.h_acc, wire.satellites_visible))
+    assert seen == [(M.GPS_FIX_TYPE_RTK_FIXED, 20, 17), (M.GPS_FIX_TYPE_RTK_FLOAT, 300, 11)]

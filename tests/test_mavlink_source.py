@@ -143,8 +143,11 @@ def test_the_fix_type_reaches_the_estimator_rtk_float_as_float(link):
     """GPS_RAW_INT's fix_type passes through: the EKF trusts an RTK float less than a fixed."""
     lk = link()
     for i, fix_type in enumerate((3, 6, 5, 6)):
-        lk.emitter.send_gnss(T0 + 0.2 * i, 1.0, 2.0, 0.0, 0.0, 0.02, fix_type=fix_type)
-    assert [f.fix_type for f in lk.receive(4)] == [3, 6, 5, 6]
+        lk.emitter.send_gnss(T0 + 0.2 * i, 1.0, 2.0, 0.0, 0.0, 0.02, fix_type=fix_type,
+                             satellites=(9, 17, 14, 255)[i])
+    fixes = lk.receive(4)
+    assert [f.fix_type for f in fixes] == [3, 6, 5, 6]
+    assert [f.satellites for f in fixes] == [9, 17, 14, 255]  # 255: the receiver's unknown
 
 
 def test_a_configured_origin_anchors_enu_at_that_point(link):

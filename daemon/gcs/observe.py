@@ -31,8 +31,8 @@ class LoopView:
     frame: LocalTangentPlane | None
     drives_enabled: bool
     fix: GnssFix | None
-    """The last fix the loop took: its σ and its solution (3D, RTK float or fixed) go on to
-    the ground station's GPS_RAW_INT."""
+    """The last fix the loop took: its σ, its solution (3D, RTK float or fixed) and its
+    satellites go on to the ground station's GPS_RAW_INT."""
     order: object | None = None
     """The order the loop follows (daemon/runtime/orders.py), and its trajectory's clock:
     the loop stores the clock first, then the order, so read them the other way round."""
@@ -63,8 +63,8 @@ class Observer:
         if fresh and frame is not None and pose is not None:
             lat, lon, alt = frame.to_geodetic(pose.x_m, pose.y_m, 0.0)
             fix = view.fix
-            gnss = GnssView(lat, lon, alt, mavlink.GPS_FIX_TYPE_3D_FIX if fix is None
-                            else fix.fix_type, 0, 0.0 if fix is None else fix.sigma_m)
+            gnss = GnssView(lat, lon, alt, mavlink.GPS_FIX_TYPE_3D_FIX, 0, 0.0) if fix is None \
+                else GnssView(lat, lon, alt, fix.fix_type, fix.satellites, fix.sigma_m)
         if safety is not None:
             self._number(list(safety.supervisor.events))
         return VehicleSnapshot(

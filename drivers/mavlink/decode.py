@@ -30,7 +30,7 @@ from drivers.mavlink.geodesy import LocalTangentPlane
 from drivers.mavlink.sender_clock import Rejected, SenderClock
 from drivers.mavlink.wire import mavlink
 from drivers.ports.geometry import wrap_angle
-from drivers.ports.samples import FIX_3D, GnssFix, ImuSample
+from drivers.ports.samples import FIX_3D, SATELLITES_UNKNOWN, GnssFix, ImuSample
 
 STANDARD_GRAVITY_MPS2 = 9.80665
 UINT16_UNKNOWN = 65535
@@ -440,7 +440,8 @@ class MavlinkDecoder:
         vel_e, vel_n, sigma_vel = self._course_velocity(msg.vel, msg.cog, msg.vel_acc)
         sigma = self._position_sigma(msg.h_acc, msg.eph)
         t_s = self._local_time(msg, msg.time_usec, arrival_s)
-        return self._fix(t_s, lat, lon, alt_m, vel_e, vel_n, sigma, sigma_vel, msg.fix_type)
+        return self._fix(t_s, lat, lon, alt_m, vel_e, vel_n, sigma, sigma_vel, msg.fix_type,
+                         msg.satellites_visible)
 
     def _course_velocity(self, vel_cms: int, cog_cdeg: int, vel_acc_mms: int
                          ) -> tuple[float, float, float]:
@@ -479,14 +480,14 @@ class MavlinkDecoder:
 
     def _fix(self, t_s: float, lat: float, lon: float, alt_m: float, vel_e: float,
              vel_n: float, sigma_m: float, sigma_vel_mps: float,
-             fix_type: int = FIX_3D) -> GnssFix:
+             fix_type: int = FIX_3D, satellites: int = SATELLITES_UNKNOWN) -> GnssFix:
         if self.frame is None:
             self.frame = LocalTangentPlane.at(lat, lon, alt_m)
         east, north, _ = self.frame.to_enu(lat, lon, alt_m)
         self.stats["gnss"] += 1
         return GnssFix(t_s=t_s, east_m=east, north_m=north, vel_east_mps=vel_e,
                        vel_north_mps=vel_n, sigma_m=sigma_m, sigma_vel_mps=sigma_vel_mps,
-                       fix_type=fix_type)
+                       fix_type=fix_type, satellites=satellites)
 
     def _highres_imu(self, msg: Any, arrival_s: float) -> ImuSample:
         """HIGHRES_IMU, SI floats; fields not flagged in fields_updated keep their last value."""

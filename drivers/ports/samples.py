@@ -14,6 +14,7 @@ from dataclasses import dataclass
 FIX_3D = 3
 FIX_RTK_FLOAT = 5
 FIX_RTK_FIXED = 6
+SATELLITES_UNKNOWN = 255  # GPS_RAW_INT.satellites_visible's "unknown" (UINT8_MAX)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -61,7 +62,8 @@ class GnssFix:
 
     `fix_type`: the receiver's solution, a MAVLink GPS_FIX_TYPE value (3 a 3D fix, 5 RTK
     float, 6 RTK fixed): the σ a receiver reports for a float solution is often wrong by a
-    factor, so the estimator needs to know which it is."""
+    factor, so the estimator needs to know which it is. `satellites`: as the receiver says
+    (GPS_RAW_INT.satellites_visible, 255 unknown), for the ground station only."""
 
     t_s: float
     east_m: float
@@ -71,6 +73,7 @@ class GnssFix:
     sigma_m: float
     sigma_vel_mps: float = 0.1
     fix_type: int = FIX_3D
+    satellites: int = SATELLITES_UNKNOWN
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
