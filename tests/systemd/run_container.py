@@ -77,6 +77,30 @@ def _template(name: str, dest: Path) -> Path:
     return dest
 
 
+#: The loop's rate where the container's loop runs at normal priority (no CAP_SYS_RESOURCE
+#: here, see host_can_raise_rlimits): at 1 kHz, beside two busy processes on 2 cores, it
+#: overran 239 of its first 1,764 periods and the supervisor stopped it (loop_overrun)
+#: before the runner saw it tracking, a failure of the machine's load, not of systemd's
+#: READY, watchdog, restart or stop, which this test is about. Its timing is make bench's.
+NORMAL_PRIORITY_RATE_HZ = 200
+
+
+def daemon_config(units: Path) -> Path:
+    """tests/systemd/crawlerd.yaml, at NORMAL_PRIORITY_RATE_HZ where the loop cannot have
+    SCHED_FIFO."""
+    shipped = HERE / "crawlerd.yaml"
+    if host_can_raise_rlimits():
+        return shipped
+    text = shipped.read_text()
+    assert "\n  rate_hz: 1000 " in text and "\nsafety:" not in text
+    text = text.replace("\n  rate_hz: 1000 ", f"\n  rate_hz: {NORMAL_PRIORITY_RATE_HZ} ")
+    # the one default deadline under two periods at that rate (the schema refuses it)
+    text += f"safety:\n  can_send_fail_s: {2 / NORMAL_PRIORITY_RATE_HZ}\n"
+    dest = units / "crawlerd.yaml"
+    dest.write_text(text)
+    return dest
+
+
 def nspawn_command(nspawn: str, out: Path, units: Path) -> list[str]:
     binds = [
         f"--bind={out}:/out",
@@ -86,7 +110,7 @@ def nspawn_command(nspawn: str, out: Path, units: Path) -> list[str]:
         f"{UNITS}/crawlerd-sim.service",
         f"--bind-ro={_template('runner.service', units / 'runner.service')}:"
         f"{UNITS}/runner.service",
-        f"--bind-ro={HERE / 'crawlerd.yaml'}:/etc/crawlerd/crawlerd.yaml",
+        f"--bind-ro={daemon_config(units)}:/etc/crawlerd/crawlerd.yaml",
         f"--bind-ro={REPO / 'config' / 'scenarios'}:/etc/crawlerd/scenarios",
         f"--bind-ro={REPO / 'systemd' / 'crawlerd.sysusers'}:/etc/sysusers.d/crawlerd.conf",
     ]
@@ -240,7 +264,8 @@ def report(outcome: Outcome, out: Path) -> str:
     lines += [f"  {k}: {v}" for k, v in outcome.figures.items()]
     if not host_can_raise_rlimits():
         lines.append("  note: this host has no CAP_SYS_RESOURCE, so the container's systemd "
-                     "cannot apply LimitRTPRIO=: the loop ran at normal priority")
+                     "cannot apply LimitRTPRIO=: the loop ran at normal priority, at "
+                     f"{NORMAL_PRIORITY_RATE_HZ} Hz")
     lines += [f"  FAILED: {f}" for f in outcome.failures]
     return "\n".join(lines)
 
