@@ -88,6 +88,7 @@ class FilterpyMirror:
         self.last_track: tuple[float, float] | None = None
         self.speeds: list[tuple[float, float, int]] = []
         self.imu_ref = self.next = self.fuse = None
+        self.belts, self.untravelled = (0.0, 0.0), np.zeros(2)
 
     def cycle(self, t: float, track: TrackSample, imu) -> None:
         self._odometry(track)
@@ -108,6 +109,7 @@ class FilterpyMirror:
 
     def _odometry(self, track: TrackSample) -> None:
         now = (track.right_position_m, track.left_position_m)
+        self.belts = (track.left_speed_mps, track.right_speed_mps)
         diff = track.right_speed_mps - track.left_speed_mps
         if not self.speeds:
             self.speeds.append((track.t_s, 0.0, 0))
@@ -138,6 +140,17 @@ class FilterpyMirror:
         self.kf.predict()
         self.phi, self.dist, self.turn, self.steps, self.t_flush = np.eye(N), 0.0, 0.0, 0, t
 
+    def _untravel(self, dth: float) -> None:
+        """The spinning belt's travel, kept aside until the spin ends (ekf._untravel)."""
+        x = self.kf.x[:, 0]
+        m = -dth / x[A]
+        vl, vr = self.belts
+        right, left = vr != 0.0 and (m > 0.0) == (vr > 0.0), vl != 0.0 and (m > 0.0) == (vl < 0.0)
+        if right != left:
+            body = np.array([x[K] * (-0.5 * m if right else 0.5 * m) - x[B] * m, -x[C] * m])
+            c, s = math.cos(x[TH]), math.sin(x[TH])
+            self.untravelled += np.array([[c, -s], [s, c]]) @ body
+
     def _speed_sum_at(self, t: float) -> tuple[float, int]:
         i = len(self.speeds) - 1
         while i > 0 and self.speeds[i][0] > t:
@@ -163,8 +176,10 @@ class FilterpyMirror:
                 self.disagree_since = ref[0]
             if imu.t_s - self.disagree_since <= self.spin_max_s:  # a spin: heading from the gyro
                 kf.x[TH, 0] += y / scale * (imu.t_s - ref[0])
+                self._untravel(y / scale * (imu.t_s - ref[0]))
                 return
             # the slip changed: grow a's (or the bias's) variance
+            self.untravelled = np.zeros(2)
             extra = y * y / self.gate - s
             P = kf.P.copy()
             if abs(delta) >= 0.05:
@@ -173,6 +188,9 @@ class FilterpyMirror:
                 P[BG, BG] += extra
             kf.P = P
         else:
+            if self.disagree_since is not None:  # the spin ended: its belt travel goes
+                kf.x[X:Y + 1, 0] += self.untravelled
+                self.untravelled = np.zeros(2)
             self.disagree_since = None
         kf.update(np.array([[imu.gyro_z_radps]]), lambda _x: h,
                   lambda v: np.array([[(1.0 + v[SG, 0]) * v[A, 0] * delta + v[BG, 0]]]),

@@ -350,6 +350,37 @@ def test_a_track_spinning_on_stones_turns_neither_the_heading_nor_the_model(turn
     assert off_heading > 2.0 and off_tread > 0.05, figures  # the stones do bite without it
 
 
+def test_a_track_spinning_on_a_stone_does_not_move_the_estimate_along_the_track(monkeypatch):
+    """The belt that spins counts travel the ground did not see: dead reckoning on a curve
+    (0.35/0.45 m/s, 12 s, no fixes), three sensor draws with a stone every 5 m (2 cm spins)
+    against the same draws without stones. With that travel taken off, the stones move the
+    end position by 1.2 cm in all (0.73, 0.21, 0.25); with the heading rule alone by 8.7 cm
+    (2.96, 3.30, 2.47)."""
+    from daemon.estimation import ekf
+
+    def end(frames: list[SensorFrame]) -> Pose:
+        est = make_estimator("filter", SCENARIO, CONFIG, 0.0, frames[0].truth.pose)
+        for f in frames:
+            pose = est.step(f.t_s, f.track, f.imu, None).pose
+        return pose
+
+    truth = record_truth(SCENARIO, lambda t: CrawlerSetpoint(left_mps=0.35, right_mps=0.45),
+                         12.0)
+    stony = SCENARIO.sensors.encoders.model_copy(update={
+        "stone_rate_per_m": 0.2, "stone_slip_m": 0.02, "stone_duration_s": 0.2})
+    moved = {True: 0.0, False: 0.0}
+    kept = ekf.VirtualModelFilter._untravel
+    for seed in (0, 1, 3):
+        clean = end(draw(truth, seed))
+        for rule in (True, False):
+            monkeypatch.setattr(ekf.VirtualModelFilter, "_untravel",
+                                kept if rule else lambda _self, _dth: None)
+            p = end(draw(truth, seed, encoders=stony))
+            moved[rule] += math.hypot(p.x_m - clean.x_m, p.y_m - clean.y_m)
+    assert moved[False] > 0.05, moved  # the stones do move a dead reckoning
+    assert moved[True] < 0.3 * moved[False], moved
+
+
 def _float_spell(frames: list[SensorFrame], start_s: float, end_s: float,
                  offset_m: tuple[float, float], said: bool = True) -> list[SensorFrame]:
     """An RTK receiver (fix type 6) in float (5) for fixes valid in [start_s, end_s): each

@@ -162,6 +162,7 @@ class VirtualModelFilter:
         self._imu_next: ImuSample | None = None  # came this cycle: P flushed in the next,
         self._imu_fuse: ImuSample | None = None  # ... and the gyro update in the one after
         self._corr = [0.0, 0.0, 0.0]
+        self._untravelled = [0.0, 0.0]  # a spin's belt travel, until it is known to be one
         rows = max(2, round(s.history_s / period_s))
         self._rows: deque[tuple[float, ...]] = deque(maxlen=rows)
         # (t_s, Σ (v_r − v_l), count) over the drives' samples by their time of validity, one
@@ -401,8 +402,11 @@ class VirtualModelFilter:
             if self._spinning(ref[0], imu.t_s):
                 self._heading_from_gyro(y / (1.0 + x[SG]) * (imu.t_s - ref[0]))
                 return
+            self._untravelled = [0.0, 0.0]  # not a spin: a new slip, learned below
             ph, s = self._inflate(delta, h, y * y / self._gate_gyro - s, r)
         else:
+            if self._disagree_since is not None:
+                self._spin_ended()
             self._disagree_since = None
         gain = ph / s
         for i, g in enumerate((gain * y).tolist()):
@@ -429,10 +433,45 @@ class VirtualModelFilter:
     def _heading_from_gyro(self, dth: float) -> None:
         """The interval's heading from the gyro instead of the belts (gyrodometry,
         Borenstein & Feng 1996): θ += ((z − b_g)/(1 + s_g) − a Δ̄) δt; the slip parameters
-        are kept."""
+        are kept; and the spinning belt's travel out of the position (_untravel)."""
         self.x[TH] += dth
         self._corr[2] += dth
         self.gyro_spins += 1
+        self._untravel(dth)
+
+    def _untravel(self, dth: float) -> None:
+        """The belts counted m = −δθ/a more difference than the gyro turned. A belt that
+        spins moves faster than the ground in its own direction of travel, so m > 0 is the
+        right belt driving forward or the left one driving backward (m < 0 the other way
+        round). Where one belt alone can be it (not in a pivot, where both can), its travel
+        the ground did not see is to come off the position: Δs̄ = ∓m/2 along the track,
+        Δ(v_r − v_l) = −m, through the model as in _predict. It is kept aside until the
+        disagreement ends within track_spin_max_s (_spin_ended): one that lasts longer was a
+        new slip, whose belt travel the ground did see."""
+        x = self.x
+        m = -dth / x[A]
+        vl, vr = self._speeds_now
+        right = vr != 0.0 and (m > 0.0) == (vr > 0.0)
+        left = vl != 0.0 and (m > 0.0) == (vl < 0.0)
+        if right == left:
+            return
+        mean = -0.5 * m if right else 0.5 * m
+        bx = x[K] * mean - x[B] * m
+        by = -x[C] * m
+        cs, sn = math.cos(x[TH]), math.sin(x[TH])
+        pending = self._untravelled
+        pending[0] += cs * bx - sn * by
+        pending[1] += sn * bx + cs * by
+
+    def _spin_ended(self) -> None:
+        """Gyro and belts agree again within the window: it was a spin; its travel goes."""
+        wx, wy = self._untravelled
+        x = self.x
+        x[X] += wx
+        x[Y] += wy
+        self._corr[0] += wx
+        self._corr[1] += wy
+        self._untravelled = [0.0, 0.0]
 
     def _speed_sum_at(self, t: float) -> tuple[float, int]:
         """Running sum of v_r − v_l, and the count of samples, up to time t."""
