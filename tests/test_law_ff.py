@@ -85,7 +85,7 @@ def test_the_heading_offset_keeps_the_virtual_centre_off_sideways_motion():
         rate = (a1 - a0) / dt + 0.5 * (d0.omega_radps + d1.omega_radps)
         worst_rate = max(worst_rate, abs(rate - 0.5 * (w0 + w1)))
         worst_slip = max(worst_slip, abs(MODEL.x_m * w1 - d1.speed_mps * math.sin(a1)))
-    assert worst_rate < 2e-3  # rad/s: the discretisation at 1 ms (1e-4 measured)
+    assert worst_rate < 2e-3  # rad/s: the discretisation at 1 ms (4.7e-4 measured)
     assert worst_slip < 1e-12  # m/s: 10s holds by construction
     first_order = [abs(a - alteration_and_rate(MODEL, d)[0]) for d, a, _ in cycles]
     assert max(first_order) > 1e-3  # and that is not eq. 10's α (at the turn's entry)
