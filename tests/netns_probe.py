@@ -28,6 +28,7 @@ from drivers.ports.samples import CrawlerSetpoint, GnssFix, ImuSample
 from tests.netns import MULTICAST_GROUP
 
 ENCODER = (4096, 20.0, 0.06)  # config/sensors.yaml's encoders, as the simulator uses them
+RECEIVE_WINDOW_S = 25.0
 
 
 def exchange(bus: can.BusABC, send: int, receive: int) -> dict:
@@ -35,7 +36,10 @@ def exchange(bus: can.BusABC, send: int, receive: int) -> dict:
     for k in range(send):
         bus.send(can.Message(arbitration_id=0x100 + k, data=bytes([k] * 8),
                              is_extended_id=False))
-    deadline = time.monotonic() + 5.0
+    # from "ready" on: the sender is a process started after it, whose start (Python and
+    # python-can imports) took over 5 s beside two busy loops and the other test worker;
+    # the wait ends as soon as the frames are in, and within the test's 30 s
+    deadline = time.monotonic() + RECEIVE_WINDOW_S
     while len(got) < receive and time.monotonic() < deadline:
         msg = bus.recv(0.1)
         if msg is not None and 0x100 <= msg.arbitration_id < 0x100 + receive:

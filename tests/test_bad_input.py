@@ -57,6 +57,11 @@ huge_or_special = st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e308,
 wild = st.one_of(any_float, huge_or_special, st.floats(-10.0, 10.0))
 
 
+#: Sample fields the estimator does not read: a garbage value there is no reason to refuse
+#: the sample (GnssFix.satellites goes to the ground station only).
+UNREAD = frozenset({"satellites"})
+
+
 def wild_sample(cls: type) -> st.SearchStrategy:
     """A port sample with every field, defaults included, drawn from `wild`."""
     return st.builds(cls, **{f.name: wild for f in dataclasses.fields(cls)})
@@ -333,7 +338,8 @@ def test_estimator_steps_through_nonfinite_huge_and_out_of_order_samples(inputs)
         assert all(map(math.isfinite, (pose.x_m, pose.y_m, pose.theta_rad))), estimate
     unusable = sum(1 for _, track, imu, fix in inputs for s in (track, imu, fix)
                    if s is not None and not all(map(math.isfinite, (getattr(s, f)
-                                                                  for f in s.__slots__))))
+                                                                  for f in s.__slots__
+                                                                  if f not in UNREAD))))
     assert est.inputs_rejected >= unusable
 
 

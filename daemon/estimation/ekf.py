@@ -679,7 +679,10 @@ def _usable_imu(s: ImuSample) -> bool:
 
 
 def _usable_fix(fix: GnssFix) -> bool:
-    return math.isfinite(fix.t_s) and _within(MAX_INPUT_DISTANCE_M, fix.east_m, fix.north_m) \
+    """Every field the filter reads in range (the fix type ranks a spell: garbage there is a
+    garbage fix); `satellites` is the ground station's only."""
+    return math.isfinite(fix.t_s) and math.isfinite(fix.fix_type) \
+        and _within(MAX_INPUT_DISTANCE_M, fix.east_m, fix.north_m) \
         and _within(MAX_INPUT_SPEED_MPS, fix.vel_east_mps, fix.vel_north_mps) \
         and 0.0 < fix.sigma_m <= MAX_INPUT_DISTANCE_M \
         and 0.0 < fix.sigma_vel_mps <= MAX_INPUT_SPEED_MPS
