@@ -359,10 +359,10 @@ def test_a_track_spinning_on_a_stone_does_not_move_the_estimate_along_the_track(
     from daemon.estimation import ekf
 
     def end(frames: list[SensorFrame]) -> Pose:
-        est = make_estimator("filter", SCENARIO, CONFIG, 0.0, frames[0].truth.pose)
-        for f in frames:
-            pose = est.step(f.t_s, f.track, f.imu, None).pose
-        return pose
+        last = []
+        replay([dataclasses.replace(f, fix=None) for f in frames],
+               each=lambda _f, e: last.append(e.pose))
+        return last[-1]
 
     truth = record_truth(SCENARIO, lambda t: CrawlerSetpoint(left_mps=0.35, right_mps=0.45),
                          12.0)

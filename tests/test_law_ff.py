@@ -63,12 +63,17 @@ def test_alpha_rate_fed_forward_tracks_the_kinematic_unicycle_to_a_millimetre(sc
     assert unicycle_run("proposed", scenario, gains=gains) > 2e-3
 
 
-def law_alterations(model: VirtualModel, scenario: str, dt: float) -> list[tuple]:
-    """(desired state, α, ω_ōd) of proposed-ff's cycles along a shipped path."""
+def designed_law() -> FeedForwardLaw:
+    """proposed-ff with the default design's gains."""
     from daemon.config.schema import FeedForwardSection
 
+    return FeedForwardLaw(FeedForwardSettings(FeedForwardSection().resolve().gains))
+
+
+def law_alterations(model: VirtualModel, scenario: str, dt: float) -> list[tuple]:
+    """(desired state, α, ω_ōd) of proposed-ff's cycles along a shipped path."""
     traj = load_scenario(config_dir() / "scenarios" / f"{scenario}.yaml").trajectory
-    law = FeedForwardLaw(FeedForwardSettings(FeedForwardSection().resolve().gains))
+    law = designed_law()
     steps = int((traj.end_s - traj.start_s) / dt)
     return [(d, *law.alteration(model, d))
             for d in (traj.at(traj.start_s + k * dt) for k in range(steps))]
@@ -145,10 +150,8 @@ def test_check_config_shows_the_designed_gains_and_their_dynamics(capsys):
 def test_one_cycle_with_a_non_finite_model_leaves_no_trace_in_the_heading_offset():
     """10e carries α from cycle to cycle: a NaN in it would stay there for good. After one
     cycle with a NaN x_ō, the next cycle's α is the one a fresh start takes (eq. 10's α*)."""
-    from daemon.config.schema import FeedForwardSection
-
     traj = load_scenario(config_dir() / "scenarios" / "tight_turn.yaml").trajectory
-    law = FeedForwardLaw(FeedForwardSettings(FeedForwardSection().resolve().gains))
+    law = designed_law()
     for k in range(100):
         law.alteration(MODEL, traj.at(7.0 + 0.001 * k))
     law.alteration(VirtualModel(math.nan, -0.01, 0.55), traj.at(7.1))
