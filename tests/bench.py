@@ -235,26 +235,48 @@ def loop_cross_process(config_path: Path, folder: Path) -> dict[str, object]:
     return loop_figures(load_config(daemon_cfg), s, "cross_process_")
 
 
-def reload_under_load() -> dict[str, float]:
+def reload_under_load() -> dict[str, object]:
     """Live reloads every 20 ms in 1.5 s blocks between 0.5 s quiet ones, 36 s of the demo
     (tests/reload_load.py): how often the reloading blocks stall (miss one or more
     deadlines) against the quiet blocks of the same run. The quiet blocks' stalls are few
-    (a handful in 9,000 cycles), so the ratio's noise is the count's; the lateness p99 of the
-    two, beside it, rests on every cycle."""
+    (a handful in 9,000 cycles, often none), so the ratio's noise is the count's: its 95 %
+    interval is given beside it; the lateness p99 of the two rests on every cycle."""
     figures = run_reloads(duration_s=36.0, every_s=0.020, block_s=1.5, quiet_s=0.5)
     loud, quiet = figures["stall_rate_reloading_blocks"], figures["stall_rate_quiet_blocks"]
     late_loud = figures["lateness_p99_us_reloading_blocks"]
     late_quiet = figures["lateness_p99_us_quiet_blocks"]
+    stalls = (round(loud * figures["cycles_reloading_blocks"]),
+              round(quiet * figures["cycles_quiet_blocks"]))
     return {"reload_stall_rate_reloading": loud, "reload_stall_rate_quiet": quiet,
             "reload_stall_ratio": round(loud / quiet, 3) if quiet else
             (1.0 if loud == 0 else math.inf),
-            "reload_stalls_quiet_blocks": round(quiet * figures["cycles_quiet_blocks"]),
+            "reload_stall_ratio_ci95": rate_ratio_interval(
+                *stalls, figures["cycles_reloading_blocks"], figures["cycles_quiet_blocks"]),
+            "reload_stalls_reloading_blocks": stalls[0],
+            "reload_stalls_quiet_blocks": stalls[1],
             "reload_lateness_p99_us_reloading": late_loud,
             "reload_lateness_p99_us_quiet": late_quiet,
             "reload_lateness_p99_ratio": round(late_loud / late_quiet, 3) if late_quiet else
             math.inf,
             "reload_apply_cpu_max_us": figures["apply_cpu_max_us"],
             "reloads_applied": figures["reloads_applied"]}
+
+
+def rate_ratio_interval(k1: int, k2: int, n1: int, n2: int) -> list[float]:
+    """95 % interval of the ratio of two Poisson rates, k1 in n1 over k2 in n2: given
+    k1 + k2 events, k1 is binomial with p = ρ n1 / (ρ n1 + n2); Clopper–Pearson on p,
+    mapped to ρ. [0, inf] when there is no event at all."""
+    from scipy.stats import beta
+
+    k = k1 + k2
+    lo = beta.ppf(0.025, k1, k2 + 1) if k1 > 0 else 0.0
+    hi = beta.ppf(0.975, k1 + 1, k2) if k2 > 0 else 1.0
+
+    def ratio(p: float) -> float:
+        return math.inf if p >= 1.0 else p / (1.0 - p) * n2 / n1
+
+    return [0.0, math.inf] if k == 0 else [round(float(ratio(lo)), 3),
+                                            round(float(ratio(hi)), 3)]
 
 
 def gcs_attached() -> dict[str, object]:

@@ -227,7 +227,7 @@ def _run(folder: Path, duration_s: float, every_s: float, block_s: float, quiet_
     old_hup = signal.signal(signal.SIGHUP, on_sighup)
     try:
         reloader.start()
-        reloader.checker.load(path)  # the checker process is up (its imports take seconds)
+        reloader.checker.plan(path)  # the checker process is up (its imports take seconds)
         daemon.bring_up()
         daemon.wait_for_sensors()
         timer = threading.Timer(duration_s, daemon.stop_requested.set)

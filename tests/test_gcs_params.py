@@ -62,7 +62,7 @@ def test_a_live_gain_is_planned_for_the_loop_and_echoed(bench) -> None:
     echo = param_set(b, "GAIN_KX", 1.5)
     assert echo.param_value == 1.5
     (plan, new), = plans
-    assert [c.line() for c in plan.changes] == ["reload: controller.gains.kx 1.0 → 1.5"]
+    assert plan.line() == "reload: controller.gains.kx 1.0 → 1.5"
     controller = VirtualRobotController(load_config().controller.gains.resolve())
     controller.retune(plan.tuning["controller"])  # what ControlLoop.retune does with it
     assert controller.law.gains.kx == 1.5

@@ -60,18 +60,17 @@ NEW_GAINS_EDIT = {"kx: 1.0 ": "kx: 4.0 ", "ky: 1.0\n": "ky: 3.0\n", "ktheta: 0.8
 
 
 # -- the decision ------------------------------------------------------------------------
-def test_gain_limit_and_filter_changes_are_one_plan_with_a_line_per_key(tmp_path):
+def test_gain_limit_and_filter_changes_are_one_plan_with_one_line_naming_each_key(tmp_path):
     old = load_config(write_config(tmp_path / "a.yaml"))
     new = load_config(write_config(tmp_path / "b.yaml", **NEW_GAINS_EDIT,
                                    **{"max_accel_mps2: 3.0": "max_accel_mps2: 2.0",
                                       "gate_probability: 0.999": "gate_probability: 0.99"}))
     plan = plan_reload(old, new)
     assert isinstance(plan, Plan)
-    assert [c.line() for c in plan.changes] == [
-        "reload: controller.gains.kx 1.0 → 4.0", "reload: controller.gains.ky 1.0 → 3.0",
-        "reload: controller.gains.ktheta 0.81 → 2.0",
-        "reload: limits.max_accel_mps2 3.0 → 2.0",
-        "reload: estimator.filter.gate_probability 0.999 → 0.99"]
+    assert plan.line() == (
+        "reload: controller.gains.kx 1.0 → 4.0, controller.gains.ky 1.0 → 3.0, "
+        "controller.gains.ktheta 0.81 → 2.0, limits.max_accel_mps2 3.0 → 2.0, "
+        "estimator.filter.gate_probability 0.999 → 0.99")
     assert set(plan.tuning) == {"controller", "limits", "estimator"}  # one retune each
 
 
@@ -388,8 +387,8 @@ def test_new_gains_act_from_the_cycle_after_acceptance(scripted):
     assert len(after) == 50 and all(after)
     assert not any(_acting(run, run["old"], i + 1, i + 51))  # which commands something else
     assert [line for line in run["log"] if line.startswith("reload: controller")] == [
-        "reload: controller.gains.kx 1.0 → 4.0", "reload: controller.gains.ky 1.0 → 3.0",
-        "reload: controller.gains.ktheta 0.81 → 2.0"]
+        "reload: controller.gains.kx 1.0 → 4.0, controller.gains.ky 1.0 → 3.0, "
+        "controller.gains.ktheta 0.81 → 2.0"]
 
 
 def test_a_locked_key_and_a_bad_value_are_refused_and_the_old_gains_keep_acting(scripted):
@@ -427,7 +426,7 @@ def test_hundreds_of_reloads_in_a_real_time_run_are_each_applied_and_logged():
     print(figures)
     assert figures["failure"] is None
     assert figures["reloads_applied"] >= 200 and figures["reloads_refused"] == 0
-    assert figures["reload_log_lines"] == 3 * figures["reloads_applied"]
+    assert figures["reload_log_lines"] == figures["reloads_applied"]
 
 
 def test_crawlerd_run_reloads_on_sighup_and_restores_the_handler_after(tmp_path):

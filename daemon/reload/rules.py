@@ -34,6 +34,10 @@ class _Absent:
     def __repr__(self) -> str:
         return "(absent)"
 
+    def __reduce__(self) -> str:
+        """Unpickled as the one ABSENT (plans come pickled from daemon/reload/checker.py)."""
+        return "ABSENT"
+
 
 ABSENT = _Absent()
 
@@ -59,9 +63,9 @@ class Change:
     old: object
     new: object
 
-    def line(self) -> str:
-        """One journald line per applied key: `reload: controller.gains.kx 1.0 → 1.5`."""
-        return f"reload: {self.key} {self.old!r} → {self.new!r}"
+    def text(self) -> str:
+        """`controller.gains.kx 1.0 → 1.5`"""
+        return f"{self.key} {self.old!r} → {self.new!r}"
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,6 +89,15 @@ class Plan:
     def apply(self, loop: ControlLoop) -> None:
         """On the loop thread, between two cycles: each component's retune, O(1)."""
         loop.retune(**self.tuning)
+
+    def line(self) -> str:
+        """The journald line of an applied reload, every changed key old → new:
+        `reload: controller.gains.kx 1.0 → 1.5, controller.gains.ky 1.0 → 1.4`. One line per
+        reload, not per key: each record is a handler's write, and on the reload thread the
+        GIL taken back after each write delayed the loop (lateness p99 of the reloading
+        blocks 1.4–2.6 × the quiet ones' with three lines, 1.0–1.2 × with one;
+        `python -m tests.reload_load`)."""
+        return "reload: " + ", ".join(c.text() for c in self.changes)
 
 
 def _within_drive_guard(started: CrawlerdConfig, new: CrawlerdConfig) -> str | None:

@@ -1,19 +1,17 @@
-"""SIGHUP → re-read the config file, validate and plan off the loop thread, hand the plan to
-the loop, which applies it at the next cycle boundary (daemon/reload/rules.py decides what may
-change).
+"""SIGHUP → re-read the config file, validate and plan it off the loop's interpreter, hand the
+plan to the loop, which applies it at the next cycle boundary (daemon/reload/rules.py decides
+what may change).
 
 Three parties:
-- a child process (daemon/reload/checker.py) reads and validates the file on request: the
-  YAML parse and pydantic run there, never holding this process's GIL, which the loop
-  needs every period (in-process, a parse held it for milliseconds at a time). It runs
-  at low priority (its module doc), so on a busy machine it does not take CPU from the
-  loop either;
-- the reload thread of this process waits for SIGHUP, asks the child, plans the reload
-  (about 0.15 ms of Python: the child's JSON back into the config model, 30 µs; a diff of
-  the changed sections' dumps; their conversion, the filter's 15 µs) and offers the
-  plan in the single-slot TuningSlot. That work starts just after a cycle ended
-  (TuningSlot.wait_for_boundary), and so do the log lines (the loop applies the plan there),
-  so both run while the loop sleeps;
+- a child process (daemon/reload/checker.py) reads, validates and plans the file against
+  the settings running, on request: the YAML parse, pydantic and the diff run there, never
+  holding this process's GIL, which the loop needs every period. It runs at low priority
+  (its module doc), so on a busy machine it does not take CPU from the loop either;
+- the reload thread of this process waits for SIGHUP, asks the child, and loads its
+  answer (a pickle of the plan, ~25 µs) just after a cycle ended
+  (TuningSlot.wait_for_boundary), while the loop sleeps; it offers the plan in the
+  single-slot TuningSlot, and once the loop took it, tells the child that its settings run
+  and writes the log lines;
 - the loop thread calls `TuningSlot.apply` between cycles: a check of an empty deque, or the
   plan's retunes, O(1). The log lines (one per changed key, old → new) come from the reload
   thread, once the loop has taken the plan.
@@ -32,7 +30,7 @@ from typing import TYPE_CHECKING
 from daemon.config.schema import CrawlerdConfig
 from daemon.config.yamlconf import ConfigError
 from daemon.reload.checker import ConfigChecker
-from daemon.reload.rules import Plan, Refused, plan_reload
+from daemon.reload.rules import Plan, Refused
 
 if TYPE_CHECKING:
     from daemon.runtime.loop import ControlLoop
@@ -108,9 +106,9 @@ class Reloader:
 
     def __init__(self, path: Path, started: CrawlerdConfig, slot: TuningSlot) -> None:
         self.path = path
-        self.started = self.running = started
         self.slot = slot
-        self.checker = ConfigChecker(idle_only=started.loop.realtime_priority == 0)
+        self.checker = ConfigChecker(started.model_dump_json(),
+                                     idle_only=started.loop.realtime_priority == 0)
         self.accepted = self.refused = self.unchanged = 0
         self.last_applied_s: float | None = None
         # (answer from the checker, applied by the loop, logged) of the last accepted
@@ -132,6 +130,12 @@ class Reloader:
         self._wake.set()
 
     @property
+    def running(self) -> CrawlerdConfig:
+        """The settings running (validated on each call: for tests and tools; the reload
+        path keeps them as the checker's JSON text)."""
+        return CrawlerdConfig.model_validate_json(self.checker.running)
+
+    @property
     def completed(self) -> int:
         return self.accepted + self.refused + self.unchanged
 
@@ -142,14 +146,16 @@ class Reloader:
 
     def reload(self) -> Plan | Refused:
         """One reload: load, plan, offer, wait for the loop to apply, log."""
-        try:
-            answer = self.checker.ask(self.path)
+        def boundary() -> None:
             self.slot.wait_for_boundary(0.05)
-            new = self.checker.parse(answer)
+
+        boundary()
+        try:
+            answer = self.checker.ask(self.path, pace=boundary)
         except ConfigError as exc:
             outcome: Plan | Refused = Refused(tuple(str(exc).splitlines()))
         else:
-            outcome = plan_reload(self.running, new, self.started)
+            outcome = self.checker.outcome(answer)
         answered = time.monotonic()
         if isinstance(outcome, Refused):
             for line in outcome.lines():
@@ -165,10 +171,9 @@ class Reloader:
         while not pending.done.wait(0.5):
             if self._closed and self.slot.withdraw() is pending:
                 return Refused(("stopped before the loop took the new settings",))
-        self.running = new
+        self.checker.commit()
         self.last_applied_s = pending.applied_s
-        for change in outcome.changes:
-            log.info("%s", change.line())
+        log.info("%s", outcome.line())
         self.last_times = (answered, pending.applied_s or answered, time.monotonic())
         self._count("accepted")
         return outcome
