@@ -104,6 +104,34 @@ def sim_realtime_factor(repeats: int = 3) -> dict[str, float]:
             "sim_60s_rms_position_error_m": round(result.rms_position_error_m, 5)}
 
 
+LOCKSTEP_SEEDS = (0, 1, 2, 3, 4)
+
+
+def lockstep_estimated(seeds: tuple[int, ...] = LOCKSTEP_SEEDS) -> dict[str, object]:
+    """The demo's baseline: the same 60 s scenario in lockstep with the estimator on the same
+    sensors (the default preset), one run per noise seed. The demo tracks on estimates: the
+    truth-fed lockstep figure beside it (`sim_60s_rms_position_error_m`) lacks the
+    estimator's own error, so the real-time cost is the demo over this one's median."""
+    config = load_config()
+    scenario = sixty_second_scenario()
+    rms = sorted(run(scenario.with_sensors(scenario.sensors.model_copy(update={"seed": seed})),
+                     "proposed", config, state="estimated").rms_position_error_m
+                 for seed in seeds)
+    return {"sim_60s_estimated_rms_position_error_m": [round(v, 5) for v in
+                                                       (rms[0], rms[len(rms) // 2], rms[-1])]}
+
+
+def tracking_ratios(results: dict[str, object]) -> dict[str, float]:
+    """The real-time demo's RMS over the lockstep runs': the estimated ones' median (like for
+    like: what real time costs) and the truth-fed one (real time and the estimator)."""
+    demo = results["demo_60s_rms_position_error_m"]
+    low, median, high = results["sim_60s_estimated_rms_position_error_m"]
+    return {"demo_tracking_ratio": round(demo / median, 3),
+            "demo_tracking_ratio_seed_range": [round(demo / high, 3), round(demo / low, 3)],
+            "demo_tracking_ratio_to_truth": round(demo / results["sim_60s_rms_position_error_m"],
+                                                  3)}
+
+
 def two_hundred_waypoints() -> Mission:
     """A seeded random walk of 200 waypoints, legs 1-5 m, turns up to ±100°: blended
     corners and pivots both, 0.5 m/s."""
@@ -302,6 +330,8 @@ def main() -> None:
         results.update(loop_vehicle_process(config_path, folder))
         results.update(loop_cross_process(config_path, folder))
         results.update(sweep_scaling(folder))
+    results.update(lockstep_estimated())
+    results.update(tracking_ratios(results))
     results.update(reload_under_load())
     results.update(gcs_attached())
     results["bench_wall_s"] = round(time.perf_counter() - started, 1)
