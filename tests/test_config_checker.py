@@ -59,6 +59,10 @@ def test_plans_diff_against_the_committed_settings_also_in_a_restarted_child(tmp
         checker.kill()
         back = checker.plan(DEFAULT)  # a fresh child, planning against kx 4.0
         assert back.changes == (Change("controller.gains.kx", 4.0, 1.0),)
+        os.kill(checker.proc.pid, signal.SIGKILL)  # the child dies before the commit ...
+        checker.proc.wait()
+        checker.commit()  # ... which still holds here, and is handed to its successor
+        assert checker.plan(DEFAULT) == Plan((), {})
     finally:
         checker.close()
 

@@ -78,7 +78,7 @@ class ConfigChecker:
                if k not in ("NOTIFY_SOCKET", "WATCHDOG_USEC", "WATCHDOG_PID")}
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "daemon.reload.checker", self.policy],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0, env=env)
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
         self._send({"started": self.started, "running": self.running})
 
     def plan(self, path: Path) -> Plan | Refused:
@@ -132,12 +132,20 @@ class ConfigChecker:
         """The loop applied the last plan: its settings run, here and in the child."""
         assert self._proposed is not None
         self.running = self._proposed
-        with contextlib.suppress(OSError):  # a dead child is restarted with `running`
-            self._send({"commit": True})
+        proc = self.proc
+        if proc is None:  # closed meanwhile (the daemon stopping): a new child gets `running`
+            return
+        with contextlib.suppress(OSError, ValueError):  # it ended: the same
+            self._send({"commit": True}, proc)
 
-    def _send(self, request: dict[str, object]) -> None:
-        assert self.proc is not None and self.proc.stdin is not None
-        self.proc.stdin.write(json.dumps(request).encode() + b"\n")
+    def _send(self, request: dict[str, object], proc: subprocess.Popen[bytes] | None = None
+              ) -> None:
+        """One request line. Buffered and flushed: a raw write of the settings (kilobytes)
+        could end part-way when a signal (SIGHUP) interrupts it, and split the line."""
+        proc = proc or self.proc
+        assert proc is not None and proc.stdin is not None
+        proc.stdin.write(json.dumps(request).encode() + b"\n")
+        proc.stdin.flush()
 
     def _paced(self, pace: Callable[[], None], deadline: float) -> None:
         """Until the child's answer is there or the deadline passed, one look per `pace`."""
