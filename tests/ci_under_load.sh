@@ -2,7 +2,8 @@
 # CI as a shared machine runs it (issue 12): N fresh clones of one commit, each running
 # .ci/run (`make test`) one after the other, with two CPU-bound processes beside all of them.
 # Prints one line per run (exit status, minutes) and exits 1 if any run failed or took over
-# the 20-minute limit. Each run's log is kept in the folder.
+# the 20-minute limit. Each run's log is kept in the folder; its clone (with its venv, about
+# 4.6 GB) is removed once the run ended, so five runs do not fill the disk.
 #
 #   bash tests/ci_under_load.sh [RUNS (5)] [REV (HEAD)] [FOLDER (/tmp/crawlerd-ci-load)]
 set -uo pipefail
@@ -27,6 +28,7 @@ for i in $(seq 1 "$RUNS"); do
     (cd "$clone" && CI=true bash .ci/run >"$FOLDER/run$i.log" 2>&1)
     status=$?
     took=$(( $(date +%s) - start ))
+    rm -rf "$clone"
     verdict=ok
     if (( status != 0 )); then verdict=FAILED; failed=1; fi
     if (( took > LIMIT_S )); then verdict="$verdict, OVER ${LIMIT_S} s"; failed=1; fi
