@@ -81,15 +81,16 @@ class ConfigChecker:
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
         self._send({"started": self.started, "running": self.running})
 
-    def plan(self, path: Path) -> Plan | Refused:
-        """The plan for `path` against the settings running, or why it is refused."""
+    def plan(self, path: Path, pace: Callable[[], None] | None = None) -> Plan | Refused:
+        """The plan for `path` against the settings running, or why it is refused
+        (`pace`: as `ask`'s)."""
         from daemon.config.yamlconf import ConfigError
         from daemon.reload.rules import Refused
 
         try:
-            return self.outcome(self.ask(path))
+            return self.outcome(self.ask(path, pace))
         except ConfigError as exc:
-            return Refused(tuple(str(exc).splitlines()))
+            return Refused.of(exc)
 
     def ask(self, path: Path, pace: Callable[[], None] | None = None) -> bytes:
         """The child's answer frame for `path` (this thread waits, without the GIL);
@@ -219,7 +220,7 @@ class _Planner:
         try:
             new = load_config(Path(path))
         except ConfigError as exc:
-            return Refused(tuple(str(exc).splitlines())), None
+            return Refused.of(exc), None
         self.proposed = new
         return plan_reload(self.running, new, self.started), new.model_dump_json()
 

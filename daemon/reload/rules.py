@@ -74,6 +74,11 @@ class Refused:
 
     reasons: tuple[str, ...]
 
+    @staticmethod
+    def of(error: Exception) -> Refused:
+        """A file's validation error (ConfigError: file, line, key), one reason per line."""
+        return Refused(tuple(str(error).splitlines()))
+
     def lines(self) -> tuple[str, ...]:
         return tuple(f"reload refused, old settings kept: {r}" for r in self.reasons)
 

@@ -13,8 +13,8 @@ Three parties:
   single-slot TuningSlot, and once the loop took it, tells the child that its settings run
   and writes the log lines;
 - the loop thread calls `TuningSlot.apply` between cycles: a check of an empty deque, or the
-  plan's retunes, O(1). The log lines (one per changed key, old → new) come from the reload
-  thread, once the loop has taken the plan.
+  plan's retunes, O(1). The log line (one per reload, every changed key old → new) comes
+  from the reload thread, once the loop has taken the plan.
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from daemon.config.schema import CrawlerdConfig
-from daemon.config.yamlconf import ConfigError
 from daemon.reload.checker import ConfigChecker
 from daemon.reload.rules import Plan, Refused
 
@@ -150,12 +149,7 @@ class Reloader:
             self.slot.wait_for_boundary(0.05)
 
         boundary()
-        try:
-            answer = self.checker.ask(self.path, pace=boundary)
-        except ConfigError as exc:
-            outcome: Plan | Refused = Refused(tuple(str(exc).splitlines()))
-        else:
-            outcome = self.checker.outcome(answer)
+        outcome = self.checker.plan(self.path, pace=boundary)
         answered = time.monotonic()
         if isinstance(outcome, Refused):
             for line in outcome.lines():
