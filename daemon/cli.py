@@ -14,6 +14,8 @@ from pathlib import Path
 
 from daemon import exit_codes
 from daemon.config.yamlconf import ConfigError
+from daemon.runtime.timebase import add_argument as add_time_dilation
+from daemon.runtime.timebase import simulated_bus
 from daemon.service.logs import setup_logging
 
 COMMAND_GROUP = "crawlerd.commands"  # entry points: callables that add a subparser
@@ -31,15 +33,25 @@ def _run(args: argparse.Namespace) -> int:
 
     setup_logging()
     config = load_config(args.config)
+    world = args.timebase
+    if world.dilation != 1.0:
+        if not simulated_bus(config.can.interface, config.can.channel):
+            raise ConfigError(f"--time-dilation {world.dilation:g}: the CAN bus "
+                              f"{config.can.interface} {config.can.channel} may be a real "
+                              "vehicle's, whose drives keep real time")
+        logging.getLogger("crawlerd").warning(
+            "time dilation %g: world time runs %g times slower than real time (a simulated "
+            "vehicle only)", world.dilation, world.dilation)
     trajectory = load_trajectory(resolve_config_path(config.trajectory.scenario, args.config))
     t = config.telemetry
     telemetry = open_telemetry(t, resolve_config_path(t.path, args.config) if t.path else None,
                                resolve_config_path(t.can_log, args.config) if t.can_log else None,
                                config.can.bus_kwargs())
-    daemon = Daemon(config, trajectory, telemetry=telemetry, config_dir=args.config.parent)
+    daemon = Daemon(config, trajectory, world.clock, telemetry=telemetry,
+                    config_dir=args.config.parent, sleep=world.sleep)
     notify = SdNotify()  # a no-op unless systemd set $NOTIFY_SOCKET
     try:
-        serve(daemon, notify, args.duration,
+        serve(daemon, notify, args.duration and world.real_s(args.duration),
               reloader=Reloader(args.config, config, daemon.tuning))
     except StartError as exc:
         logging.getLogger("crawlerd").error("%s", exc)
@@ -118,6 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--config", type=Path, required=True, metavar="FILE",
                      help="vehicle config (config/vehicle.example.yaml, config/hil.yaml)")
     run.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    add_time_dilation(run)
     run.add_argument("--json", type=Path, metavar="FILE",
                      help="write loop statistics, frame counters and start_s (when tracking "
                           "began, on time.monotonic) here")

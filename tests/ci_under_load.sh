@@ -1,17 +1,19 @@
 #!/usr/bin/env bash
 # CI as a shared machine runs it (issue 12): N fresh clones of one commit, each running
-# .ci/run (`make test`) one after the other, with two CPU-bound processes beside all of them.
+# .ci/run (`make test`), or `make TARGET` (`hil`), one after the other, with two CPU-bound
+# processes beside all of them.
 # Prints one line per run (exit status, minutes) and exits 1 if any run failed or took over
 # the 20-minute limit. Each run's log is kept in the folder; its clone (with its venv, about
 # 4.6 GB) is removed once the run ended, so five runs do not fill the disk.
 #
-#   bash tests/ci_under_load.sh [RUNS (5)] [REV (HEAD)] [FOLDER (/tmp/crawlerd-ci-load)]
+#   bash tests/ci_under_load.sh [RUNS (5)] [REV (HEAD)] [FOLDER (/tmp/crawlerd-ci-load)] [TARGET]
 set -uo pipefail
 
 RUNS=${1:-5}
 REPO=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 REV=$(git -C "$REPO" rev-parse "${2:-HEAD}")
 FOLDER=${3:-/tmp/crawlerd-ci-load}
+TARGET=${4:-}
 LIMIT_S=1200
 
 mkdir -p "$FOLDER"
@@ -25,7 +27,11 @@ for i in $(seq 1 "$RUNS"); do
     rm -rf "$clone"
     git clone -q "$REPO" "$clone" && git -C "$clone" checkout -q "$REV"
     start=$(date +%s)
-    (cd "$clone" && CI=true bash .ci/run >"$FOLDER/run$i.log" 2>&1)
+    if [[ -n $TARGET ]]; then
+        (cd "$clone" && CI=true make "$TARGET" >"$FOLDER/run$i.log" 2>&1)
+    else
+        (cd "$clone" && CI=true bash .ci/run >"$FOLDER/run$i.log" 2>&1)
+    fi
     status=$?
     took=$(( $(date +%s) - start ))
     rm -rf "$clone"

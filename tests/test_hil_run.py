@@ -4,7 +4,7 @@ tests/hil/hil_scenario.py tracks the HIL scenario, then kills the daemon with SI
 mid-run; the simulated drives' heartbeat consumers must stop the tracks within the
 configured timeout plus the quick-stop ramp. Two transports:
 
-- SocketCAN vcan0, in a VM (virtme-ng, TCG) where the host kernel has no CAN: ~3 min (the
+- SocketCAN vcan0, in a VM (virtme-ng, TCG) where the host kernel has no CAN: ~4 min (the
   plant's numba cache comes from `make hil-setup`). Skipped with the fix when no VM is
   provisioned; fails instead when CI is set.
 - python-can udp_multicast inside a loopback-only network namespace (tests/netns.py), on
@@ -75,26 +75,26 @@ def vcan_somewhere() -> None:
     require_vcan_somewhere()
 
 
-# Known and expected, printed in every run (pytest -rs): the emulated (TCG) guest cannot
-# keep the HIL's 50 Hz loop and 100 Hz simulator. Measured at 473396b (`make hil`, the host
-# loaded by two other jobs): the daemon in the guest ran 326 cycles in 13 s, 259 deadlines
-# missed, cycle compute p50 249 ms, and stopped on tracking_error (0.50 m); earlier runs saw
-# its simulator lose 44 % of real time (truth frozen_s 9.8 s of 22 s). Issue 12 item 1 (a
-# declared time dilation for the guest's world, deadlines scaled with it) is not built. The
-# host namespace run below covers the same processes on the shipped deadlines meanwhile.
-TCG_SIM_BEHIND = ("the TCG guest cannot keep the HIL's 50 Hz loop (cycle compute p50 249 ms "
-                  "there); its time dilation is not built (issue 12 item 1)")
-
-
-@pytest.mark.skip(reason=TCG_SIM_BEHIND)
 def test_hil_run_on_vcan0_tracks_stops_cleanly_and_stops_on_its_own_after_kill_9(
     vcan_somewhere: None, tmp_path: Path
 ) -> None:
+    """In the emulated guest the world runs at run_in_vm.GUEST_TIME_DILATION, so the host
+    namespace run's bounds hold there too: the simulator keeps world time."""
     result = run_in_vm.run([*SCENARIO, "--out", str(tmp_path)], tmp_path, timeout_s=TIMEOUT_S,
                            cwd=REPO)
     print(run_in_vm.report(result))
     assert result.status == 0, run_in_vm.explain(result, TIMEOUT_S, 180)
-    assert_hil_summary(last_json(tmp_path / "stdout.log"), tmp_path / "can.log")
+    summary = last_json(tmp_path / "stdout.log")
+    assert_hil_summary(summary, tmp_path / "can.log")
+    assert_kept_time(summary)
+
+
+def assert_kept_time(summary: dict) -> None:
+    """The simulator kept its world's time, and so the error against the trajectory in time
+    means what it says: 0.3 m (lockstep evaluation of the config: 1.1 cm; live on this
+    shared 2-core host: 0.5-17 cm, the EKF drifting when the host is loaded)."""
+    assert summary["sim_frozen_s"] < 0.5
+    assert summary["rms_position_error_m"] <= 0.3
 
 
 def multicast_configs(folder: Path) -> tuple[Path, Path]:
@@ -114,9 +114,7 @@ def multicast_configs(folder: Path) -> tuple[Path, Path]:
 
 def test_hil_run_across_processes_on_the_host_in_a_loopback_only_namespace(tmp_path: Path
                                                                            ) -> None:
-    """The same run where the simulator keeps real time, so the error against the
-    trajectory in time is checked too: 0.3 m (lockstep evaluation of the config: 1.1 cm;
-    live on this shared 2-core host: 0.5-17 cm, the EKF drifting when the host is loaded)."""
+    """The same run on the host, in real time (the shipped HIL config's deadlines)."""
     config, sim_config = multicast_configs(tmp_path)
     cmd = [*SCENARIO, "--out", str(tmp_path), "--config", str(config), "--sim-config",
            str(sim_config), "--max-rms", "0.3"]
@@ -130,5 +128,4 @@ def test_hil_run_across_processes_on_the_host_in_a_loopback_only_namespace(tmp_p
     assert done.returncode == 0, done.stdout + done.stderr
     summary = json.loads(done.stdout.splitlines()[-1])
     assert_hil_summary(summary, tmp_path / "can.log")
-    assert summary["rms_position_error_m"] <= 0.3
-    assert summary["sim_frozen_s"] < 0.5  # the simulator kept real time
+    assert_kept_time(summary)

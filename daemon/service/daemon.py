@@ -65,13 +65,16 @@ class Daemon:
     def __init__(self, config: CrawlerdConfig, trajectory: SplineTrajectory | PathTrajectory,
                  clock: Callable[[], float] = time.monotonic,
                  bus: can.BusABC | None = None, telemetry: TelemetryLog | None = None,
-                 config_dir: Path = Path()) -> None:
+                 config_dir: Path = Path(),
+                 sleep: Callable[[float], None] = time.sleep) -> None:
         """Every part is built here, before a drive is enabled (daemon/service/assembly.py):
-        what fails to build fails before the vehicle can move."""
+        what fails to build fails before the vehicle can move. `clock` and `sleep` are the
+        run's timebase (daemon/runtime/timebase.py): the loop's ticks sleep on `sleep`."""
         self.config = config
         self.telemetry = telemetry
         self.trajectory = trajectory
         self.clock = clock
+        self.sleep = sleep
         self.controller = assembly.build_control(config, trajectory)
         self.bus = bus or open_can_bus(**config.can.bus_kwargs())
         self.stats = LoopStats(config.loop.period_s)
@@ -240,7 +243,7 @@ class Daemon:
         try:
             with realtime(c.loop.realtime_priority, c.loop.lock_memory), \
                     SlackCollector(self.clock()) as self.gc_slack:
-                run_fixed_rate(loop, Ticker(self.config.loop.period_s, self.clock),
+                run_fixed_rate(loop, Ticker(self.config.loop.period_s, self.clock, self.sleep),
                                self.stop_requested.is_set, each_cycle, self.clock,
                                self.gc_slack)
                 self.loop_cpu_s = time.thread_time() - cpu_started
@@ -261,7 +264,7 @@ class Daemon:
         disable comes next, and the drives' consumer heartbeat backs it."""
         c = self.config
         period = c.loop.period_s
-        ticker = Ticker(period, self.clock)
+        ticker = Ticker(period, self.clock, self.sleep)
         setpoint = last
         while setpoint.right_mps != 0.0 or setpoint.left_mps != 0.0:
             now, _, _ = ticker.wait()
@@ -287,7 +290,7 @@ class Daemon:
         AT_REST_MPS or SETTLE_TIMEOUT_S passed (a drive that stopped reporting is not
         waited for past it). Never raises: the disable comes next whatever happens here."""
         period = self.config.loop.period_s
-        ticker = Ticker(period, self.clock)
+        ticker = Ticker(period, self.clock, self.sleep)
         deadline = self.clock() + SETTLE_TIMEOUT_S
         try:
             while True:

@@ -6,6 +6,7 @@ process) and `demo` (daemon and simulated vehicle together in real time)."""
 from __future__ import annotations
 
 import argparse
+import logging
 from pathlib import Path
 
 from daemon.config.paths import config_dir
@@ -13,7 +14,11 @@ from daemon.config.schema import load_config
 from daemon.config.yamlconf import ConfigError
 from daemon.core.controllers import CONTROLLER_NAMES
 from daemon.estimation.interface import ESTIMATORS
+from daemon.runtime.timebase import add_argument as add_time_dilation
+from daemon.runtime.timebase import simulated_bus
 from daemon.service.logs import setup_logging
+
+log = logging.getLogger("crawlerd.sim")
 
 Subparsers = argparse._SubParsersAction  # what add_subparsers() returns
 
@@ -57,7 +62,16 @@ def _sim(args: argparse.Namespace) -> int:
     from sim.commands.sim_process import run_sim
 
     setup_logging()
-    return run_sim(load_sim_config(args.config), args.scenario, truth_path=args.truth)
+    section, world = load_sim_config(args.config), args.timebase
+    if world.dilation != 1.0:
+        if not simulated_bus(section.can.interface, section.can.channel):
+            raise ConfigError(f"--time-dilation {world.dilation:g}: sim.can is "
+                              f"{section.can.interface} {section.can.channel}, not a "
+                              "simulator's bus (virtual, udp_multicast or a vcan)")
+        log.warning("time dilation %g: the world runs %g times slower than real time",
+                    world.dilation, world.dilation)
+    return run_sim(section, args.scenario, world.clock, truth_path=args.truth,
+                   sleep=world.sleep)
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -114,6 +128,7 @@ def register_sim(sub: Subparsers) -> None:
     sim.add_argument("--truth", type=Path, metavar="FILE",
                      help="write the vehicle's true pose, belt speeds and drive states here "
                           "as CSV, every 10 ms of its clock (time.monotonic)")
+    add_time_dilation(sim)
     sim.set_defaults(func=_sim)
 
 

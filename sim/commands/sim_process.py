@@ -93,12 +93,14 @@ def status_line(vehicle: SimulatedVehicle, stats: LoopStats) -> str:
 def run_sim(section: SimSection, scenario_path: Path | None = None,
             clock: Callable[[], float] = time.monotonic, truth_path: Path | None = None, *,
             bus: can.BusABC | None = None, ready: Callable[[], None] | None = None,
-            summary_path: Path | None = None) -> int:
+            summary_path: Path | None = None,
+            sleep: Callable[[float], None] = time.sleep) -> int:
     """Run until SIGTERM / SIGINT; 0 on a clean stop, 1 if a bus could not be opened.
     `truth_path`: write the vehicle's truth there every 10 ms (sim/hardware/truth_trace.py).
     `bus`: a bus already open (the demo's own, sim/commands/vehicle_process.py) instead of
     the section's; `ready` is called once the vehicle steps; `summary_path` gets, at the
-    end, what only this process knows (vehicle_summary)."""
+    end, what only this process knows (vehicle_summary). `clock` and `sleep`: the run's
+    timebase (daemon/runtime/timebase.py), the pacing's."""
     path = scenario_path or section.scenario or config_dir() / DEFAULT_SCENARIO
     scenario = load_scenario(path)
     bus_settings = section.can
@@ -139,7 +141,8 @@ def run_sim(section: SimSection, scenario_path: Path | None = None,
         started = time.thread_time()
         try:
             with realtime(section.realtime_priority, lock_memory=False):
-                run_realtime(stepped, stop, section.rate_hz, clock, stats=stats)
+                run_realtime(stepped, stop, section.rate_hz, clock, stats=stats,
+                             sleep=sleep)
         except Exception as exc:  # the vehicle is dead: say why and end the process
             failed.append(exc)
             log.exception("simulation stopped by an error")

@@ -35,16 +35,21 @@ simulator is up (``--daemon`` below). The plant's numba kernels load from the ca
 `setup_vm.sh` built on the host for a generic CPU (tests/hil/numba_cache.py); without it
 the first simulator compiles them (~2 min under TCG) into the guest's HOME.
 
-The path bound checks that the vehicle follows the path, not how accurately in time: under
-TCG the plant steps 1.5-5x slower than real time, so the simulator freezes its world for
-much of the run (sim_frozen_s) and the vehicle lags along the path (rms_position_error_m
-0.15-0.9 m in the guest) while staying near it (path_error_max_m 0.13-0.31 m). The default
-bound, 0.5 m, is above every run of this config seen in the guest and on the host
-(0.01-0.31 m; on the host the EKF drifts when the machine is loaded) and below what a
-vehicle that drives straight (0.84 m) or turns the wrong way (1.63 m) reaches in 12 s.
+Time dilation (--time-dilation D, daemon/runtime/timebase.py): both processes run their
+world D times slower than real time, and every figure here is in world seconds (the candump
+log's real times are divided by D). Under TCG the plant steps 1.5-5x slower than real time,
+so at D = 1 the simulator froze its world for much of the run (sim_frozen_s) and the vehicle
+lagged along the path (rms_position_error_m 0.15-0.9 m); run_in_vm.py's guest runs at
+GUEST_TIME_DILATION, where the simulator keeps world time (sim_frozen_s 0, RMS 7 mm).
+
+The path bound checks that the vehicle follows the path, whatever its lag in time: 0.5 m is
+above every run of this config seen (0.01-0.31 m, the largest at D = 1 in the guest) and
+below what a vehicle that drives straight (0.84 m) or turns the wrong way (1.63 m) reaches
+in 12 s; --max-rms bounds the error in time too.
 
     python tests/hil/hil_scenario.py --out DIR [--config config/hil.yaml]
         [--sim-config config/hil-sim.yaml] [--duration 12] [--phase all|track|kill]
+        [--max-rms M] [--time-dilation D]
 """
 
 from __future__ import annotations
@@ -65,6 +70,7 @@ from typing import TYPE_CHECKING
 if not __package__:  # run as a script: make the `tests.hil` package importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from tests.hil import numba_cache
+from tests.hil.run_in_vm import DILATION_ENV
 
 if TYPE_CHECKING:
     from daemon.config.schema import CrawlerdConfig
@@ -165,6 +171,14 @@ class Setup:
     sim_config: Path
     duration_s: float
     env: dict[str, str]
+    dilation: float = 1.0  # world seconds are this many real ones (--time-dilation)
+
+    def real_s(self, world_s: float) -> float:
+        return world_s * self.dilation
+
+    def world_now(self) -> float:
+        """The processes' world time (daemon/runtime/timebase.py), on CLOCK_MONOTONIC."""
+        return time.monotonic() / self.dilation
 
     @property
     def report(self) -> Path:
@@ -173,13 +187,14 @@ class Setup:
     def start(self, phase: str) -> tuple[Child, Child]:
         """The simulator and a preloaded daemon of one phase, importing side by side."""
         truth = self.out / f"truth-{phase}.csv"
+        dilation = ("--time-dilation", f"{self.dilation:g}")
         sim = spawn(f"sim-{phase}", [CRAWLERD, "sim", "--config", str(self.sim_config),
-                                     "--truth", str(truth)], self.out, self.env)
+                                     "--truth", str(truth), *dilation], self.out, self.env)
         extra = ("--duration", f"{self.duration_s:g}", "--json", str(self.report)) \
             if phase == "track" else ()
         daemon = spawn(f"daemon-{phase}",
                        [sys.executable, "-u", str(Path(__file__).resolve()), DAEMON_ROLE, "run",
-                        "--config", str(self.config_path), *extra],
+                        "--config", str(self.config_path), *dilation, *extra],
                        self.out, self.env, stdin=subprocess.PIPE)
         return sim, daemon
 
@@ -236,8 +251,8 @@ def run_track(setup: Setup, sim: Child, daemon: Child, trajectory: SplineTraject
     from sim.hardware.truth_trace import read_truth
 
     go_when_ready(sim, daemon)
-    status = daemon.proc.wait(timeout=setup.duration_s + 2 * START_TIMEOUT_S)
-    time.sleep(SETTLE_S)  # the truth records the tracks standing after the daemon's exit
+    status = daemon.proc.wait(timeout=setup.real_s(setup.duration_s) + 2 * START_TIMEOUT_S)
+    time.sleep(setup.real_s(SETTLE_S))  # the truth records the tracks standing after the exit
     sim_status = sim.stop()
     failures = [] if status == 0 else [f"daemon exited {status} (see {daemon.log})"]
     if sim_status != 0:
@@ -303,12 +318,12 @@ def run_kill(setup: Setup, config: CrawlerdConfig, sim: Child, daemon: Child,
 
     go_when_ready(sim, daemon)
     daemon.wait_for(DAEMON_TRACKING)
-    time.sleep(kill_after_s)
-    killed_s = time.monotonic()
+    time.sleep(setup.real_s(kill_after_s))
+    killed_s = setup.world_now()
     daemon.proc.kill()
     daemon.proc.wait(timeout=STOP_TIMEOUT_S)
-    time.sleep(kill_bound_s(config, config.limits.max_speed_mps, margin_s) + REST_HELD_S
-               + SETTLE_S)
+    time.sleep(setup.real_s(kill_bound_s(config, config.limits.max_speed_mps, margin_s)
+                            + REST_HELD_S + SETTLE_S))
     sim_status = sim.stop()
     failures = [] if sim_status == 0 else [f"simulator exited {sim_status} (see {sim.log})"]
     truth = read_truth(setup.out / "truth-kill.csv")
@@ -348,9 +363,10 @@ def stop_after_kill(truth: list[TruthRow], killed_s: float, config: CrawlerdConf
 
 # ---- the candump log ----------------------------------------------------------------------
 
-def log_problems(path: Path, config: CrawlerdConfig, min_sync: int, killed: bool
-                 ) -> tuple[dict, list[str]]:
-    """Replay the candump log; count the frames the run must have put on the bus."""
+def log_problems(path: Path, config: CrawlerdConfig, min_sync: int, killed: bool,
+                 dilation: float = 1.0) -> tuple[dict, list[str]]:
+    """Replay the candump log; count the frames the run must have put on the bus. The log's
+    times are real ones: `dilation` turns them into world seconds."""
     import can
 
     from drivers.canopen.protocol import (
@@ -376,7 +392,7 @@ def log_problems(path: Path, config: CrawlerdConfig, min_sync: int, killed: bool
             last_heartbeat = msg.timestamp
         elif (node in nodes and node not in emcy_lost and last_heartbeat is not None
               and bytes(msg.data[:2]) == heartbeat_lost):
-            emcy_lost[node] = msg.timestamp - last_heartbeat
+            emcy_lost[node] = (msg.timestamp - last_heartbeat) / dilation
     wanted = {"sync": COB_SYNC, "heartbeat": heartbeat}
     for side, node in zip(("left", "right"), nodes, strict=True):
         wanted[f"rpdo_{side}"] = COB_RPDO1 + node
@@ -409,12 +425,12 @@ def run(args: argparse.Namespace) -> dict:
     out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     setup = Setup(out, args.config.resolve(), args.sim_config.resolve(), args.duration,
-                  numba_cache.seed(dict(os.environ)))
+                  numba_cache.seed(dict(os.environ)), args.time_dilation)
     phases = ("track", "kill") if args.phase == "all" else (args.phase,)
     began = time.monotonic()
     sim, daemon = setup.start(phases[0])  # before this process's own slow imports
     children = [sim, daemon]
-    summary: dict = {"phases": list(phases)}
+    summary: dict = {"phases": list(phases), "time_dilation": setup.dilation}
     failures: list[str] = []
     try:
         from daemon.config.paths import resolve_config_path
@@ -444,7 +460,7 @@ def run(args: argparse.Namespace) -> dict:
         wait_drained(logger.proc, STOP_TIMEOUT_S)
         logger.stop(signal.SIGINT)  # the logger closes its file on Ctrl-C
         figures, problems = log_problems(out / "can.log", config, summary.get("cycles", 1),
-                                         "kill" in phases)
+                                         "kill" in phases, setup.dilation)
         summary.update(figures)
         failures += problems
     except (PhaseError, subprocess.TimeoutExpired) as exc:
@@ -477,6 +493,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="s of tracking before the kill (the s-curve is at speed by 2 s)")
     parser.add_argument("--kill-margin", type=float, default=0.3,
                         help="s allowed beyond heartbeat timeout + quick-stop ramp")
+    parser.add_argument("--time-dilation", type=float, metavar="D",
+                        default=float(os.environ.get(DILATION_ENV, "1")),
+                        help="run both processes' world D times slower than real time "
+                             "(daemon/runtime/timebase.py); every figure is in world s. "
+                             f"Default: ${DILATION_ENV}, which run_in_vm.py sets in its "
+                             "emulated guest, else 1")
     args = parser.parse_args(argv)
     # The logger stops on SIGINT (it closes its file on Ctrl-C). A run started in the
     # background of a script (`make test &`: SIGINT ignored, as POSIX has it for

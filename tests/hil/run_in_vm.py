@@ -193,8 +193,18 @@ echo $status > "$out/status.tmp" && mv "$out/status.tmp" "$out/status"
 """
 
 
+#: The world's time dilation in the guest (hil_scenario.py reads it from DILATION_ENV;
+#: daemon/runtime/timebase.py): TCG runs the guest's Python 12-55 times slower than the host
+#: (the daemon's 50 Hz cycle: 11 ms of CPU in the guest, ~0.2 ms on the host), and a busy
+#: host halves what its vCPUs get. At 1 the simulator lost 10 % of real time on a quiet host
+#: and 44 % on a busy one; at 4 its world keeps time with two busy loops beside the VM.
+GUEST_TIME_DILATION = 4.0
+DILATION_ENV = "HIL_TIME_DILATION"
+
+
 def _guest_env(env: Mapping[str, str]) -> dict[str, str]:
-    """The guest's environment: the host's PATH, and a writable HOME.
+    """The guest's environment: the host's PATH, a writable HOME, and the world's time
+    dilation there (GUEST_TIME_DILATION).
 
     HOME must be writable because the host's is read-only in the guest: numba's user-wide
     cache (its fallback when a package dir is read-only) and matplotlib's config live there.
@@ -204,6 +214,7 @@ def _guest_env(env: Mapping[str, str]) -> dict[str, str]:
         "PATH": os.environ.get("PATH", "/usr/sbin:/usr/bin:/sbin:/bin"),
         "HOME": "/tmp/hil-home",
         "PYTHONDONTWRITEBYTECODE": "1",
+        DILATION_ENV: f"{GUEST_TIME_DILATION:g}",
     }
     return {**base, **env}
 
