@@ -73,7 +73,7 @@ install:
 # HIL run: crawlerd run and crawlerd sim as processes on vcan0 (in a VM where the host has no
 # CAN): tracking, then kill -9 (tests/hil/hil_scenario.py). Last line: the summary as JSON.
 hil: hil-setup
-	@status=0; $(BIN)/python tests/hil/run_in_vm.py --outdir out/hil --timeout 420 -- \
+	@status=0; $(BIN)/python tests/hil/run_in_vm.py --outdir out/hil --timeout 900 -- \
 		$(BIN)/python tests/hil/hil_scenario.py --out out/hil || status=$$?; \
 		tail -n1 out/hil/stdout.log; exit $$status
 

@@ -24,6 +24,7 @@ import pytest
 import yaml
 
 from daemon.config.schema import load_config
+from tests.conftest import EMULATED_GROUP
 from tests.hil import run_in_vm
 from tests.hil.hil_scenario import CLOCKS_AGREE_MS
 from tests.hil.require import require_vcan_somewhere
@@ -36,7 +37,8 @@ PYTHON = str(REPO / ".venv" / "bin" / "python")
 SCENARIO = [PYTHON, "tests/hil/hil_scenario.py"]
 CONFIG = REPO / "config" / "hil.yaml"
 SIM_CONFIG = REPO / "config" / "hil-sim.yaml"
-TIMEOUT_S = 420
+TIMEOUT_S = 420  # the host namespace run
+VM_TIMEOUT_S = 900  # beside two busy loops the guest took ~430 s at dilation 4 (not done)
 KILL_MARGIN_S = 0.3  # hil_scenario's default: the guest's scheduling beyond timeout + ramp
 PATH_BOUND_M = 0.5  # hil_scenario's default (its module doc says why)
 
@@ -75,15 +77,16 @@ def vcan_somewhere() -> None:
     require_vcan_somewhere()
 
 
+@pytest.mark.xdist_group(EMULATED_GROUP)
 def test_hil_run_on_vcan0_tracks_stops_cleanly_and_stops_on_its_own_after_kill_9(
     vcan_somewhere: None, tmp_path: Path
 ) -> None:
     """In the emulated guest the world runs at run_in_vm.GUEST_TIME_DILATION, so the host
     namespace run's bounds hold there too: the simulator keeps world time."""
-    result = run_in_vm.run([*SCENARIO, "--out", str(tmp_path)], tmp_path, timeout_s=TIMEOUT_S,
-                           cwd=REPO)
+    result = run_in_vm.run([*SCENARIO, "--out", str(tmp_path)], tmp_path,
+                           timeout_s=VM_TIMEOUT_S, cwd=REPO)
     print(run_in_vm.report(result))
-    assert result.status == 0, run_in_vm.explain(result, TIMEOUT_S, 180)
+    assert result.status == 0, run_in_vm.explain(result, VM_TIMEOUT_S, 180)
     summary = last_json(tmp_path / "stdout.log")
     assert_hil_summary(summary, tmp_path / "can.log")
     assert_kept_time(summary)
@@ -91,10 +94,9 @@ def test_hil_run_on_vcan0_tracks_stops_cleanly_and_stops_on_its_own_after_kill_9
 
 def assert_kept_time(summary: dict) -> None:
     """The simulator kept its world's time, and so the error against the trajectory in time
-    means what it says: 0.3 m (lockstep evaluation of the config: 1.1 cm; live on this
-    shared 2-core host: 0.5-17 cm, the EKF drifting when the host is loaded)."""
-    assert summary["sim_frozen_s"] < 0.5
-    assert summary["rms_position_error_m"] <= 0.3
+    means what it says (hil_scenario's default bounds; its module doc says why)."""
+    assert summary["sim_frozen_s"] <= summary["frozen_bound_s"] == 0.5
+    assert summary["rms_position_error_m"] <= summary["rms_bound_m"] == 0.3
 
 
 def multicast_configs(folder: Path) -> tuple[Path, Path]:
@@ -117,7 +119,7 @@ def test_hil_run_across_processes_on_the_host_in_a_loopback_only_namespace(tmp_p
     """The same run on the host, in real time (the shipped HIL config's deadlines)."""
     config, sim_config = multicast_configs(tmp_path)
     cmd = [*SCENARIO, "--out", str(tmp_path), "--config", str(config), "--sim-config",
-           str(sim_config), "--max-rms", "0.3"]
+           str(sim_config)]
     try:
         with private_netns() as netns:
             done = subprocess.run(in_netns(netns, cmd), cwd=REPO, capture_output=True,

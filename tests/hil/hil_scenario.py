@@ -9,9 +9,10 @@ Phase "track": crawlerd sim (truth into OUT/truth-track.csv) and crawlerd run fo
 s, which stops on its own: ramp to zero, drives disabled, exit 0. Checks: the daemon's exit
 status; the tracks at rest and both drives disabled at the end, with no quick stop or fault
 on the way; over the tracking window, the largest distance of the true position from the
-desired path at most --max-path-error, and (if given) the RMS of |truth − trajectory(t −
-start_s)| at most --max-rms (the daemon's start_s is on CLOCK_MONOTONIC, which the
-processes share; that error is rms_position_error_m, scored as crawlerd demo scores).
+desired path at most --max-path-error, the RMS of |truth − trajectory(t − start_s)| at
+most --max-rms (the daemon's start_s is on the world clock, which the processes share; that
+error is rms_position_error_m, scored as crawlerd demo scores), and the world time the
+simulator skipped (sim_frozen_s) at most --max-frozen.
 
 Phase "kill": a fresh simulator and daemon; --kill-after s into tracking, SIGKILL the
 daemon. The truth (OUT/truth-kill.csv) must show both tracks moving at the kill, then at
@@ -45,11 +46,13 @@ GUEST_TIME_DILATION, where the simulator keeps world time (sim_frozen_s 0, RMS 7
 The path bound checks that the vehicle follows the path, whatever its lag in time: 0.5 m is
 above every run of this config seen (0.01-0.31 m, the largest at D = 1 in the guest) and
 below what a vehicle that drives straight (0.84 m) or turns the wrong way (1.63 m) reaches
-in 12 s; --max-rms bounds the error in time too.
+in 12 s. The error in time, --max-rms, 0.3 m (a lockstep evaluation of the config: 1.1 cm;
+live on a shared 2-core host: 0.5-17 cm, the EKF drifting when the host is loaded), and
+--max-frozen, 0.5 s: a run whose simulator fell behind says nothing about tracking in time.
 
     python tests/hil/hil_scenario.py --out DIR [--config config/hil.yaml]
         [--sim-config config/hil-sim.yaml] [--duration 12] [--phase all|track|kill]
-        [--max-rms M] [--time-dilation D]
+        [--max-rms M] [--max-frozen S] [--time-dilation D]
 """
 
 from __future__ import annotations
@@ -165,6 +168,15 @@ def preloaded_daemon(argv: list[str]) -> int:
 
 
 @dataclass(frozen=True)
+class Bounds:
+    """The tracking phase's pass bounds (module doc)."""
+
+    path_m: float
+    rms_m: float
+    frozen_s: float
+
+
+@dataclass(frozen=True)
 class Setup:
     out: Path
     config_path: Path
@@ -247,7 +259,7 @@ def tracking_errors(trajectory: SplineTrajectory, window: list[TruthRow], start_
 
 
 def run_track(setup: Setup, sim: Child, daemon: Child, trajectory: SplineTrajectory,
-              max_path_error_m: float, max_rms_m: float | None) -> tuple[dict, list[str]]:
+              bounds: Bounds) -> tuple[dict, list[str]]:
     from sim.hardware.truth_trace import read_truth
 
     go_when_ready(sim, daemon)
@@ -265,23 +277,27 @@ def run_track(setup: Setup, sim: Child, daemon: Child, trajectory: SplineTraject
     window = [r for r in truth if start <= r.t_s <= start + setup.duration_s]
     errors = tracking_errors(trajectory, window, start)
     off_path = path_errors(trajectory, window)
-    if not max(off_path, default=math.nan) <= max_path_error_m:
+    if not max(off_path, default=math.nan) <= bounds.path_m:
         failures.append(f"{max(off_path, default=math.nan):.4f} m from the path at most, over "
-                        f"{len(off_path)} samples, bound {max_path_error_m} m")
-    if max_rms_m is not None and not rms(errors) <= max_rms_m:
+                        f"{len(off_path)} samples, bound {bounds.path_m} m")
+    if not rms(errors) <= bounds.rms_m:
         failures.append(f"RMS position error {rms(errors):.4f} m over {len(errors)} samples, "
-                        f"bound {max_rms_m} m")
+                        f"bound {bounds.rms_m} m")
+    frozen = window[-1].frozen_s - window[0].frozen_s if window else math.nan
+    if not frozen <= bounds.frozen_s:
+        failures.append(f"the simulator froze its world for {frozen:.3f} s of the tracking "
+                        f"run, bound {bounds.frozen_s} s: it fell behind real time (raise "
+                        "--time-dilation)")
     failures += clean_stop_problems(truth)
     achieved = stats["loop_rate_hz"] * stats["cycles"] / max(
         1, stats["cycles"] + stats["deadline_misses"])
-    frozen = window[-1].frozen_s - window[0].frozen_s if window else math.nan
     return {"rms_position_error_m": round(rms(errors), 4),
             "max_position_error_m": round(max(errors, default=math.nan), 4),
-            "rms_bound_m": max_rms_m, "path_error_rms_m": round(rms(off_path), 4),
+            "rms_bound_m": bounds.rms_m, "path_error_rms_m": round(rms(off_path), 4),
             "path_error_max_m": round(max(off_path, default=math.nan), 4),
-            "path_bound_m": max_path_error_m, **{k: stats[k] for k in DAEMON_FIGURES},
-            "loop_rate_achieved_hz": round(achieved, 2), "sim_frozen_s": round(frozen, 3)
-            }, failures
+            "path_bound_m": bounds.path_m, **{k: stats[k] for k in DAEMON_FIGURES},
+            "loop_rate_achieved_hz": round(achieved, 2), "sim_frozen_s": round(frozen, 3),
+            "frozen_bound_s": bounds.frozen_s}, failures
 
 
 def clean_stop_problems(truth: list[TruthRow]) -> list[str]:
@@ -445,7 +461,8 @@ def run(args: argparse.Namespace) -> dict:
             trajectory = load_scenario(resolve_config_path(config.trajectory.scenario,
                                                           setup.config_path))
             figures, problems = run_track(setup, sim, daemon, trajectory.trajectory,
-                                          args.max_path_error, args.max_rms)
+                                          Bounds(args.max_path_error, args.max_rms,
+                                                 args.max_frozen))
             summary.update(figures)
             failures += problems
             summary["track_phase_s"] = round(time.monotonic() - began, 1)
@@ -486,9 +503,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=12.0, help="tracking run, s")
     parser.add_argument("--max-path-error", type=float, default=0.5,
                         help="bound on the largest distance from the path, m (module doc)")
-    parser.add_argument("--max-rms", type=float,
-                        help="bound on rms_position_error_m, m (default: not checked; "
-                             "meaningful where the simulator keeps real time)")
+    parser.add_argument("--max-rms", type=float, default=0.3,
+                        help="bound on rms_position_error_m, m (module doc)")
+    parser.add_argument("--max-frozen", type=float, default=0.5,
+                        help="bound on sim_frozen_s, the world time the simulator skipped "
+                             "because it fell behind, s")
     parser.add_argument("--kill-after", type=float, default=3.0,
                         help="s of tracking before the kill (the s-curve is at speed by 2 s)")
     parser.add_argument("--kill-margin", type=float, default=0.3,

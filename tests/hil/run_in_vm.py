@@ -194,11 +194,12 @@ echo $status > "$out/status.tmp" && mv "$out/status.tmp" "$out/status"
 
 
 #: The world's time dilation in the guest (hil_scenario.py reads it from DILATION_ENV;
-#: daemon/runtime/timebase.py): TCG runs the guest's Python 12-55 times slower than the host
-#: (the daemon's 50 Hz cycle: 11 ms of CPU in the guest, ~0.2 ms on the host), and a busy
-#: host halves what its vCPUs get. At 1 the simulator lost 10 % of real time on a quiet host
-#: and 44 % on a busy one; at 4 its world keeps time with two busy loops beside the VM.
-GUEST_TIME_DILATION = 4.0
+#: daemon/runtime/timebase.py), unless the host's environment sets DILATION_ENV. TCG runs
+#: the guest's Python 12-55 times slower than the host (the daemon's 50 Hz cycle: 11 ms of CPU
+#: in the guest, ~0.2 ms on the host), and two busy loops on the host's 2 cores take more than
+#: half of what the vCPUs get. On a quiet host the simulator lost 10 % of world time at 1 and
+#: none at 4; beside two busy loops it lost 24 % at 4 (4.0 s of 17), so 8 keeps it with margin.
+GUEST_TIME_DILATION = 8.0
 DILATION_ENV = "HIL_TIME_DILATION"
 
 
@@ -214,7 +215,7 @@ def _guest_env(env: Mapping[str, str]) -> dict[str, str]:
         "PATH": os.environ.get("PATH", "/usr/sbin:/usr/bin:/sbin:/bin"),
         "HOME": "/tmp/hil-home",
         "PYTHONDONTWRITEBYTECODE": "1",
-        DILATION_ENV: f"{GUEST_TIME_DILATION:g}",
+        DILATION_ENV: os.environ.get(DILATION_ENV, f"{GUEST_TIME_DILATION:g}"),
     }
     return {**base, **env}
 
