@@ -4,9 +4,10 @@ tests/hil/hil_scenario.py tracks the HIL scenario, then kills the daemon with SI
 mid-run; the simulated drives' heartbeat consumers must stop the tracks within the
 configured timeout plus the quick-stop ramp. Two transports:
 
-- SocketCAN vcan0, in a VM (virtme-ng, TCG) where the host kernel has no CAN: ~4 min (the
-  plant's numba cache comes from `make hil-setup`). Skipped with the fix when no VM is
-  provisioned; fails instead when CI is set.
+- SocketCAN vcan0, in a VM (virtme-ng, TCG) where the host kernel has no CAN, its world
+  time-dilated (the tracking phase: ~3 min quiet; the plant's numba cache comes from
+  `make hil-setup`). Skipped with the fix when no VM is provisioned; fails instead when CI
+  is set.
 - python-can udp_multicast inside a loopback-only network namespace (tests/netns.py), on
   the host: ~45 s. Needs root and iproute2 (skipped, with the reason, without them).
 
@@ -38,7 +39,7 @@ SCENARIO = [PYTHON, "tests/hil/hil_scenario.py"]
 CONFIG = REPO / "config" / "hil.yaml"
 SIM_CONFIG = REPO / "config" / "hil-sim.yaml"
 TIMEOUT_S = 420  # the host namespace run
-VM_TIMEOUT_S = 900  # beside two busy loops the guest took ~430 s at dilation 4 (not done)
+VM_TIMEOUT_S = 600  # the guest's command (make hil's, with the kill phase: 900)
 KILL_MARGIN_S = 0.3  # hil_scenario's default: the guest's scheduling beyond timeout + ramp
 PATH_BOUND_M = 0.5  # hil_scenario's default (its module doc says why)
 
@@ -54,6 +55,16 @@ def assert_hil_summary(summary: dict, log: Path) -> None:
     """What a user of the HIL run reads: it passed, and the figures behind it hold."""
     assert summary["passed"], summary["failures"]
     assert summary["path_error_max_m"] <= PATH_BOUND_M
+    assert summary["cycles"] >= 0.5 * 12.0 * summary["loop_rate_hz"]
+    assert summary["rejected_frames"] == 0
+    ids = {m.arbitration_id for m in can.LogReader(log)}  # the candump log replays
+    assert {0x080, 0x181, 0x182, 0x201, 0x202, 0x77F} <= ids
+    assert_kept_time(summary)
+    if "kill" in summary["phases"]:
+        assert_stopped_after_kill(summary)
+
+
+def assert_stopped_after_kill(summary: dict) -> None:
     assert summary["kill_stop_after_ms"] <= kill_bound_ms(summary["kill_speed_mps"])
     assert summary["kill_speed_mps"] >= 0.1  # killed while the tracks were moving
     # the drives' consumers fired (EMCY 0x8130, quick stop) after the timeout, on the log's
@@ -62,10 +73,6 @@ def assert_hil_summary(summary: dict, log: Path) -> None:
     consumer_ms = 1e3 * load_config(CONFIG).drives.heartbeat.consumer_timeout_s
     assert consumer_ms - CLOCKS_AGREE_MS <= summary["kill_emcy_first_after_last_heartbeat_ms"]
     assert summary["kill_emcy_after_last_heartbeat_ms"] <= consumer_ms + 1e3 * KILL_MARGIN_S
-    assert summary["cycles"] >= 0.5 * 12.0 * summary["loop_rate_hz"]
-    assert summary["rejected_frames"] == 0
-    ids = {m.arbitration_id for m in can.LogReader(log)}  # the candump log replays
-    assert {0x080, 0x181, 0x182, 0x201, 0x202, 0x77F} <= ids
 
 
 def last_json(path: Path) -> dict:
@@ -78,18 +85,21 @@ def vcan_somewhere() -> None:
 
 
 @pytest.mark.xdist_group(EMULATED_GROUP)
-def test_hil_run_on_vcan0_tracks_stops_cleanly_and_stops_on_its_own_after_kill_9(
-    vcan_somewhere: None, tmp_path: Path
-) -> None:
+@pytest.mark.timeout(VM_TIMEOUT_S + 120)
+def test_hil_run_on_vcan0_tracks_in_world_time_and_stops_cleanly(vcan_somewhere: None,
+                                                                 tmp_path: Path) -> None:
     """In the emulated guest the world runs at run_in_vm.GUEST_TIME_DILATION, so the host
-    namespace run's bounds hold there too: the simulator keeps world time."""
-    result = run_in_vm.run([*SCENARIO, "--out", str(tmp_path)], tmp_path,
+    namespace run's bounds hold there too: the simulator keeps world time. The tracking
+    phase only: the kill -9 phase doubles the guest's process start-ups, which cost minutes
+    under emulation on a busy machine; `make hil` runs it in the guest, and the host
+    namespace run below runs it here."""
+    result = run_in_vm.run([*SCENARIO, "--out", str(tmp_path), "--phase", "track"], tmp_path,
                            timeout_s=VM_TIMEOUT_S, cwd=REPO)
     print(run_in_vm.report(result))
     assert result.status == 0, run_in_vm.explain(result, VM_TIMEOUT_S, 180)
     summary = last_json(tmp_path / "stdout.log")
+    assert summary["time_dilation"] == run_in_vm.GUEST_TIME_DILATION
     assert_hil_summary(summary, tmp_path / "can.log")
-    assert_kept_time(summary)
 
 
 def assert_kept_time(summary: dict) -> None:
@@ -130,4 +140,3 @@ def test_hil_run_across_processes_on_the_host_in_a_loopback_only_namespace(tmp_p
     assert done.returncode == 0, done.stdout + done.stderr
     summary = json.loads(done.stdout.splitlines()[-1])
     assert_hil_summary(summary, tmp_path / "can.log")
-    assert_kept_time(summary)

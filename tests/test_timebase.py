@@ -33,13 +33,14 @@ def test_a_world_period_takes_dilation_times_as_long_in_real_time() -> None:
     is exact; the upper one allows a busy machine 2 s of scheduling delay."""
     world = Timebase(5.0)
     ticker = Ticker(0.02, world.clock, world.sleep)
-    ticker.wait()
+    first = ticker.next_s  # world time of the first deadline
     began, cpu = time.monotonic(), time.process_time()
-    for _ in range(3):
+    for _ in range(4):
         ticker.wait()
-    real, spent = time.monotonic() - began, time.process_time() - cpu
-    assert 3 * 0.1 - 1e-3 <= real <= 3 * 0.1 + 2.0
-    assert spent < 0.5 * real  # the ticker's spin is 150 µs of world time, not the period
+    ended, spent = time.monotonic(), time.process_time() - cpu
+    assert ended >= (first + 3 * 0.02) * 5.0  # the fourth deadline, in real time
+    assert ended - began <= 4 * 0.1 + 2.0
+    assert spent < 0.5 * (ended - began)  # the spin is 150 µs of world time, not a period
 
 
 @pytest.mark.parametrize("dilation", [0.5, 0.0, -1.0, 101.0, float("nan"), float("inf")])
@@ -67,3 +68,14 @@ def test_crawlerd_run_refuses_a_dilation_on_a_real_vehicles_bus() -> None:
     bad = subprocess.run([CRAWLERD, "run", "--config", "config/hil.yaml", "--time-dilation",
                           "0.5"], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert bad.returncode == exit_codes.USAGE and "outside [1, 100]" in bad.stderr
+
+
+def test_crawlerd_sim_refuses_a_dilation_on_a_bus_that_is_not_a_simulators(tmp_path: Path
+                                                                          ) -> None:
+    config = tmp_path / "sim.yaml"
+    text = (REPO / "config" / "hil-sim.yaml").read_text()
+    config.write_text(text.replace("channel: vcan0", "channel: can0"))
+    done = subprocess.run([CRAWLERD, "sim", "--config", str(config), "--time-dilation", "8"],
+                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert done.returncode == exit_codes.CONFIG, done.stderr
+    assert "sim.can is socketcan can0" in done.stderr
