@@ -15,7 +15,7 @@ from pathlib import Path
 from daemon import exit_codes
 from daemon.config.yamlconf import ConfigError
 from daemon.runtime.timebase import add_argument as add_time_dilation
-from daemon.runtime.timebase import simulated_bus
+from daemon.runtime.timebase import declare
 from daemon.service.logs import setup_logging
 
 COMMAND_GROUP = "crawlerd.commands"  # entry points: callables that add a subparser
@@ -34,14 +34,8 @@ def _run(args: argparse.Namespace) -> int:
     setup_logging()
     config = load_config(args.config)
     world = args.timebase
-    if world.dilation != 1.0:
-        if not simulated_bus(config.can.interface, config.can.channel):
-            raise ConfigError(f"--time-dilation {world.dilation:g}: the CAN bus "
-                              f"{config.can.interface} {config.can.channel} may be a real "
-                              "vehicle's, whose drives keep real time")
-        logging.getLogger("crawlerd").warning(
-            "time dilation %g: world time runs %g times slower than real time (a simulated "
-            "vehicle only)", world.dilation, world.dilation)
+    declare(world, config.can.interface, config.can.channel, "can",
+            logging.getLogger("crawlerd"))
     trajectory = load_trajectory(resolve_config_path(config.trajectory.scenario, args.config))
     t = config.telemetry
     telemetry = open_telemetry(t, resolve_config_path(t.path, args.config) if t.path else None,
@@ -133,7 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_time_dilation(run)
     run.add_argument("--json", type=Path, metavar="FILE",
                      help="write loop statistics, frame counters and start_s (when tracking "
-                          "began, on time.monotonic) here")
+                          "began, on time.monotonic divided by the time dilation) here")
     run.set_defaults(func=_run)
     check = sub.add_parser(
         "check-config", help="validate a config and print it resolved, with derived figures",

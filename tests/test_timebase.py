@@ -64,7 +64,7 @@ def test_crawlerd_run_refuses_a_dilation_on_a_real_vehicles_bus() -> None:
                            "--time-dilation", "4"], cwd=REPO, capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == exit_codes.CONFIG, done.stderr
-    assert "--time-dilation 4" in done.stderr and "can0" in done.stderr
+    assert "--time-dilation 4: can is socketcan can0" in done.stderr
     bad = subprocess.run([CRAWLERD, "run", "--config", "config/hil.yaml", "--time-dilation",
                           "0.5"], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert bad.returncode == exit_codes.USAGE and "outside [1, 100]" in bad.stderr

@@ -9,16 +9,19 @@ times slower together, and what the run reports is in world seconds. The process
 t without talking to each other, because it is one function of the clock they share.
 
 It is a simulation's tool: a real vehicle's drives and receivers keep real time (its drives
-would quick-stop on a heartbeat D times too slow), so the daemon refuses a dilation unless
-its bus is one a simulator serves (`simulated_bus`).
+would quick-stop on a heartbeat D times too slow), so `crawlerd run` and `crawlerd sim` refuse
+a dilation unless their bus is one a simulator serves (`declare`).
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+
+from daemon.config.yamlconf import ConfigError
 
 MAX_DILATION = 100.0
 
@@ -59,6 +62,20 @@ def simulated_bus(interface: str, channel: str) -> bool:
     SocketCAN virtual interface (vcan*)."""
     return interface in ("virtual", "udp_multicast") or (
         interface == "socketcan" and channel.startswith("vcan"))
+
+
+def declare(world: Timebase, interface: str, channel: str, key: str,
+            log: logging.Logger) -> None:
+    """A process's check of its dilation against its CAN bus (the config's `key`): a
+    ConfigError (exit 78) on a bus that may be a real vehicle's, else one warning line."""
+    if world.dilation == 1.0:
+        return
+    if not simulated_bus(interface, channel):
+        raise ConfigError(f"--time-dilation {world.dilation:g}: {key} is {interface} {channel}, "
+                          "not a simulator's bus (virtual, udp_multicast or a vcan): a real "
+                          "drive keeps real time")
+    log.warning("time dilation %g: the world runs %g times slower than real time",
+                world.dilation, world.dilation)
 
 
 def _dilation(text: str) -> Timebase:

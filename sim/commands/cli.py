@@ -15,7 +15,7 @@ from daemon.config.yamlconf import ConfigError
 from daemon.core.controllers import CONTROLLER_NAMES
 from daemon.estimation.interface import ESTIMATORS
 from daemon.runtime.timebase import add_argument as add_time_dilation
-from daemon.runtime.timebase import simulated_bus
+from daemon.runtime.timebase import declare
 from daemon.service.logs import setup_logging
 
 log = logging.getLogger("crawlerd.sim")
@@ -63,13 +63,7 @@ def _sim(args: argparse.Namespace) -> int:
 
     setup_logging()
     section, world = load_sim_config(args.config), args.timebase
-    if world.dilation != 1.0:
-        if not simulated_bus(section.can.interface, section.can.channel):
-            raise ConfigError(f"--time-dilation {world.dilation:g}: sim.can is "
-                              f"{section.can.interface} {section.can.channel}, not a "
-                              "simulator's bus (virtual, udp_multicast or a vcan)")
-        log.warning("time dilation %g: the world runs %g times slower than real time",
-                    world.dilation, world.dilation)
+    declare(world, section.can.interface, section.can.channel, "sim.can", log)
     return run_sim(section, args.scenario, world.clock, truth_path=args.truth,
                    sleep=world.sleep)
 
