@@ -5,10 +5,7 @@ A real-time test (the daemon's loop, the simulated vehicle paced on the clock, a
 container, a client over UDP) is run beside at most one CPU-bound lockstep test, never
 beside another real-time one: two 1 kHz loops and their simulated vehicles would share the
 two cores' real time with each other, and some bind the same UDP ports. The lockstep tests
-keep no clock but their own, so they may run on either worker, beside anything. So may the
-HIL run in the emulated guest (tests/test_hil_run.py, group EMULATED_GROUP): its world runs
-with a declared time dilation (daemon/runtime/timebase.py), which leaves it margin on a busy
-machine, and its ports and vcan0 are the guest's own.
+keep no clock but their own, so they may run on either worker, beside anything.
 """
 
 from __future__ import annotations
@@ -18,7 +15,6 @@ from pathlib import Path
 import pytest
 
 REALTIME_GROUP = "realtime"
-EMULATED_GROUP = "emulated"
 
 #: Test files without a real-time clock, a fixed port or a child system: pure functions,
 #: the lockstep simulator, the sweep on its own Dask cluster, the fuzzers on virtual buses.
@@ -36,6 +32,5 @@ LOCKSTEP_FILES = frozenset({
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     for item in items:
-        if Path(str(item.fspath)).name not in LOCKSTEP_FILES and \
-                item.get_closest_marker("xdist_group") is None:
+        if Path(str(item.fspath)).name not in LOCKSTEP_FILES:
             item.add_marker(pytest.mark.xdist_group(REALTIME_GROUP))

@@ -5,9 +5,9 @@ mid-run; the simulated drives' heartbeat consumers must stop the tracks within t
 configured timeout plus the quick-stop ramp. Two transports:
 
 - SocketCAN vcan0, in a VM (virtme-ng, TCG) where the host kernel has no CAN, its world
-  time-dilated (the tracking phase: ~3 min quiet; the plant's numba cache comes from
-  `make hil-setup`). Skipped with the fix when no VM is provisioned; fails instead when CI
-  is set.
+  time-dilated (the tracking phase; the plant's numba cache comes from `make hil-setup`).
+  Skipped under `make test`'s workers, with the reason (BESIDE_MAKE_TEST); run alone, it is
+  skipped with the fix when no VM is provisioned, and fails instead when CI is set.
 - python-can udp_multicast inside a loopback-only network namespace (tests/netns.py), on
   the host: ~45 s. Needs root and iproute2 (skipped, with the reason, without them).
 
@@ -17,6 +17,7 @@ Marked hil.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 from pathlib import Path
 
@@ -25,7 +26,6 @@ import pytest
 import yaml
 
 from daemon.config.schema import load_config
-from tests.conftest import EMULATED_GROUP
 from tests.hil import run_in_vm
 from tests.hil.hil_scenario import CLOCKS_AGREE_MS
 from tests.hil.require import require_vcan_somewhere
@@ -84,15 +84,27 @@ def vcan_somewhere() -> None:
     require_vcan_somewhere()
 
 
-@pytest.mark.xdist_group(EMULATED_GROUP)
+# Printed in every `make test` (pytest -rs), and expected: measured beside two busy loops on
+# 2 cores (fresh clones, tests/ci_under_load.sh). Run in the real-time group, one test after
+# another, the guest's run adds ~5.5 min to a make test of 14-17 min. Run beside the
+# real-time tests, it does not survive them: with their SCHED_FIFO 1 kHz loops on the host,
+# the guest's daemon read cycle compute p50 381 ms of world time at dilation 8 (3 s real;
+# 9.6 ms beside the busy loops alone) and stopped on tracking_error (f0da724). `make hil`
+# runs it (3 of 3 green beside two busy loops), and so does this file run on its own.
+BESIDE_MAKE_TEST = ("the VM run is make hil's (or run this file alone): beside make test's "
+                    "real-time tests the TCG guest stalls, after them it passes the 20 min "
+                    "budget (issue 12)")
+
+
+@pytest.mark.skipif("PYTEST_XDIST_WORKER" in os.environ, reason=BESIDE_MAKE_TEST)
 @pytest.mark.timeout(VM_TIMEOUT_S + 120)
 def test_hil_run_on_vcan0_tracks_in_world_time_and_stops_cleanly(vcan_somewhere: None,
                                                                  tmp_path: Path) -> None:
     """In the emulated guest the world runs at run_in_vm.GUEST_TIME_DILATION, so the host
     namespace run's bounds hold there too: the simulator keeps world time. The tracking
     phase only: the kill -9 phase doubles the guest's process start-ups, which cost minutes
-    under emulation on a busy machine; `make hil` runs it in the guest, and the host
-    namespace run below runs it here."""
+    under emulation; `make hil` runs it in the guest, and the host namespace run below runs
+    it here."""
     result = run_in_vm.run([*SCENARIO, "--out", str(tmp_path), "--phase", "track"], tmp_path,
                            timeout_s=VM_TIMEOUT_S, cwd=REPO)
     print(run_in_vm.report(result))
