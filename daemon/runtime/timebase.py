@@ -21,8 +21,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from daemon.config.yamlconf import ConfigError
-
 MAX_DILATION = 100.0
 
 
@@ -70,6 +68,10 @@ def declare(world: Timebase, interface: str, channel: str, key: str,
     ConfigError (exit 78) on a bus that may be a real vehicle's, else one warning line."""
     if world.dilation == 1.0:
         return
+    # Imported here: the HIL script imports this module before its children start, in an
+    # emulated guest where the config's pydantic costs seconds (tests/hil/hil_scenario.py).
+    from daemon.config.yamlconf import ConfigError
+
     if not simulated_bus(interface, channel):
         raise ConfigError(f"--time-dilation {world.dilation:g}: {key} is {interface} {channel}, "
                           "not a simulator's bus (virtual, udp_multicast or a vcan): a real "

@@ -72,6 +72,7 @@ from typing import TYPE_CHECKING
 
 if not __package__:  # run as a script: make the `tests.hil` package importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+from daemon.runtime.timebase import Timebase
 from tests.hil import numba_cache
 from tests.hil.run_in_vm import DILATION_ENV
 
@@ -183,14 +184,7 @@ class Setup:
     sim_config: Path
     duration_s: float
     env: dict[str, str]
-    dilation: float = 1.0  # world seconds are this many real ones (--time-dilation)
-
-    def real_s(self, world_s: float) -> float:
-        return world_s * self.dilation
-
-    def world_now(self) -> float:
-        """The processes' world time (daemon/runtime/timebase.py), on CLOCK_MONOTONIC."""
-        return time.monotonic() / self.dilation
+    world: Timebase  # the processes' world time (--time-dilation)
 
     @property
     def report(self) -> Path:
@@ -199,7 +193,7 @@ class Setup:
     def start(self, phase: str) -> tuple[Child, Child]:
         """The simulator and a preloaded daemon of one phase, importing side by side."""
         truth = self.out / f"truth-{phase}.csv"
-        dilation = ("--time-dilation", f"{self.dilation:g}")
+        dilation = ("--time-dilation", f"{self.world.dilation:g}")
         sim = spawn(f"sim-{phase}", [CRAWLERD, "sim", "--config", str(self.sim_config),
                                      "--truth", str(truth), *dilation], self.out, self.env)
         extra = ("--duration", f"{self.duration_s:g}", "--json", str(self.report)) \
@@ -263,8 +257,9 @@ def run_track(setup: Setup, sim: Child, daemon: Child, trajectory: SplineTraject
     from sim.hardware.truth_trace import read_truth
 
     go_when_ready(sim, daemon)
-    status = daemon.proc.wait(timeout=setup.real_s(setup.duration_s) + 2 * START_TIMEOUT_S)
-    time.sleep(setup.real_s(SETTLE_S))  # the truth records the tracks standing after the exit
+    world = setup.world
+    status = daemon.proc.wait(timeout=world.real_s(setup.duration_s) + 2 * START_TIMEOUT_S)
+    time.sleep(world.real_s(SETTLE_S))  # the truth records the tracks standing after the exit
     sim_status = sim.stop()
     failures = [] if status == 0 else [f"daemon exited {status} (see {daemon.log})"]
     if sim_status != 0:
@@ -334,12 +329,12 @@ def run_kill(setup: Setup, config: CrawlerdConfig, sim: Child, daemon: Child,
 
     go_when_ready(sim, daemon)
     daemon.wait_for(DAEMON_TRACKING)
-    time.sleep(setup.real_s(kill_after_s))
-    killed_s = setup.world_now()
+    time.sleep(setup.world.real_s(kill_after_s))
+    killed_s = setup.world.clock()
     daemon.proc.kill()
     daemon.proc.wait(timeout=STOP_TIMEOUT_S)
-    time.sleep(setup.real_s(kill_bound_s(config, config.limits.max_speed_mps, margin_s)
-                            + REST_HELD_S + SETTLE_S))
+    time.sleep(setup.world.real_s(kill_bound_s(config, config.limits.max_speed_mps, margin_s)
+                                  + REST_HELD_S + SETTLE_S))
     sim_status = sim.stop()
     failures = [] if sim_status == 0 else [f"simulator exited {sim_status} (see {sim.log})"]
     truth = read_truth(setup.out / "truth-kill.csv")
@@ -441,12 +436,12 @@ def run(args: argparse.Namespace) -> dict:
     out = args.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
     setup = Setup(out, args.config.resolve(), args.sim_config.resolve(), args.duration,
-                  numba_cache.seed(dict(os.environ)), args.time_dilation)
+                  numba_cache.seed(dict(os.environ)), Timebase(args.time_dilation))
     phases = ("track", "kill") if args.phase == "all" else (args.phase,)
     began = time.monotonic()
     sim, daemon = setup.start(phases[0])  # before this process's own slow imports
     children = [sim, daemon]
-    summary: dict = {"phases": list(phases), "time_dilation": setup.dilation}
+    summary: dict = {"phases": list(phases), "time_dilation": setup.world.dilation}
     failures: list[str] = []
     try:
         from daemon.config.paths import resolve_config_path
@@ -477,7 +472,7 @@ def run(args: argparse.Namespace) -> dict:
         wait_drained(logger.proc, STOP_TIMEOUT_S)
         logger.stop(signal.SIGINT)  # the logger closes its file on Ctrl-C
         figures, problems = log_problems(out / "can.log", config, summary.get("cycles", 1),
-                                         "kill" in phases, setup.dilation)
+                                         "kill" in phases, setup.world.dilation)
         summary.update(figures)
         failures += problems
     except (PhaseError, subprocess.TimeoutExpired) as exc:
