@@ -7,7 +7,9 @@ garbage), on a manual clock: after the drives' bring-up (real time) nothing depe
 machine. Prints a SHA-256 over every cycle's record (setpoint, state, estimate with its
 covariances, desired state, track sample), every frame the daemon put on the bus, and the
 end counters; two code trees that print the same hash did the same, bit for bit. Also the
-CPU time of loop.cycle per cycle (noisy on a busy machine; compare minima or medians).
+CPU time of loop.cycle per cycle, its mean, median and 99th percentile: the daemon's own work,
+without a simulated vehicle or a second thread in the process (noisy on a busy machine;
+compare two trees run one after the other, more than once).
 
 Run: PYTHONPATH=<tree> .venv/bin/python -m tests.cycle_replay [CYCLES] [SCENARIO]
 """
@@ -17,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import math
 import random
+import statistics
 import sys
 import time
 import uuid
@@ -37,7 +40,7 @@ START_S = 1000.0  # the manual clock's time once the drives are up
 SLIP_TREAD = 1.3  # the simulated vehicle turns as if its tread were 1.3 × the configured one
 
 
-def replay(cycles: int, scenario_name: str) -> tuple[str, float, dict[str, int]]:
+def replay(cycles: int, scenario_name: str) -> tuple[str, list[float], dict[str, int]]:
     """(hash, CPU µs per loop.cycle, cycles per state)."""
     config = load_config(config_dir() / "default.yaml")
     traj = load_scenario(config_dir() / "scenarios" / f"{scenario_name}.yaml").trajectory
@@ -78,7 +81,7 @@ def replay(cycles: int, scenario_name: str) -> tuple[str, float, dict[str, int]]
     digest = hashlib.sha256()
     history: list[tuple[float, ...]] = []
     states: dict[str, int] = {}
-    cpu_s = 0.0
+    cpu_us: list[float] = []
     emitter.heartbeat(start)
     for k in range(1, cycles + 1):
         now = round(start + k * period, 9)
@@ -96,7 +99,7 @@ def replay(cycles: int, scenario_name: str) -> tuple[str, float, dict[str, int]]
             emitter.mav.file.write(b"\xfd\x05\x00garbage" + bytes(range(40)))
         cpu = time.thread_time()
         record = loop.cycle(now)
-        cpu_s += time.thread_time() - cpu
+        cpu_us.append((time.thread_time() - cpu) * 1e6)
         stats.record_cycle(0.0, 0.0, 0)
         if loop.finished(now):
             loop.stopping = True
@@ -136,11 +139,13 @@ def replay(cycles: int, scenario_name: str) -> tuple[str, float, dict[str, int]]
     sensors.close()
     for bus in buses:
         bus.shutdown()
-    return digest.hexdigest(), cpu_s / k * 1e6, states
+    return digest.hexdigest(), cpu_us, states
 
 
 if __name__ == "__main__":
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 12000
     name = sys.argv[2] if len(sys.argv) > 2 else "s_curve"
     h, cpu_us, states = replay(n, name)
-    print(f"{h} {name} {n} cycles, loop.cycle {cpu_us:.1f} µs CPU per cycle, states {states}")
+    p50, p99 = statistics.quantiles(cpu_us, n=100)[49::49]
+    print(f"{h} {name} {n} cycles, loop.cycle CPU per cycle: mean "
+          f"{statistics.fmean(cpu_us):.1f} µs, p50 {p50:.1f}, p99 {p99:.1f}, states {states}")
