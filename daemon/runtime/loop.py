@@ -137,6 +137,10 @@ class ControlLoop:
             self.stats.count("track_samples_missing")
         else:
             self.track = track
+        # The filter takes a fix in a cycle after the one that decoded it: decoding (~40 µs)
+        # and fusing one (~100 µs) never add up in one cycle, and the fix enters at its time
+        # of validity, not of arrival, so the period it waits costs the estimate nothing.
+        queued = bool(self.fixes)
         imu, fix_arrived = self._drain_sensors()
         safety = self.safety
         state = State.TRACKING if safety is None else safety.state
@@ -144,7 +148,7 @@ class ControlLoop:
         self._advance_clock(now, state)
         estimate = desired = fix = None
         if self.track is not None:
-            fix = self.fixes.popleft() if self.fixes else None
+            fix = self.fixes.popleft() if queued else None
             estimate = self.estimator.step(now, self.track, imu, fix)
             if state in MOVING and not self.stopping and not self.holding \
                     and not self.finished(now):
