@@ -40,12 +40,12 @@ def _run(args: argparse.Namespace) -> int:
     t = config.telemetry
     telemetry = open_telemetry(t, resolve_config_path(t.path, args.config) if t.path else None,
                                resolve_config_path(t.can_log, args.config) if t.can_log else None,
-                               config.can.bus_kwargs())
+                               config.can.bus_kwargs(), world)
     daemon = Daemon(config, trajectory, world.clock, telemetry=telemetry,
                     config_dir=args.config.parent, sleep=world.sleep)
     notify = SdNotify()  # a no-op unless systemd set $NOTIFY_SOCKET
     try:
-        serve(daemon, notify, args.duration and world.real_s(args.duration),
+        serve(daemon, notify, args.duration and world.real_s(args.duration), world=world,
               reloader=Reloader(args.config, config, daemon.tuning))
     except StartError as exc:
         logging.getLogger("crawlerd").error("%s", exc)

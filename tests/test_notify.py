@@ -14,14 +14,18 @@ import time
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
 from daemon.config.paths import config_dir
 from daemon.config.schema import load_config
+from daemon.runtime.loop import CycleRecord
+from daemon.runtime.timebase import Timebase
 from daemon.service.daemon import Daemon
 from daemon.service.notify import SdNotify, watchdog_interval_s
-from daemon.service.systemd import serve
+from daemon.service.systemd import LoopWatchdog, serve
+from drivers.ports.samples import CrawlerSetpoint
 from sim.commands.demo import demo_config, start_vehicle
 from sim.hardware.drive_emulator import State
 from sim.scenario.files import load_scenario
@@ -101,6 +105,21 @@ def test_watchdog_belongs_to_the_pid_systemd_named():
     # a child that inherited the environment must not ping for its parent
     assert watchdog_interval_s({"WATCHDOG_USEC": "2000000", "WATCHDOG_PID": "41"}, 42) is None
     assert watchdog_interval_s({"WATCHDOG_USEC": "0"}, 42) is None
+
+
+@pytest.mark.parametrize("dilation", [1.0, 4.0])
+def test_under_a_time_dilation_the_watchdog_is_still_pinged_every_half_interval_of_real_time(
+        dilation):
+    """systemd's WatchdogSec= is real time; the loop's cycles carry world time, which a
+    dilation D slows D times: one world second is D real ones, so 2·D·1 s / WatchdogSec pings."""
+    notify = SdNotify({"WATCHDOG_USEC": str(int(WATCHDOG_S * 1e6))}, pid=1)
+    daemon = SimpleNamespace(stop_requested=threading.Event(), safety=None,
+                             stats=SimpleNamespace(cycles=0, deadline_misses=0))
+    hook = LoopWatchdog(notify, daemon, world=Timebase(dilation))
+    stopped = CrawlerSetpoint(left_mps=0.0, right_mps=0.0)
+    for k in range(1000):  # one world second of 1 ms cycles
+        hook.on_cycle(CycleRecord(100.0 + k * 1e-3, None, None, stopped, None, "tracking"))
+    assert hook.pings == round(dilation * 1.0 / (WATCHDOG_S / 2))
 
 
 def test_abstract_socket_names_reach_the_manager():

@@ -7,6 +7,8 @@ import math
 import re
 import textwrap
 import threading
+import time
+from dataclasses import replace
 
 import can
 import pytest
@@ -20,6 +22,7 @@ from daemon.core.kinematics import VirtualModel
 from daemon.core.trajectory import DesiredState
 from daemon.estimation.interface import Estimate
 from daemon.runtime.loop import CycleRecord
+from daemon.runtime.timebase import Timebase
 from daemon.telemetry.plot import draw_telemetry
 from daemon.telemetry.reader import read_log
 from daemon.telemetry.writer import (
@@ -60,7 +63,7 @@ def fill(log: TelemetryLog, n: int, first: int = 1) -> None:
 def test_a_row_has_every_column_with_its_unit_and_empty_fields_for_what_the_cycle_lacked():
     line = format_row(CycleRecord(5.0, None, None, CrawlerSetpoint(left_mps=0.0, right_mps=0.0),
                                   None, "stopping"),
-                      7, 12e-6, 300e-6, 1, 1000.0)
+                      7, 12e-6, 300e-6, 1, 1005.0)
     fields = dict(zip(COLUMNS, line.rstrip("\n").split(","), strict=True))
     assert fields["unix_time_s"] == "1005.000000" and fields["cycle"] == "7"
     assert fields["state"] == "stopping"
@@ -68,6 +71,18 @@ def test_a_row_has_every_column_with_its_unit_and_empty_fields_for_what_the_cycl
     assert fields["track_left_mps"] == ""
     assert (fields["lateness_us"], fields["compute_us"], fields["deadlines_missed"]) == \
         ("12.0", "300.0", "1")
+
+
+@pytest.mark.parametrize("dilation", [1.0, 4.0])
+def test_the_unix_time_column_is_the_wall_clock_of_the_cycle_under_any_time_dilation(
+        tmp_path, dilation):
+    world = Timebase(dilation)
+    log = TelemetryLog(RotatingCsv(tmp_path / "t.csv", 10_000_000, 1), world=world)
+    wall_s = time.time()
+    log.append(replace(record(1), t_s=world.clock()), 1, 0.0, 0.0, 0)
+    log.close()
+    (row,) = rows_of(tmp_path / "t.csv")
+    assert abs(float(row["unix_time_s"]) - wall_s) < 0.05
 
 
 def test_errors_are_in_the_vehicle_frame():

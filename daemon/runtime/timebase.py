@@ -54,6 +54,8 @@ class Timebase:
         """Real seconds that `world_s` world seconds take."""
         return world_s * self.dilation
 
+REAL_TIME = Timebase()  # no dilation: world time is CLOCK_MONOTONIC
+
 
 def simulated_bus(interface: str, channel: str) -> bool:
     """Buses only a simulated vehicle is on: python-can's in-process and UDP ones, and a
@@ -91,7 +93,7 @@ def add_argument(parser: argparse.ArgumentParser) -> None:
     """`--time-dilation D`, the one definition `crawlerd run` and `crawlerd sim` share;
     parsed into `args.timebase`."""
     parser.add_argument(
-        "--time-dilation", dest="timebase", type=_dilation, default=Timebase(), metavar="D",
+        "--time-dilation", dest="timebase", type=_dilation, default=REAL_TIME, metavar="D",
         help=f"run the world D times slower than real time (1 to {MAX_DILATION:g}; default 1): "
              "for a simulated vehicle on an emulated machine, with the same D given to "
              "`crawlerd sim` and `crawlerd run`. Rates, deadlines and durations stay in "

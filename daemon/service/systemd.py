@@ -24,6 +24,7 @@ import time
 from daemon.reload.sighup import Reloader
 from daemon.runtime.loop import CycleRecord
 from daemon.runtime.stats import LoopStats
+from daemon.runtime.timebase import REAL_TIME, Timebase
 from daemon.safety.monitor import tracking_error_m
 from daemon.service.daemon import Daemon, install_signal_handlers
 from daemon.service.notify import SdNotify
@@ -39,12 +40,16 @@ class LoopWatchdog:
 
     Per cycle it costs one comparison of the cycle's time with the next ping's; `wake()`
     (from a signal handler) zeroes that time so the next cycle takes the slow path at once.
+    The interval is real time (systemd's WatchdogSec=), the cycle's time is world time: under
+    a time dilation D the hook pings every interval / D world seconds.
     """
 
-    def __init__(self, notify: SdNotify, daemon: Daemon, stall_s: float = 5.0) -> None:
+    def __init__(self, notify: SdNotify, daemon: Daemon, stall_s: float = 5.0,
+                 world: Timebase = REAL_TIME) -> None:
         self.notify = notify
         self.daemon = daemon
         self.interval_s = notify.ping_interval_s or STATUS_INTERVAL_S
+        self.interval_world_s = self.interval_s / world.dilation
         self.stall_s = stall_s
         self.next_s = 0.0
         self.stall_requested = False
@@ -61,7 +66,7 @@ class LoopWatchdog:
     def on_cycle(self, record: CycleRecord) -> None:
         if record.t_s < self.next_s:
             return
-        self.next_s = record.t_s + self.interval_s
+        self.next_s = record.t_s + self.interval_world_s
         if self.stall_requested:
             self.stall_requested = False
             log.warning("test hook (SIGUSR1): stalling the loop for %.1f s", self.stall_s)
@@ -105,9 +110,11 @@ def _install_handlers(daemon: Daemon, hook: LoopWatchdog) -> dict[int, object]:
 
 
 def serve(daemon: Daemon, notify: SdNotify, duration_s: float | None = None,
-          stall_s: float | None = None, reloader: Reloader | None = None) -> LoopStats:
+          stall_s: float | None = None, reloader: Reloader | None = None,
+          world: Timebase = REAL_TIME) -> LoopStats:
     """Bring up, wait for the sensors, READY=1, track until stopped; STOPPING=1 at the end.
     With a reloader, SIGHUP re-reads the config file (live tuning, daemon/reload/sighup.py).
+    `world` is the run's timebase, which the daemon's clock keeps; `duration_s` is real time.
 
     Raises StartError (daemon/service/daemon.py) when the drives or sensors do not come;
     call from the main thread (it installs the signal handlers, and restores the old ones on
@@ -115,7 +122,7 @@ def serve(daemon: Daemon, notify: SdNotify, duration_s: float | None = None,
     """
     if stall_s is None:
         stall_s = float(os.environ.get(STALL_ENV, "5"))
-    hook = LoopWatchdog(notify, daemon, stall_s)
+    hook = LoopWatchdog(notify, daemon, stall_s, world)
     saved = _install_handlers(daemon, hook)
     timer = None
     if reloader is not None:

@@ -34,6 +34,7 @@ from pathlib import Path
 from daemon.config.schema import TelemetrySection
 from daemon.config.yamlconf import ConfigError
 from daemon.runtime.loop import CycleRecord
+from daemon.runtime.timebase import REAL_TIME, Timebase
 from daemon.telemetry.can_log import CanLog
 from daemon.telemetry.rotation import shift_parts
 from drivers.ports.geometry import position_error_m, to_body, wrap_angle
@@ -76,10 +77,10 @@ def body_frame_errors(xd: float, yd: float, thd: float, x: float, y: float,
 
 
 def format_row(record: CycleRecord, cycle: int, lateness_s: float, compute_s: float,
-               missed: int, unix_offset_s: float) -> str:
-    """One CSV line (COLUMNS) for one cycle."""
+               missed: int, unix_s: float) -> str:
+    """One CSV line (COLUMNS) for one cycle, whose UNIX time is `unix_s`."""
     d, e, sp, tr = record.desired, record.estimate, record.setpoint, record.track
-    text = f"{record.t_s + unix_offset_s:.6f},{record.t_s:.6f},{cycle},{record.state}"
+    text = f"{unix_s:.6f},{record.t_s:.6f},{cycle},{record.state}"
     text += _NO_DESIRED if d is None else _DESIRED % (
         d.t_s, d.x_m, d.y_m, d.theta_rad, d.speed_mps, d.omega_radps)
     if e is None:
@@ -151,15 +152,19 @@ class RotatingCsv:
 
 class TelemetryLog:
     """The loop's `append` into a bounded ring; a writer thread into `sink` (a RotatingCsv or
-    anything with write(lines), flush() and close()); and the CanLog, if any, to close."""
+    anything with write(lines), flush() and close()); and the CanLog, if any, to close.
+
+    A row's UNIX time is its cycle's real CLOCK_MONOTONIC time (its world time t_s under the
+    run's `world` timebase, daemon/runtime/timebase.py) plus the UNIX − monotonic offset.
+    """
 
     def __init__(self, sink: RotatingCsv, buffer_rows: int = 8192, every_n_cycles: int = 1,
-                 unix_offset_s: float | None = None, can_log: CanLog | None = None) -> None:
+                 can_log: CanLog | None = None, world: Timebase = REAL_TIME) -> None:
         self.sink = sink
         self.can_log = can_log
         self.every_n_cycles = every_n_cycles
-        self.unix_offset_s = (time.time() - time.monotonic() if unix_offset_s is None
-                              else unix_offset_s)
+        self.world = world
+        self.unix_offset_s = time.time() - time.monotonic()
         self._slots: list[tuple | None] = [None] * buffer_rows
         self._size = buffer_rows
         self._head = 0  # written by the loop thread only
@@ -204,7 +209,8 @@ class TelemetryLog:
         lines = []
         while tail < end and time.perf_counter() < until:
             k = tail % self._size
-            lines.append(format_row(*self._slots[k], self.unix_offset_s))
+            row = self._slots[k]
+            lines.append(format_row(*row, self.world.real_s(row[0].t_s) + self.unix_offset_s))
             self._slots[k] = None
             tail += 1
         self._tail = tail
@@ -251,10 +257,12 @@ class TelemetryLog:
 
 
 def open_telemetry(section: TelemetrySection, path: Path | None, can_log: Path | None = None,
-                   bus_kwargs: dict[str, object] | None = None) -> TelemetryLog | None:
+                   bus_kwargs: dict[str, object] | None = None,
+                   world: Timebase = REAL_TIME) -> TelemetryLog | None:
     """The configured log at `path` (None: off), writer started, and with `can_log` the CAN
-    traffic of the bus `bus_kwargs` names. A path that cannot be created is a ConfigError
-    naming it: the daemon refuses to start (exit 78) rather than run blind."""
+    traffic of the bus `bus_kwargs` names; `world` is the run's timebase. A path that cannot
+    be created is a ConfigError naming it: the daemon refuses to start (exit 78) rather than
+    run blind."""
     if path is None:
         return None
     max_bytes = int(section.max_file_mb * 1e6)
@@ -272,4 +280,5 @@ def open_telemetry(section: TelemetrySection, path: Path | None, can_log: Path |
                               f"{exc.strerror}") from exc
     log.info("telemetry to %s (%.0f MB × %d files, every %d cycle(s))", path,
              section.max_file_mb, section.files_kept, section.every_n_cycles)
-    return TelemetryLog(sink, section.buffer_rows, section.every_n_cycles, can_log=traffic)
+    return TelemetryLog(sink, section.buffer_rows, section.every_n_cycles, can_log=traffic,
+                        world=world)
