@@ -1,10 +1,11 @@
-"""`make bench`: speed figures, printed and written to bench-results.json at the repo root.
+"""`make bench`: speed figures, printed and written to bench-results.json (or --out).
 
 Figures, not pass/fail: the targets live in the issues. Run on an otherwise idle machine.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import platform
@@ -313,7 +314,20 @@ def gcs_attached() -> dict[str, object]:
     return compare(20.0)
 
 
-def main() -> None:
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="python -m tests.bench", description=__doc__.split("\n\n")[0],
+        epilog="It takes about 8 minutes on 2 cores: the simulator's speed, path planning, "
+               "the estimator's step, telemetry, the in-process and cross-process loops each "
+               "beside the machine's floor (the Ticker alone), sweep scaling, the reload's "
+               "stall ratio and the GCS's cost, each beside its baseline.")
+    parser.add_argument("--out", type=Path, default=ROOT / "bench-results.json",
+                        help="where the figures go as JSON (default: %(default)s)")
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(argv)
     started = time.perf_counter()
     results: dict[str, object] = {"python": platform.python_version(),
                                   "machine": platform.machine()}
@@ -335,7 +349,7 @@ def main() -> None:
     results.update(reload_under_load())
     results.update(gcs_attached())
     results["bench_wall_s"] = round(time.perf_counter() - started, 1)
-    path = ROOT / "bench-results.json"
+    path = args.out
     path.write_text(json.dumps(results, indent=2) + "\n")
     for key, value in results.items():
         print(f"{key:36s} {value}")
