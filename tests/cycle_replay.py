@@ -41,7 +41,7 @@ SLIP_TREAD = 1.3  # the simulated vehicle turns as if its tread were 1.3 × the 
 
 
 def replay(cycles: int, scenario_name: str) -> tuple[str, list[float], dict[str, int]]:
-    """(hash, CPU µs per loop.cycle, cycles per state)."""
+    """(hash, each loop.cycle's CPU in µs, cycles per state)."""
     config = load_config(config_dir() / "default.yaml")
     traj = load_scenario(config_dir() / "scenarios" / f"{scenario_name}.yaml").trajectory
     channel = f"cycle-replay-{uuid.uuid4()}"

@@ -54,6 +54,7 @@ class Timebase:
         """Real seconds that `world_s` world seconds take."""
         return world_s * self.dilation
 
+
 REAL_TIME = Timebase()  # no dilation: world time is CLOCK_MONOTONIC
 
 
