@@ -54,6 +54,10 @@ class Timebase:
         """Real seconds that `world_s` world seconds take."""
         return world_s * self.dilation
 
+    def world_s(self, real_s: float) -> float:
+        """World seconds that pass in `real_s` real seconds."""
+        return real_s / self.dilation
+
 
 REAL_TIME = Timebase()  # no dilation: world time is CLOCK_MONOTONIC
 

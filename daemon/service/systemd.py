@@ -49,7 +49,7 @@ class LoopWatchdog:
         self.notify = notify
         self.daemon = daemon
         self.interval_s = notify.ping_interval_s or STATUS_INTERVAL_S
-        self.interval_world_s = self.interval_s / world.dilation
+        self.interval_world_s = world.world_s(self.interval_s)
         self.stall_s = stall_s
         self.next_s = 0.0
         self.stall_requested = False

@@ -72,7 +72,7 @@ from typing import TYPE_CHECKING
 
 if not __package__:  # run as a script: make the `tests.hil` package importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
-from daemon.runtime.timebase import Timebase
+from daemon.runtime.timebase import REAL_TIME, Timebase
 from tests.hil import numba_cache
 from tests.hil.run_in_vm import DILATION_ENV
 
@@ -375,9 +375,9 @@ def stop_after_kill(truth: list[TruthRow], killed_s: float, config: CrawlerdConf
 # ---- the candump log ----------------------------------------------------------------------
 
 def log_problems(path: Path, config: CrawlerdConfig, min_sync: int, killed: bool,
-                 dilation: float = 1.0) -> tuple[dict, list[str]]:
+                 world: Timebase = REAL_TIME) -> tuple[dict, list[str]]:
     """Replay the candump log; count the frames the run must have put on the bus. The log's
-    times are real ones: `dilation` turns them into world seconds."""
+    times are real ones: `world` turns them into world seconds."""
     import can
 
     from drivers.canopen.protocol import (
@@ -403,7 +403,7 @@ def log_problems(path: Path, config: CrawlerdConfig, min_sync: int, killed: bool
             last_heartbeat = msg.timestamp
         elif (node in nodes and node not in emcy_lost and last_heartbeat is not None
               and bytes(msg.data[:2]) == heartbeat_lost):
-            emcy_lost[node] = (msg.timestamp - last_heartbeat) / dilation
+            emcy_lost[node] = world.world_s(msg.timestamp - last_heartbeat)
     wanted = {"sync": COB_SYNC, "heartbeat": heartbeat}
     for side, node in zip(("left", "right"), nodes, strict=True):
         wanted[f"rpdo_{side}"] = COB_RPDO1 + node
@@ -472,7 +472,7 @@ def run(args: argparse.Namespace) -> dict:
         wait_drained(logger.proc, STOP_TIMEOUT_S)
         logger.stop(signal.SIGINT)  # the logger closes its file on Ctrl-C
         figures, problems = log_problems(out / "can.log", config, summary.get("cycles", 1),
-                                         "kill" in phases, setup.world.dilation)
+                                         "kill" in phases, setup.world)
         summary.update(figures)
         failures += problems
     except (PhaseError, subprocess.TimeoutExpired) as exc:
